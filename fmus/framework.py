@@ -1,0 +1,574 @@
+"""The FMI glue shared by both FMUs, written once.
+
+A model declares its variables as ``Var`` records and implements four hooks
+(``initialize``, ``compute_outputs``, ``step`` and, when it has state outside the variable
+buffers, ``internal_state`` / ``restore_internal_state``). This module turns that into
+  - the complete modelDescription.xml (units, declared types, causality / variability /
+    initial, ModelStructure with true dependencies), through pythonfmu's ``to_xml`` hook,
+  - the protocol the native layer (native/pyfmi2.c) calls: every ``_fmi_*`` method returns
+    an FMI status and never raises; exceptions become fmi2Error with the traceback logged.
+
+Real and Integer values live in numpy buffers that the native layer reads and writes
+directly; outputs are recomputed lazily by ``_fmi_refresh`` when inputs or state changed.
+"""
+from __future__ import annotations
+
+import copy
+import datetime
+import math
+import pickle
+import traceback
+import uuid
+from dataclasses import dataclass
+from typing import Dict, Optional, Sequence, Tuple
+from xml.etree.ElementTree import Element, SubElement
+
+import numpy as np
+from pythonfmu import Fmi2Slave
+
+OK, WARNING, DISCARD, ERROR, FATAL = range(5)
+GENERATION_TOOL = "afcafl (pythonfmu model description, native layer fmus/native/pyfmi2.c)"
+LOG_CATEGORIES = {
+    "logEvents": "Initialization, parameter changes, solver details.",
+    "logStatusWarning": "Messages with fmi2Warning status.",
+    "logStatusDiscard": "Messages with fmi2Discard status.",
+    "logStatusError": "Messages with fmi2Error status.",
+    "logStatusFatal": "Messages with fmi2Fatal status.",
+    "logAll": "All messages.",
+}
+
+# Settable masks (bits shared with the native layer): instantiated, initialization, stepping.
+SET_INSTANTIATED, SET_INIT, SET_STEP = 1, 2, 4
+
+#: Units as exponents of the SI base units (FMI 2.0 BaseUnit attributes).
+UNITS: Dict[str, Dict[str, int]] = {
+    "1": {},
+    "s": {"s": 1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "kg": {"kg": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "A": {"A": 1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
+    "1/s": {"s": -1},
+    "1/s2": {"s": -2},
+}
+
+#: Declared Real types: name -> (quantity, unit).
+REAL_TYPES: Dict[str, Tuple[str, str]] = {
+    "Time": ("Time", "s"),
+    "Length": ("Length", "m"),
+    "Velocity": ("Velocity", "m/s"),
+    "Acceleration": ("Acceleration", "m/s2"),
+    "Angle": ("Angle", "rad"),
+    "AngularVelocity": ("AngularVelocity", "rad/s"),
+    "AngularAcceleration": ("AngularAcceleration", "rad/s2"),
+    "Mass": ("Mass", "kg"),
+    "Inertia": ("MomentOfInertia", "kg.m2"),
+    "Current": ("ElectricCurrent", "A"),
+    "Force": ("Force", "N"),
+    "Torque": ("Torque", "N.m"),
+    "TorqueConstant": ("TorqueConstant", "N.m/A"),
+    "Gain": ("Gain", "1"),
+    "StiffnessGain": ("ProportionalGain", "1/s2"),
+    "DampingGain": ("DerivativeGain", "1/s"),
+}
+
+
+@dataclass(frozen=True)
+class Enumeration:
+    """An FMI enumeration type: items are (name, description), values 1..n."""
+
+    name: str
+    items: Tuple[Tuple[str, str], ...]
+    description: str = ""
+
+    def value(self, item: str) -> int:
+        return [n for n, _ in self.items].index(item) + 1
+
+    def item(self, value: int) -> str:
+        return self.items[value - 1][0]
+
+
+@dataclass(frozen=True)
+class Var:
+    """One variable or a vector of them (``size`` > 1 gives ``name[1]`` .. ``name[size]``).
+
+    ``depends_on`` (outputs): the inputs it depends on directly while stepping;
+    ``init_depends_on``: the inputs and exact parameters it depends on in initialization.
+    With ``elementwise`` a vector output depends on the same element of each vector named.
+    """
+
+    name: str
+    causality: str
+    description: str
+    type: str = "Real"           # Real, Integer, Enumeration, String, Boolean
+    declared_type: Optional[str] = None
+    start: object = None
+    size: int = 1
+    variability: Optional[str] = None
+    initial: Optional[str] = None
+    min: Optional[float] = None
+    max: Optional[float] = None
+    depends_on: Tuple[str, ...] = ()
+    init_depends_on: Tuple[str, ...] = ()
+    elementwise: bool = False
+
+    @property
+    def resolved_variability(self) -> str:
+        if self.variability:
+            return self.variability
+        if self.causality in ("parameter", "calculatedParameter"):
+            return "fixed"
+        return "continuous" if self.type == "Real" else "discrete"
+
+    @property
+    def resolved_initial(self) -> Optional[str]:
+        if self.initial:
+            return self.initial
+        if self.causality == "parameter":
+            return "exact"
+        if self.causality in ("output", "calculatedParameter", "local"):
+            return "calculated"
+        return None  # inputs: no initial attribute, a start value
+
+    def element_names(self):
+        if self.size == 1:
+            return [self.name]
+        return [f"{self.name}[{i}]" for i in range(1, self.size + 1)]
+
+    def starts(self):
+        s = self.start
+        if self.size == 1:
+            return [s]
+        if isinstance(s, (tuple, list, np.ndarray)):
+            if len(s) != self.size:
+                raise ValueError(f"{self.name}: {self.size} start values needed, got {s!r}")
+            return list(s)
+        return [s] * self.size
+
+    @property
+    def buffer(self) -> str:
+        return {"Real": "real", "Integer": "int", "Enumeration": "int"}.get(self.type, "py")
+
+    def set_mask(self) -> int:
+        if self.causality == "input":
+            return SET_INSTANTIATED | SET_INIT | SET_STEP
+        if self.causality == "parameter":
+            mask = SET_INSTANTIATED | SET_INIT
+            return mask | SET_STEP if self.resolved_variability == "tunable" else mask
+        return 0
+
+
+class ParameterError(ValueError):
+    """A parameter value is invalid: becomes fmi2Error with the message logged."""
+
+
+class StepRejected(RuntimeError):
+    """The step cannot be completed (e.g. non-finite state): becomes fmi2Discard."""
+
+
+@dataclass
+class _Slot:
+    var: Var
+    kind: str         # real / int / py
+    first: int        # first value reference of the (vector) variable
+    indices: slice    # into the buffer (real / int kinds)
+
+
+def _status_guard(method):
+    """Run an FMI protocol method: exceptions become logged statuses, never escape."""
+    name = method.__name__
+
+    def guarded(self, *args):
+        try:
+            result = method(self, *args)
+            return OK if result is None else result
+        except self.USER_ERRORS as e:
+            self.log(f"{name.removeprefix('_fmi_')}: {e}", ERROR)
+            return ERROR
+        except StepRejected as e:
+            self.log(f"doStep rejected: {e}", DISCARD)
+            return DISCARD
+        except Exception as e:  # the host must get a status, not a dead interpreter
+            self.log(f"{name}: {type(e).__name__}: {e}\n{traceback.format_exc()}", ERROR)
+            return ERROR
+
+    guarded.__name__ = name
+    guarded.__doc__ = method.__doc__
+    return guarded
+
+
+class FmuModel(Fmi2Slave):
+    """Base class of the project's FMUs: declare ``VARIABLES`` and implement the hooks."""
+
+    MODEL_NAME = "FmuModel"
+    DESCRIPTION = ""
+    VERSION = "0"
+    AUTHOR = "afcafl developers"
+    LICENSE = "MIT"
+    VARIABLES: Tuple[Var, ...] = ()
+    ENUMERATIONS: Tuple[Enumeration, ...] = ()
+    DEFAULT_EXPERIMENT = (0.0, math.pi, 1e-4)  # start (s), stop (s), step (s)
+    log_categories = LOG_CATEGORIES
+    #: Exceptions that are the user's mistake: logged as a message, without a traceback.
+    USER_ERRORS: Tuple[type, ...] = (ParameterError,)
+
+    # --- construction ------------------------------------------------------------------------
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.modelName = self.MODEL_NAME
+        self.description = self.DESCRIPTION
+        self.log_queue = kwargs.get("log_queue", [])
+        self.logging_on = bool(kwargs.get("logging_on", False))
+        self.time = 0.0
+        self.mode = "instantiated"
+        self._layout()
+        self._write_starts()
+        self.clear_state()
+
+    @classmethod
+    def slots(cls) -> Dict[str, _Slot]:
+        if "_slots" not in cls.__dict__:
+            counts = {"real": 0, "int": 0, "py": 0}
+            slots = {}
+            for v in cls.VARIABLES:
+                if v.name in slots:
+                    raise ValueError(f"variable {v.name} declared twice")
+                first = counts[v.buffer]
+                counts[v.buffer] += v.size
+                slots[v.name] = _Slot(v, v.buffer, first, slice(first, first + v.size))
+            cls._slots = slots
+            cls._counts = counts
+        return cls._slots
+
+    def _layout(self):
+        slots = self.slots()
+        n = self._counts
+        self._real = np.zeros(n["real"], dtype=np.float64)
+        self._int = np.zeros(n["int"], dtype=np.int32)
+        self._py: list = [None] * n["py"]
+        self._real_access = np.zeros(n["real"], dtype=np.uint8)
+        self._int_access = np.zeros(n["int"], dtype=np.uint8)
+        for s in slots.values():
+            if s.kind == "real":
+                self._real_access[s.indices] = s.var.set_mask()
+            elif s.kind == "int":
+                self._int_access[s.indices] = s.var.set_mask()
+
+    def _start_value(self, var: Var, value):
+        if var.type == "Enumeration" and isinstance(value, str):
+            return self._enum(var.declared_type).value(value)
+        return value
+
+    def _write_starts(self):
+        for s in self.slots().values():
+            starts = [self._start_value(s.var, v) for v in s.var.starts()]
+            if s.kind == "real":
+                self._real[s.indices] = [np.nan if v is None else v for v in starts]
+            elif s.kind == "int":
+                self._int[s.indices] = [0 if v is None else v for v in starts]
+            else:
+                self._py[s.indices] = starts
+
+    def _enum(self, name: str) -> Enumeration:
+        return next(e for e in self.ENUMERATIONS if e.name == name)
+
+    # --- access for the models ---------------------------------------------------------------
+
+    def index(self, name: str) -> slice:
+        """The buffer slice of a (vector) variable."""
+        return self.slots()[name].indices
+
+    def value(self, name: str):
+        """Current value: a float / int / str, or a tuple of them for a vector variable."""
+        s = self.slots()[name]
+        buf = {"real": self._real, "int": self._int, "py": self._py}[s.kind]
+        vals = buf[s.indices]
+        vals = vals.tolist() if isinstance(vals, np.ndarray) else list(vals)
+        return vals[0] if s.var.size == 1 else tuple(vals)
+
+    def enum_item(self, name: str) -> str:
+        """The item name of an Enumeration variable; ParameterError if out of range."""
+        s = self.slots()[name]
+        enum = self._enum(s.var.declared_type)
+        v = int(self._int[s.first])
+        if not 1 <= v <= len(enum.items):
+            items = ", ".join(f"{i + 1} = {n}" for i, (n, _) in enumerate(enum.items))
+            raise ParameterError(f"{name} = {v} is not a valid {enum.name} ({items})")
+        return enum.item(v)
+
+    def set_outputs(self, name: str, values):
+        self._real[self.slots()[name].indices] = values
+
+    def log(self, msg: str, status: int = OK, category: Optional[str] = None, debug=None):
+        if category is None:
+            category = {WARNING: "logStatusWarning", DISCARD: "logStatusDiscard",
+                        ERROR: "logStatusError", FATAL: "logStatusFatal"}.get(int(status),
+                                                                            "logEvents")
+        self.log_queue.append((int(status), category, str(msg)))
+
+    # --- hooks -------------------------------------------------------------------------------
+
+    def initialize(self):
+        """Validate parameters (raise ParameterError) and set the internal state from them.
+        Called on entering and on exiting initialization mode."""
+
+    def compute_outputs(self):
+        """Write the outputs from the state and the current inputs into the buffers."""
+
+    def step(self, t: float, h: float):
+        """Advance the internal state from t to t + h with the current inputs."""
+        raise NotImplementedError
+
+    def clear_state(self):
+        """Set the state kept outside the variable buffers to that of a new instance."""
+
+    def internal_state(self) -> dict:
+        """State kept outside the variable buffers (deep-copied by the framework)."""
+        return {}
+
+    def restore_internal_state(self, state: dict):
+        pass
+
+    def do_step(self, current_time, step_size):  # pythonfmu's abstract hook; unused
+        return self._fmi_do_step(current_time, step_size) in (OK, WARNING)
+
+    # --- protocol called by the native layer -------------------------------------------------
+
+    def _fmi_buffers(self):
+        return (self._real, self._int, self._real_access, self._int_access)
+
+    @_status_guard
+    def _fmi_setup_experiment(self, start, stop, tolerance):
+        self.time = float(start)
+        self.start_time, self.stop_time, self.tolerance = start, stop, tolerance
+
+    @_status_guard
+    def _fmi_enter_initialization(self):
+        self.mode = "initialization"
+        self.initialize()
+
+    @_status_guard
+    def _fmi_exit_initialization(self):
+        self.initialize()
+        self.compute_outputs()
+        self.mode = "step"
+
+    @_status_guard
+    def _fmi_refresh(self):
+        if self.mode == "initialization":
+            self.initialize()  # parameters may have changed in initialization mode
+        self.compute_outputs()
+
+    @_status_guard
+    def _fmi_do_step(self, t, h):
+        self.step(t, h)
+        self.time = t + h
+
+    @_status_guard
+    def _fmi_terminate(self):
+        self.mode = "terminated"
+
+    @_status_guard
+    def _fmi_reset(self):
+        self._write_starts()
+        self.time = 0.0
+        self.mode = "instantiated"
+        self.clear_state()
+
+    @_status_guard
+    def _fmi_check_categories(self, names):
+        unknown = [n for n in names if n not in self.log_categories]
+        if unknown:
+            raise ParameterError(f"unknown log categories {unknown}; this FMU has "
+                                 f"{list(self.log_categories)}")
+
+    def _scalar_names(self, kind: str):
+        if "_names" not in type(self).__dict__:
+            names = {"real": [], "int": [], "py": []}
+            for s in self.slots().values():
+                names[s.kind].extend(s.var.element_names())
+            type(self)._names = names
+        return type(self)._names[kind]
+
+    def _fmi_describe(self, kind, vr):
+        key = {"Real": "real", "Integer": "int"}.get(kind, "py")
+        names = self._scalar_names(key)
+        return names[vr] if 0 <= vr < len(names) else f"value reference {vr}"
+
+    def _py_slot(self, kind, vr):
+        for s in self.slots().values():
+            if s.kind == "py" and s.var.type == kind and s.first <= vr < s.first + s.var.size:
+                return s
+        raise ParameterError(f"no {kind} variable has value reference {vr}")
+
+    def _fmi_get(self, kind, vrs):
+        for vr in vrs:
+            self._py_slot(kind, vr)
+        return [self._py[vr] for vr in vrs]
+
+    @_status_guard
+    def _fmi_set(self, kind, vrs, values, state_bit):
+        for vr, v in zip(vrs, values):
+            s = self._py_slot(kind, vr)
+            if not s.var.set_mask() & state_bit:
+                raise ParameterError(f"{self._fmi_describe(kind, vr)} may not be set now")
+            self._py[vr] = v
+
+    def _snapshot(self):
+        return {"real": self._real.copy(), "int": self._int.copy(), "py": list(self._py),
+                "time": self.time, "mode": self.mode,
+                "internal": copy.deepcopy(self.internal_state())}
+
+    def _fmi_get_state(self):
+        return self._snapshot()
+
+    @_status_guard
+    def _fmi_set_state(self, state):
+        self._real[:] = state["real"]  # in place: the native layer holds these buffers
+        self._int[:] = state["int"]
+        self._py[:] = state["py"]
+        self.time, self.mode = state["time"], state["mode"]
+        self.restore_internal_state(copy.deepcopy(state["internal"]))
+
+    def _fmi_serialize(self, state):
+        return pickle.dumps((self.MODEL_NAME, self.guid_text(), state), protocol=4)
+
+    def _fmi_deserialize(self, data):
+        model, guid, state = pickle.loads(data)
+        if (model, guid) != (self.MODEL_NAME, self.guid_text()):
+            raise ValueError(f"the state belongs to {model} {guid}, not to this FMU")
+        return state
+
+    # --- model description -------------------------------------------------------------------
+
+    @classmethod
+    def guid_text(cls) -> str:
+        """Deterministic: the same model and variables give the same GUID at build and run."""
+        sig = repr((cls.MODEL_NAME, cls.VERSION, [(v.name, v.causality, v.type, v.size,
+                                                   v.declared_type) for v in cls.VARIABLES]))
+        return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "afcafl:" + sig)) + "}"
+
+    def to_xml(self, model_options: Dict[str, str] = dict()) -> Element:
+        return model_description(type(self), self)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v)
+    return str(v)
+
+
+def model_description(cls, instance: FmuModel) -> Element:
+    """The complete FMI 2.0 modelDescription of an FmuModel class."""
+    now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    root = Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": cls.MODEL_NAME, "guid": cls.guid_text(),
+        "description": cls.DESCRIPTION, "author": cls.AUTHOR, "version": cls.VERSION,
+        "license": cls.LICENSE, "generationTool": GENERATION_TOOL,
+        "generationDateAndTime": now.replace("+00:00", "Z"),
+        "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
+    SubElement(root, "CoSimulation", {
+        "modelIdentifier": cls.MODEL_NAME, "needsExecutionTool": "false",
+        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+        "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
+        "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
+
+    used_types = {v.declared_type for v in cls.VARIABLES if v.type == "Real" and v.declared_type}
+    used_units = sorted({REAL_TYPES[t][1] for t in used_types})
+    units = SubElement(root, "UnitDefinitions")
+    for u in used_units:
+        SubElement(SubElement(units, "Unit", {"name": u}), "BaseUnit",
+                   {k: str(e) for k, e in UNITS[u].items()})
+    types = SubElement(root, "TypeDefinitions")
+    for t in sorted(used_types):
+        quantity, unit = REAL_TYPES[t]
+        SubElement(SubElement(types, "SimpleType", {"name": t}), "Real",
+                   {"quantity": quantity, "unit": unit})
+    for e in cls.ENUMERATIONS:
+        st = SubElement(types, "SimpleType", {"name": e.name, "description": e.description})
+        en = SubElement(st, "Enumeration")
+        for i, (item, desc) in enumerate(e.items, start=1):
+            SubElement(en, "Item", {"name": item, "value": str(i), "description": desc})
+
+    cats = SubElement(root, "LogCategories")
+    for name, desc in cls.log_categories.items():
+        SubElement(cats, "Category", {"name": name, "description": desc})
+    start, stop, step = cls.DEFAULT_EXPERIMENT
+    SubElement(root, "DefaultExperiment",
+               {"startTime": _fmt(float(start)), "stopTime": _fmt(float(stop)),
+                "stepSize": _fmt(float(step))})
+
+    slots = cls.slots()
+    index: Dict[str, int] = {}  # scalar name -> 1-based ScalarVariable index
+    mv = SubElement(root, "ModelVariables")
+    for s in slots.values():
+        v = s.var
+        for k, (name, start_value) in enumerate(zip(v.element_names(), v.starts())):
+            index[name] = len(index) + 1
+            attrs = {"name": name, "valueReference": str(s.first + k),
+                     "description": v.description if v.size == 1 else
+                     f"{v.description} ({k + 1} of {v.size})",
+                     "causality": v.causality, "variability": v.resolved_variability}
+            if v.resolved_initial:
+                attrs["initial"] = v.resolved_initial
+            sv = SubElement(mv, "ScalarVariable", attrs)
+            tattrs = {}
+            if v.declared_type:
+                tattrs["declaredType"] = v.declared_type
+            if v.type == "Real" and v.declared_type:
+                tattrs["unit"] = REAL_TYPES[v.declared_type][1]
+            if v.min is not None:
+                tattrs["min"] = _fmt(v.min)
+            if v.max is not None:
+                tattrs["max"] = _fmt(v.max)
+            if v.resolved_initial in ("exact", "approx") or v.causality == "input":
+                value = instance._start_value(v, start_value)
+                if value is None:
+                    raise ValueError(f"{name} needs a start value")
+                tattrs["start"] = _fmt(float(value) if v.type == "Real" else value)
+            SubElement(sv, v.type, tattrs)
+
+    def deps(v: Var, k: int, names: Sequence[str]):
+        out = []
+        for dep in names:
+            ds = slots[dep].var
+            elems = ds.element_names()
+            out += [elems[k]] if (v.elementwise and ds.size == v.size) else elems
+        return " ".join(str(i) for i in sorted(index[n] for n in out))
+
+    structure = SubElement(root, "ModelStructure")
+    outputs = SubElement(structure, "Outputs")
+    initial = SubElement(structure, "InitialUnknowns")
+    for s in slots.values():
+        v = s.var
+        if v.causality != "output":
+            continue
+        for k, name in enumerate(v.element_names()):
+            SubElement(outputs, "Unknown", {"index": str(index[name]),
+                                            "dependencies": deps(v, k, v.depends_on)})
+    for s in slots.values():
+        v = s.var
+        if v.causality == "output" and v.resolved_initial in ("approx", "calculated") or \
+                v.causality == "calculatedParameter":
+            for k, name in enumerate(v.element_names()):
+                SubElement(initial, "Unknown", {"index": str(index[name]),
+                                                "dependencies": deps(v, k, v.init_depends_on)})
+    # InitialUnknowns must be sorted by index
+    items = sorted(initial, key=lambda e: int(e.get("index")))
+    for e in list(initial):
+        initial.remove(e)
+    initial.extend(items)
+    return root

@@ -1,0 +1,145 @@
+"""ThreeLinkArm: the plant FMU (SPEC section 7), a thin map from FMI variables onto plant/."""
+import math
+
+from fmus.framework import Enumeration, FmuModel, ParameterError, StepRejected, Var
+from plant import PAPER_ARM, PHI0_RAD, TIP_START_M, ArmParameters, Inputs, inverse_kinematics
+from plant.dynamics import accelerations, generalized_forces
+from plant.integrate import SOLVERS, advance
+from plant.kinematics import tip_terms
+from plant.params import ParameterError as ArmParameterError
+
+VERSION = "0.1.0"
+Q0 = tuple(inverse_kinematics(TIP_START_M, PHI0_RAD, PAPER_ARM).tolist())
+INPUTS = ("I", "tau_d", "F_tip")
+SOLVER = Enumeration("Solver", (
+    ("rk4", "fixed-step classical Runge-Kutta with sub-steps of at most max_substep"),
+    ("dop853", "adaptive Dormand-Prince 8(5,3) (scipy), rtol / atol"),
+    ("lsoda", "adaptive Adams / BDF switching (scipy LSODA), rtol / atol"),
+), "ODE solver used inside each communication step")
+assert tuple(n for n, _ in SOLVER.items) == SOLVERS
+ARM_PARAMETERS = ("l", "m", "m_payload", "Kt")
+
+
+class ThreeLinkArm(FmuModel):
+    MODEL_NAME = "ThreeLinkArm"
+    VERSION = VERSION
+    DESCRIPTION = ("Rigid three-link horizontal planar arm, point masses at the distal link "
+                   "ends, current-driven motors; inputs held constant over a step.")
+    USER_ERRORS = FmuModel.USER_ERRORS + (ArmParameterError,)
+    ENUMERATIONS = (SOLVER,)
+    VARIABLES = (
+        Var("I", "input", "armature current of the joint motor", declared_type="Current",
+            start=0.0, size=3),
+        Var("tau_d", "input", "disturbance torque acting on the joint", declared_type="Torque",
+            start=0.0, size=3),
+        Var("F_tip", "input", "external force on the tip, base frame x and y",
+            declared_type="Force", start=0.0, size=2),
+        Var("q", "output", "joint angle (relative)", declared_type="Angle", size=3,
+            init_depends_on=("q0",), elementwise=True),
+        Var("qd", "output", "joint velocity", declared_type="AngularVelocity", size=3,
+            init_depends_on=("qd0",), elementwise=True),
+        Var("qdd", "output", "joint acceleration (accelerometer)",
+            declared_type="AngularAcceleration", size=3, depends_on=INPUTS,
+            init_depends_on=INPUTS + ARM_PARAMETERS + ("q0", "qd0")),
+        Var("tau", "output", "applied motor torque Kt*I (torque sensor)",
+            declared_type="Torque", size=3, depends_on=("I",), elementwise=True,
+            init_depends_on=("I", "Kt")),
+        Var("x", "output", "tip position x", declared_type="Length",
+            init_depends_on=("l", "q0")),
+        Var("y", "output", "tip position y", declared_type="Length",
+            init_depends_on=("l", "q0")),
+        Var("xd", "output", "tip velocity x", declared_type="Velocity",
+            init_depends_on=("l", "q0", "qd0")),
+        Var("yd", "output", "tip velocity y", declared_type="Velocity",
+            init_depends_on=("l", "q0", "qd0")),
+        Var("l", "parameter", "link length", declared_type="Length",
+            start=PAPER_ARM.lengths_m, size=3, min=0.0),
+        Var("m", "parameter", "link mass, a point mass at the link's distal end",
+            declared_type="Mass", start=PAPER_ARM.masses_kg, size=3, min=0.0),
+        Var("m_payload", "parameter", "payload point mass at the tip", declared_type="Mass",
+            start=PAPER_ARM.payload_kg, min=0.0),
+        Var("Kt", "parameter", "motor torque constant", declared_type="TorqueConstant",
+            start=PAPER_ARM.kt_nm_per_a, min=0.0),
+        Var("q0", "parameter", "initial joint angle", declared_type="Angle", start=Q0, size=3),
+        Var("qd0", "parameter", "initial joint velocity", declared_type="AngularVelocity",
+            start=0.0, size=3),
+        Var("solver", "parameter", "ODE solver inside each communication step",
+            type="Enumeration", declared_type="Solver", start="rk4"),
+        Var("max_substep", "parameter", "longest internal RK4 step", declared_type="Time",
+            start=1e-4, min=0.0),
+        Var("rtol", "parameter", "relative tolerance of the adaptive solvers",
+            declared_type="Gain", start=1e-8, min=0.0),
+        Var("atol", "parameter", "absolute tolerance of the adaptive solvers",
+            declared_type="Gain", start=1e-10, min=0.0),
+    )
+
+    # --- hooks -------------------------------------------------------------------------------
+
+    def clear_state(self):
+        self.arm = PAPER_ARM
+        self.q, self.qd = Q0, (0.0, 0.0, 0.0)
+
+    def _configure(self):
+        """Validate the parameters and build the arm and solver settings from them."""
+        v = self.value
+        self.arm = ArmParameters(lengths_m=v("l"), masses_kg=v("m"), payload_kg=v("m_payload"),
+                                 kt_nm_per_a=v("Kt"))
+        for name in ("q0", "qd0"):
+            for i, x in enumerate(v(name), start=1):
+                if not math.isfinite(x):
+                    raise ParameterError(f"{name}[{i}] = {x!r} is not finite")
+        self.solver = self.enum_item("solver")
+        for name in ("max_substep", "rtol", "atol"):
+            x = v(name)
+            if not (math.isfinite(x) and x > 0):
+                raise ParameterError(f"{name} = {x!r} must be positive and finite")
+        self.solver_options = dict(max_substep_s=v("max_substep"), rtol=v("rtol"),
+                                   atol=v("atol"))
+
+    def initialize(self):
+        self._configure()
+        self.q, self.qd = self.value("q0"), self.value("qd0")
+
+    def _inputs(self) -> Inputs:
+        r = self._real
+        values = r[self.index("I")], r[self.index("tau_d")], r[self.index("F_tip")]
+        for name, vals in zip(INPUTS, values):
+            for i, x in enumerate(vals.tolist(), start=1):
+                if not math.isfinite(x):
+                    raise ParameterError(f"input {name}[{i}] = {x!r} is not finite")
+        return Inputs(*(tuple(vals.tolist()) for vals in values))
+
+    def compute_outputs(self):
+        u = self._inputs()
+        arm, q, qd = self.arm, self.q, self.qd
+        tau_total = generalized_forces(arm, q, u.current, u.tau_d, u.f_tip)
+        kin = tip_terms(arm.lengths_m, q, qd)
+        self.set_outputs("q", q)
+        self.set_outputs("qd", qd)
+        self.set_outputs("qdd", accelerations(arm, q, qd, tau_total))
+        self.set_outputs("tau", [arm.kt_nm_per_a * c for c in u.current])
+        self.set_outputs("x", kin.x)
+        self.set_outputs("y", kin.y)
+        self.set_outputs("xd", kin.xd)
+        self.set_outputs("yd", kin.yd)
+
+    def step(self, t, h):
+        inputs = self._inputs()
+        try:
+            q, qd = advance(self.arm, self.q, self.qd, inputs, h, self.solver,
+                            **self.solver_options)
+        except (ArithmeticError, ValueError, RuntimeError) as e:  # overflow, nan in sqrt/cos
+            raise StepRejected(f"integration failed between t = {t:.9g} s and {t + h:.9g} s: "
+                               f"{type(e).__name__}: {e}") from None
+        if not all(math.isfinite(x) for x in q + qd):
+            raise StepRejected(f"the state became non-finite between t = {t:.9g} s and "
+                               f"{t + h:.9g} s (q = {q}, qd = {qd})")
+        self.q, self.qd = q, qd
+
+    def internal_state(self):
+        return {"q": self.q, "qd": self.qd}
+
+    def restore_internal_state(self, state):
+        if self.mode in ("initialization", "step", "terminated"):
+            self._configure()
+        self.q, self.qd = state["q"], state["qd"]

@@ -1,0 +1,1 @@
+"""Co-simulation master, disturbances, references, the paper campaign and its report."""

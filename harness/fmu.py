@@ -1,0 +1,293 @@
+"""FMU loading and instances by variable name, on top of fmpy's FMU2Slave.
+
+``load`` reads and extracts an FMU once per process (keyed by the file's hash);
+``Instance`` wraps one fmpy instance with name-based access, value references resolved once,
+the FMU's log messages captured, and failures raised as ``FmuError`` with those messages.
+"""
+from __future__ import annotations
+
+import atexit
+import ctypes
+import hashlib
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+
+import numpy as np
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+@dataclass(frozen=True)
+class LogMessage:
+    status: int
+    category: str
+    text: str
+
+    def __str__(self):
+        return f"[{STATUS[self.status] if 0 <= self.status < 6 else self.status}] {self.text}"
+
+
+class FmuError(RuntimeError):
+    """An FMI call failed; carries the status and what the FMU logged."""
+
+    def __init__(self, instance: str, function: str, status: int, messages: Sequence[LogMessage]):
+        self.instance, self.function, self.status = instance, function, status
+        self.messages = list(messages)
+        label = STATUS[status] if 0 <= status < 6 else str(status)
+        detail = "; ".join(m.text.strip().splitlines()[0] if m.text.strip() else ""
+                           for m in self.messages if m.status >= 1)
+        super().__init__(f"{instance}: {function} returned {label}"
+                         + (f": {detail}" if detail else ""))
+
+
+@dataclass
+class LoadedFmu:
+    """A model description and the folder the FMU is extracted to."""
+
+    path: Path
+    sha256: str
+    unzipdir: str
+    model_description: object
+    variables: Dict[str, object] = field(default_factory=dict)
+
+    @property
+    def model_identifier(self) -> str:
+        return self.model_description.coSimulation.modelIdentifier
+
+    def variable(self, name: str):
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise KeyError(f"{self.path.name} has no variable {name!r}; it has "
+                           f"{', '.join(self.variables)}") from None
+
+    def names(self, causality: str) -> List[str]:
+        return [n for n, v in self.variables.items() if v.causality == causality]
+
+    def direct_dependencies(self) -> Dict[str, List[str]]:
+        """Output name -> names of the inputs it depends on directly (ModelStructure)."""
+        out = {}
+        for unknown in self.model_description.outputs:
+            deps = unknown.dependencies
+            if deps is None:  # no attribute: may depend on every input
+                out[unknown.variable.name] = self.names("input")
+            else:
+                out[unknown.variable.name] = [v.name for v in deps if v.causality == "input"]
+        return out
+
+
+_LOADED: Dict[str, LoadedFmu] = {}
+_TMP_ROOT: Optional[Path] = None
+
+
+def _hash(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _tmp_root() -> Path:
+    global _TMP_ROOT
+    if _TMP_ROOT is None:
+        _TMP_ROOT = Path(tempfile.mkdtemp(prefix="afcafl_fmus_"))
+        atexit.register(shutil.rmtree, _TMP_ROOT, True)
+    return _TMP_ROOT
+
+
+def load(path) -> LoadedFmu:
+    """Read and extract an FMU, once per process for the same file content."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no FMU at {path} (build them with `make fmus`)")
+    digest = _hash(path)
+    if digest not in _LOADED:
+        md = read_model_description(str(path), validate=True)
+        if md.coSimulation is None:
+            raise ValueError(f"{path} is not a Co-Simulation FMU")
+        unzipdir = extract(str(path), unzipdir=str(_tmp_root() / digest[:16]))
+        loaded = LoadedFmu(path, digest, unzipdir, md)
+        loaded.variables = {v.name: v for v in md.modelVariables}
+        _LOADED[digest] = loaded
+    return _LOADED[digest]
+
+
+class Instance:
+    """One FMU instance with name-based access and captured log messages.
+
+    Every failing call raises FmuError with the messages the FMU logged during it.
+    """
+
+    def __init__(self, fmu: LoadedFmu | str | Path, name: str = "instance",
+                 logging_on: bool = False, echo=None):
+        self.fmu = fmu if isinstance(fmu, LoadedFmu) else load(fmu)
+        self.name = name
+        self.messages: List[LogMessage] = []
+        self._echo = echo
+        md = self.fmu.model_description
+        self._slave = FMU2Slave(guid=md.guid, unzipDirectory=self.fmu.unzipdir,
+                                modelIdentifier=self.fmu.model_identifier, instanceName=name)
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy  # formats the printf-style messages
+            addLoggerProxy(ctypes.byref(self._callbacks))
+        except Exception:  # pragma: no cover - the proxy is optional
+            pass
+        self._vr_cache: Dict[Tuple[str, ...], Tuple[str, list]] = {}
+        self._alive = False
+        self._call("instantiate", lambda: self._slave.instantiate(callbacks=self._callbacks,
+                                                                  loggingOn=logging_on))
+        self._alive = True
+
+    # --- logging and errors ------------------------------------------------------------------
+
+    def _log(self, env, instance_name, status, category, message):
+        msg = LogMessage(int(status), (category or b"").decode("utf-8", "replace"),
+                         (message or b"").decode("utf-8", "replace"))
+        self.messages.append(msg)
+        if self._echo:
+            self._echo(f"{self.name}: {msg}")
+
+    def _call(self, function: str, thunk):
+        mark = len(self.messages)
+        try:
+            return thunk()
+        except FMICallException as e:
+            raise FmuError(self.name, function, e.status, self.messages[mark:]) from None
+        except Exception as e:
+            if function == "instantiate":
+                raise FmuError(self.name, function, 3, self.messages[mark:]) from e
+            raise
+
+    def errors(self) -> List[LogMessage]:
+        return [m for m in self.messages if m.status >= 3]
+
+    # --- lifecycle ---------------------------------------------------------------------------
+
+    def setup(self, start_time: float = 0.0, stop_time: Optional[float] = None,
+              tolerance: Optional[float] = None):
+        self._call("fmi2SetupExperiment", lambda: self._slave.setupExperiment(
+            tolerance=tolerance, startTime=start_time, stopTime=stop_time))
+
+    def enter_initialization(self):
+        self._call("fmi2EnterInitializationMode", self._slave.enterInitializationMode)
+
+    def exit_initialization(self):
+        self._call("fmi2ExitInitializationMode", self._slave.exitInitializationMode)
+
+    def initialize(self, parameters: Optional[dict] = None, start_time: float = 0.0,
+                   stop_time: Optional[float] = None):
+        """setup, parameters, enter and exit initialization mode."""
+        self.setup(start_time, stop_time)
+        if parameters:
+            self.set(parameters)
+        self.enter_initialization()
+        self.exit_initialization()
+
+    def do_step(self, t: float, h: float):
+        return self._call("fmi2DoStep", lambda: self._slave.doStep(t, h))
+
+    def terminate(self):
+        self._call("fmi2Terminate", self._slave.terminate)
+
+    def reset(self):
+        self._call("fmi2Reset", self._slave.reset)
+
+    def free(self):
+        if self._alive:
+            self._alive = False
+            self._slave.freeInstance()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.free()
+
+    # --- values ------------------------------------------------------------------------------
+
+    def resolve(self, names: Sequence[str]) -> Tuple[str, list]:
+        """(type, value references) of names that all have one type; cached."""
+        key = tuple(names)
+        if key not in self._vr_cache:
+            variables = [self.fmu.variable(n) for n in names]
+            types = {v.type for v in variables}
+            if len(types) != 1:
+                raise TypeError(f"{names} mix types {types}")
+            self._vr_cache[key] = (types.pop(), [v.valueReference for v in variables])
+        return self._vr_cache[key]
+
+    def get(self, names: Sequence[str]) -> list:
+        names = [names] if isinstance(names, str) else list(names)
+        kind, vrs = self.resolve(names)
+        getter = {"Real": self._slave.getReal, "Integer": self._slave.getInteger,
+                  "Enumeration": self._slave.getInteger, "Boolean": self._slave.getBoolean,
+                  "String": self._slave.getString}[kind]
+        return self._call(f"fmi2Get{kind}", lambda: getter(vrs))
+
+    def get_real(self, names: Sequence[str]) -> np.ndarray:
+        kind, vrs = self.resolve(names)
+        return np.asarray(self._call("fmi2GetReal", lambda: self._slave.getReal(vrs)))
+
+    def set(self, values: dict):
+        by_kind: Dict[str, Tuple[list, list]] = {}
+        for name, value in values.items():
+            v = self.fmu.variable(name)
+            if v.type == "Enumeration" and isinstance(value, str):
+                value = _enum_value(self.fmu.model_description, v, value)
+            vrs, vals = by_kind.setdefault(v.type, ([], []))
+            vrs.append(v.valueReference)
+            vals.append(value)
+        for kind, (vrs, vals) in by_kind.items():
+            setter = {"Real": self._slave.setReal, "Integer": self._slave.setInteger,
+                      "Enumeration": self._slave.setInteger, "Boolean": self._slave.setBoolean,
+                      "String": self._slave.setString}[kind]
+            if kind == "String":
+                vals = [s.encode("utf-8") if isinstance(s, str) else s for s in vals]
+            self._call(f"fmi2Set{kind}", lambda: setter(vrs, vals))
+
+    def set_real(self, names: Sequence[str], values: Iterable[float]):
+        _, vrs = self.resolve(names)
+        self._call("fmi2SetReal", lambda: self._slave.setReal(vrs, list(values)))
+
+    # --- FMU state ---------------------------------------------------------------------------
+
+    def get_state(self):
+        return self._call("fmi2GetFMUstate", self._slave.getFMUstate)
+
+    def set_state(self, state):
+        self._call("fmi2SetFMUstate", lambda: self._slave.setFMUstate(state))
+
+    def free_state(self, state):
+        self._call("fmi2FreeFMUstate", lambda: self._slave.freeFMUstate(state))
+
+    def serialize_state(self, state) -> bytes:
+        return bytes(self._call("fmi2SerializeFMUstate",
+                                lambda: self._slave.serializeFMUstate(state)))
+
+    def deserialize_state(self, data: bytes):
+        return self._call("fmi2DeSerializeFMUstate",
+                          lambda: self._slave.deserializeFMUstate(bytearray(data)))
+
+
+def _enum_value(md, variable, item: str) -> int:
+    for t in md.typeDefinitions:
+        if t.name == variable.declaredType.name:
+            for it in t.items:
+                if it.name == item:
+                    return int(it.value)
+            raise ValueError(f"{variable.name}: {item!r} is not one of "
+                             f"{[it.name for it in t.items]}")
+    raise ValueError(f"{variable.name} has no enumeration type")
+

@@ -1,0 +1,179 @@
+"""The ThreeLinkArm FMU driven through fmpy, against the plant library."""
+import json
+import math
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy.validation import validate_fmu
+
+from harness.fmu import FmuError, Instance, load
+from plant import PAPER_ARM, Inputs, forward_dynamics, integrate_reference, tip_position
+
+Q = ["q[1]", "q[2]", "q[3]"]
+QD = ["qd[1]", "qd[2]", "qd[3]"]
+QDD = ["qdd[1]", "qdd[2]", "qdd[3]"]
+INPUTS = ["I[1]", "I[2]", "I[3]", "tau_d[1]", "tau_d[2]", "tau_d[3]", "F_tip[1]", "F_tip[2]"]
+CONTRACT = {
+    "input": {"I[1]", "I[2]", "I[3]", "tau_d[1]", "tau_d[2]", "tau_d[3]", "F_tip[1]", "F_tip[2]"},
+    "output": {*Q, *QD, *QDD, "tau[1]", "tau[2]", "tau[3]", "x", "y", "xd", "yd"},
+    "parameter": {"l[1]", "l[2]", "l[3]", "m[1]", "m[2]", "m[3]", "m_payload", "Kt",
+                  "q0[1]", "q0[2]", "q0[3]", "qd0[1]", "qd0[2]", "qd0[3]",
+                  # integrator settings
+                  "solver", "max_substep", "rtol", "atol"},
+}
+
+
+def profile(t):
+    """A prescribed input profile that exercises every input, held over each step."""
+    return Inputs(current=(0.5 * math.sin(3 * t), 0.3 * math.cos(2 * t), -0.2 * math.sin(5 * t)),
+                  tau_d=(0.01 * math.cos(t), -0.02, 0.005 * math.sin(7 * t)),
+                  f_tip=(0.3 * math.sin(4 * t), -0.2 * math.cos(t)))
+
+
+def run_fmu(path, steps, parameters=None):
+    """Drive the FMU over the given step sizes; returns times and (q, qd) at each point."""
+    with Instance(path, "arm") as arm:
+        arm.initialize(parameters)
+        t, times, states = 0.0, [0.0], [arm.get_real(Q + QD)]
+        for h in steps:
+            u = profile(t)
+            arm.set_real(INPUTS, [*u.current, *u.tau_d, *u.f_tip])
+            arm.do_step(t, h)
+            t += h
+            times.append(t)
+            states.append(arm.get_real(Q + QD))
+        return np.array(times), np.array(states)
+
+
+@pytest.mark.parametrize("h", [1e-4, 1e-3])
+def test_fmu_matches_high_accuracy_integration(plant_fmu, h):
+    n = round(1.0 / h)
+    times, states = run_fmu(plant_fmu, [h] * n)
+    ref = integrate_reference(PAPER_ARM, states[0, :3], states[0, 3:], profile, times, rtol=1e-11)
+    err = np.abs(states[:, :3] - ref[:, :3]).max()
+    print(f"h = {h:g} s: max |q_fmu - q_ref| over 1 s = {err:.3e} rad")
+    assert err < 1e-8
+    assert np.abs(states[:, 3:] - ref[:, 3:]).max() < 1e-6
+
+
+def test_variable_communication_steps(plant_fmu):
+    steps = [1e-4, 7e-4, 3e-4, 1e-3, 2.5e-4] * 200  # 1 s in all
+    times, states = run_fmu(plant_fmu, steps)
+    ref = integrate_reference(PAPER_ARM, states[0, :3], states[0, 3:], profile, times, rtol=1e-11)
+    assert np.abs(states[:, :3] - ref[:, :3]).max() < 1e-8
+
+
+@pytest.mark.parametrize("solver", ["dop853", "lsoda"])
+def test_adaptive_solver_option(plant_fmu, solver):
+    steps = [1e-3] * 200
+    times, states = run_fmu(plant_fmu, steps, {"solver": solver, "rtol": 1e-10, "atol": 1e-12})
+    ref = integrate_reference(PAPER_ARM, states[0, :3], states[0, 3:], profile, times, rtol=1e-11)
+    assert np.abs(states[:, :3] - ref[:, :3]).max() < 1e-7
+
+
+def test_feedthrough_without_stepping(plant_fmu):
+    with Instance(plant_fmu, "arm") as arm:
+        arm.initialize({"qd0[1]": 0.5, "qd0[3]": -1.0})
+        arm.do_step(0.0, 1e-3)
+        q, qd = arm.get_real(Q), arm.get_real(QD)
+        for _ in range(3):
+            u = np.random.default_rng().normal(size=8)
+            arm.set_real(INPUTS, u)
+            got = arm.get_real(QDD)
+            want = forward_dynamics(q, qd, u[:3], u[3:6], u[6:], PAPER_ARM)
+            np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-12)
+            np.testing.assert_allclose(arm.get_real(["tau[1]", "tau[2]", "tau[3]"]),
+                                       PAPER_ARM.kt_nm_per_a * u[:3], rtol=1e-15)
+            np.testing.assert_array_equal(arm.get_real(Q), q)  # state changes only in doStep
+        xy = arm.get_real(["x", "y"])
+        np.testing.assert_allclose(xy, tip_position(q), atol=1e-15)
+
+
+def test_variables_are_exactly_the_contract(plant_fmu):
+    fmu = load(plant_fmu)
+    got = {c: set(fmu.names(c)) for c in CONTRACT}
+    assert got == CONTRACT
+    assert not fmu.names("local") and not fmu.names("calculatedParameter")
+
+
+def test_model_structure_dependencies(plant_fmu):
+    deps = load(plant_fmu).direct_dependencies()
+    assert deps["q[1]"] == [] and deps["x"] == [] and deps["yd"] == []
+    assert sorted(deps["qdd[2]"]) == sorted(INPUTS)
+    assert deps["tau[2]"] == ["I[2]"]
+
+
+def test_fmpy_validate_finds_no_problems(plant_fmu):
+    assert validate_fmu(str(plant_fmu)) == []
+
+
+def _error_text(instance):
+    return "\n".join(m.text for m in instance.errors())
+
+
+@pytest.mark.parametrize("name, value, text", [
+    ("l[2]", -0.1, "l[2] = -0.1 must be > 0"),
+    ("m[1]", 0.0, "m[1] = 0.0 must be > 0"),
+    ("m_payload", float("inf"), "m_payload = inf is not finite"),
+    ("Kt", -1.0, "Kt = -1.0 must be > 0"),
+    ("q0[3]", float("nan"), "q0[3] = nan is not finite"),
+    ("max_substep", 0.0, "max_substep = 0.0 must be positive"),
+    ("solver", 7, "solver = 7 is not a valid Solver"),
+])
+def test_bad_parameter_is_fmi2Error_naming_it(plant_fmu, name, value, text):
+    with Instance(plant_fmu, "arm") as arm:
+        arm.setup()
+        arm.set({name: value})
+        with pytest.raises(FmuError) as e:
+            arm.enter_initialization()
+        assert e.value.status == 3  # fmi2Error, not fatal, no crash
+        assert text in _error_text(arm)
+        assert "Traceback" not in _error_text(arm)
+
+
+def test_non_finite_state_is_discarded_with_a_message(plant_fmu):
+    with Instance(plant_fmu, "arm") as arm:
+        arm.initialize()
+        arm.set({"I[1]": 1e300, "I[2]": -1e300})
+        with pytest.raises(FmuError) as e:
+            for k in range(20):
+                arm.do_step(k * 1e-3, 1e-3)
+        assert e.value.status == 2  # fmi2Discard
+        assert any("non-finite" in m.text or "integration failed" in m.text for m in arm.messages)
+
+
+def test_fmu_runs_from_any_folder_not_from_the_checkout(plant_fmu, tmp_path):
+    """A host whose own `plant` is broken still gets the FMU's copy."""
+    fmu = tmp_path / "copy.fmu"
+    fmu.write_bytes(plant_fmu.read_bytes())
+    script = f"""
+import sys, types
+broken = types.ModuleType("plant"); broken.__path__ = []
+sys.modules["plant"] = broken  # the host's own 'plant' must not be used by the FMU
+from harness.fmu import Instance
+with Instance({str(fmu)!r}, "arm") as arm:
+    arm.initialize()
+    arm.do_step(0.0, 1e-3)
+    print(arm.get_real(["q[1]"])[0])
+ours = [m.__file__ for k, m in sys.modules.items() if k.endswith("plant.dynamics")]
+print(ours)
+assert sys.modules["plant"] is broken
+"""
+    out = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "/resources/plant/dynamics.py" in out.stdout
+
+
+def test_descriptor_records_the_python_environment(plant_fmu):
+    with zipfile.ZipFile(plant_fmu) as z:
+        desc = json.loads(z.read("resources/afcafl_fmu.json"))
+        python = z.read("resources/python.txt").decode().strip()
+        names = z.namelist()
+    assert desc["model"] == "ThreeLinkArm" and desc["guid"] == load(plant_fmu).model_description.guid
+    assert python == sys.executable
+    assert "binaries/linux64/ThreeLinkArm.so" in names
+    assert not any(n.endswith(".dll") for n in names)
