@@ -1,0 +1,35 @@
+# The two commands of the README: `make run` (the main job) and `make test` (the suite).
+# Both bootstrap .venv by themselves; `make fmus` builds the FMUs alone.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/data/* fmus/*.py fmus/native/*.c)
+FMUS   := fmus/build/ThreeLinkArm.fmu
+
+.PHONY: run test fmus bench clean venv
+
+run: $(FMUS)
+	$(BIN)/afcafl campaign
+
+test: $(FMUS)
+	$(BIN)/python -m pytest -q -n 2 tests
+
+fmus: $(FMUS)
+
+bench: $(FMUS)
+	$(BIN)/afcafl bench
+
+venv: $(STAMP)
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -c constraints.txt -e '.[test]'
+	touch $(STAMP)
+
+$(FMUS) &: $(STAMP) $(FMU_SOURCES)
+	$(BIN)/python -m fmus.build
+
+clean:
+	rm -rf fmus/build results
