@@ -14,7 +14,7 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from .params import PAPER_ARM, ArmParameters
+from .params import PAPER_ARM, PHI0_RAD, TIP_START_M, ArmParameters
 
 
 class UnreachableError(ValueError):
@@ -127,3 +127,8 @@ def inverse_kinematics(tip, phi: float, arm: ArmParameters = PAPER_ARM,
     q2 = math.acos(cos_q2) * (1.0 if elbow == "up" else -1.0)
     q1 = math.atan2(wy, wx) - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
     return np.array([q1, q2, phi - q1 - q2])
+
+
+def start_configuration(arm: ArmParameters = PAPER_ARM) -> np.ndarray:
+    """The SPEC's start: tip at TIP_START_M, phi = PHI0_RAD, elbow up (rad)."""
+    return inverse_kinematics(TIP_START_M, PHI0_RAD, arm)

@@ -1,0 +1,1 @@
+"""Control laws and fuzzy estimators; pure, no FMI."""

@@ -1,0 +1,72 @@
+"""Estimators of the inertia matrix IN used by the AFC loop: q (rad) -> six entries (kg.m2).
+
+- ``FuzzyInertia`` evaluates a Mamdani fuzzy system of (q1, q2, q3): the paper's diagonal
+  IN (outputs IN1, IN2, IN3) or our full symmetric IN (outputs IN11, IN12, IN13, IN22,
+  IN23, IN33). The system is data (controller/data/*.fuzzy.json); the fast evaluator
+  computes it, skfuzzy is the reference the tests hold it against.
+- ``ModelInertia`` is IN = H(q) from the plant model: what a perfect estimator gives.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Tuple
+
+from plant.dynamics import inertia_terms
+from plant.params import ArmParameters
+
+from .afc import Sym3
+from .fuzzy import FuzzyFileError, FuzzySystem, load_system
+from .fuzzy_fast import FastEvaluator
+
+DATA = Path(__file__).resolve().parent / "data"
+DIAGONAL_FILE = DATA / "in_diagonal.fuzzy.json"
+FULL_FILE = DATA / "in_full.fuzzy.json"
+INPUT_NAMES = ("q1", "q2", "q3")
+DIAGONAL_OUTPUTS = ("IN1", "IN2", "IN3")
+FULL_OUTPUTS = ("IN11", "IN12", "IN13", "IN22", "IN23", "IN33")
+
+
+class ModelInertia:
+    """IN = H(q) of an arm model (the only estimator that knows the masses)."""
+
+    structure = "model"
+
+    def __init__(self, arm: ArmParameters):
+        self.arm = arm
+
+    def __call__(self, q) -> Sym3:
+        return inertia_terms(self.arm.coeffs, q[1], q[2])
+
+
+class FuzzyInertia:
+    """IN from a fuzzy system with inputs (q1, q2, q3) and diagonal or full outputs."""
+
+    def __init__(self, system: FuzzySystem):
+        names_in = tuple(v.name for v in system.inputs)
+        names_out = tuple(v.name for v in system.outputs)
+        if names_in != INPUT_NAMES:
+            raise FuzzyFileError(f"{system.name}: inputs must be {INPUT_NAMES}, got {names_in}")
+        if set(names_out) == set(DIAGONAL_OUTPUTS) and len(names_out) == 3:
+            self.structure, wanted = "diagonal", DIAGONAL_OUTPUTS
+        elif set(names_out) == set(FULL_OUTPUTS) and len(names_out) == 6:
+            self.structure, wanted = "full", FULL_OUTPUTS
+        else:
+            raise FuzzyFileError(f"{system.name}: outputs must be {DIAGONAL_OUTPUTS} (diagonal "
+                                 f"IN) or {FULL_OUTPUTS} (full IN), got {names_out}")
+        self.system = system
+        self._order = [names_out.index(n) for n in wanted]
+        self._evaluate = FastEvaluator(system).evaluate
+
+    @classmethod
+    def from_file(cls, path) -> "FuzzyInertia":
+        return cls(load_system(path))
+
+    def outputs(self, q) -> Tuple[float, ...]:
+        values = self._evaluate(q)
+        return tuple(float(values[i]) for i in self._order)
+
+    def __call__(self, q) -> Sym3:
+        v = self.outputs(q)
+        if self.structure == "diagonal":
+            return (v[0], 0.0, 0.0, v[1], 0.0, v[2])
+        return v

@@ -1,0 +1,170 @@
+"""The AFCAFL controller: RMAC-PD outer loop, AFC inner loop, an inertia estimator.
+
+``control`` maps the measurements and the reference at a communication point to the motor
+currents; it is a pure function of them and of ``ControllerState``, which only
+``advance`` changes (once per communication step). That split is what lets a master solve
+the algebraic AFC loop by setting inputs and reading outputs repeatedly.
+
+Modes (SPEC section 7, the FMU parameter ``mode``):
+  1 pd          RMAC-PD baseline, Ia = IN qdd_ref / Kt with the diagonal fuzzy IN, AFC off
+  2 afcafl      AFC with the paper's diagonal fuzzy IN
+  3 afcafl_full AFC with the full symmetric fuzzy IN (our extension, SPEC section 4)
+  4 afc_model   AFC with IN = H(q) from the arm model (the perfect estimator)
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from enum import IntEnum
+from typing import NamedTuple, Optional, Sequence, Tuple
+
+from controller.trajectory import Sample
+
+from .afc import Sym3, afc_current, disturbance_estimate
+from .rmac import PDGains, RmacResult, joint_acceleration_reference
+
+Vec3 = Tuple[float, float, float]
+
+
+class Mode(IntEnum):
+    PD = 1
+    AFCAFL = 2
+    AFCAFL_FULL = 3
+    AFC_MODEL = 4
+
+    @property
+    def label(self) -> str:
+        return {1: "pd", 2: "afcafl", 3: "afcafl_full", 4: "afc_model"}[self.value]
+
+    @property
+    def description(self) -> str:
+        return MODE_DESCRIPTIONS[self]
+
+    @classmethod
+    def from_label(cls, label: str) -> "Mode":
+        for m in cls:
+            if m.label == label:
+                return m
+        raise ValueError(f"unknown controller {label!r}; choose one of "
+                         f"{[m.label for m in cls]}")
+
+
+MODE_DESCRIPTIONS = {
+    Mode.PD: "RMAC-PD baseline: Ia = IN qdd_ref / Kt, diagonal fuzzy IN, AFC off",
+    Mode.AFCAFL: "AFCAFL as in the paper: AFC with the diagonal fuzzy IN",
+    Mode.AFCAFL_FULL: "AFCAFL with the full symmetric fuzzy IN (stable when sampled)",
+    Mode.AFC_MODEL: "AFC with the model IN = H(q) (perfect estimator, needs the masses)",
+}
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Everything the controller is told: it knows the link lengths and Kt, not the masses.
+
+    td_filter_s : time constant (s) of a first-order low-pass on Td*; 0 = no filter.
+    in_sample_s : IN is re-evaluated every in_sample_s (s) and held; 0 = at every call.
+    min_det_m2, damping : below |det Ja| = min_det_m2 the RMAC solve is damped.
+    """
+
+    mode: Mode = Mode.AFCAFL_FULL
+    gains: PDGains = field(default_factory=PDGains)
+    kt_nm_per_a: float = 0.263
+    lengths_m: Tuple[float, float, float] = (0.25, 0.2236, 0.2)
+    phi0_rad: float = 0.379083
+    td_filter_s: float = 0.0
+    in_sample_s: float = 0.0
+    min_det_m2: float = 1e-4
+    damping: float = 1e-2
+
+    def __post_init__(self):
+        # names as the FMU parameters call them, so a message points at what to fix
+        positive = [("Kt", self.kt_nm_per_a), ("jacobian_damping", self.damping)]
+        positive += [(f"l[{i + 1}]", v) for i, v in enumerate(self.lengths_m)]
+        nonnegative = [("Td_filter", self.td_filter_s), ("IN_sample_period", self.in_sample_s),
+                       ("jacobian_min_det", self.min_det_m2)]
+        for name, v in positive + nonnegative + [("phi0", self.phi0_rad)]:
+            if not math.isfinite(v):
+                raise ValueError(f"{name} = {v!r} is not finite")
+        for name, v in positive:
+            if v <= 0:
+                raise ValueError(f"{name} = {v!r} must be > 0")
+        for name, v in nonnegative:
+            if v < 0:
+                raise ValueError(f"{name} = {v!r} must be >= 0")
+        if not isinstance(self.mode, Mode):
+            object.__setattr__(self, "mode", Mode(self.mode))
+
+    @property
+    def compensates(self) -> bool:
+        return self.mode != Mode.PD
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What the sensors report: q (rad), qd (rad/s), qdd (rad/s2), tau = Kt It (N.m)."""
+
+    q: Vec3
+    qd: Vec3
+    qdd: Vec3
+    tau: Vec3
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """What the controller remembers between communication points."""
+
+    td_filtered: Optional[Vec3] = None   # filter output at the last committed point
+    last_step_s: float = 0.0             # length of the step since that point
+    in_held: Optional[Sym3] = None       # IN held by the sampler
+    next_sample_s: float = 0.0           # when the sampler evaluates IN again
+
+
+class ControlOutput(NamedTuple):
+    current: Vec3      # Ia (A)
+    inertia: Sym3      # IN in use
+    td_estimate: Vec3  # Td* after the optional filter (N.m)
+    td_raw: Vec3       # Td* = tau - IN qdd (N.m)
+    rmac: RmacResult
+
+
+def _sample_due(config: ControllerConfig, state: ControllerState, t: float) -> bool:
+    return config.in_sample_s == 0 or state.in_held is None or \
+        t >= state.next_sample_s - 1e-9 * max(1.0, abs(t))
+
+
+def control(config: ControllerConfig, estimator, state: ControllerState, t: float,
+            meas: Measurement, ref: Sample, inertia: Optional[Sym3] = None) -> ControlOutput:
+    """Currents for the measurements and the reference at time t (s).
+
+    ``estimator(q)`` gives IN; pass ``inertia`` to reuse an IN already evaluated at q.
+    """
+    rm = joint_acceleration_reference(config.lengths_m, config.gains, config.phi0_rad,
+                                      meas.q, meas.qd, (ref.x, ref.y), (ref.xd, ref.yd),
+                                      (ref.xdd, ref.ydd), config.min_det_m2, config.damping)
+    if inertia is None:
+        inertia = estimator(meas.q) if _sample_due(config, state, t) else state.in_held
+    td_raw = disturbance_estimate(inertia, meas.tau, meas.qdd)
+    td = td_raw
+    if config.td_filter_s > 0 and state.td_filtered is not None:
+        a = state.last_step_s / (config.td_filter_s + state.last_step_s)
+        prev = state.td_filtered
+        td = tuple(prev[i] + a * (td_raw[i] - prev[i]) for i in range(3))
+    afc = afc_current(inertia, rm.qdd_ref, config.kt_nm_per_a, td, config.compensates)
+    return ControlOutput(afc.current, inertia, td, td_raw, rm)
+
+
+def advance(config: ControllerConfig, state: ControllerState,
+            out: ControlOutput, t: float, h: float) -> ControllerState:
+    """The state after a step from t (s) of length h (s), given the outputs at t."""
+    new = replace(state, td_filtered=out.td_estimate, last_step_s=h)
+    if config.in_sample_s > 0 and _sample_due(config, state, t):
+        period = config.in_sample_s
+        new = replace(new, in_held=out.inertia,
+                      next_sample_s=(math.floor(t / period + 1e-9) + 1) * period)
+    return new
+
+
+def measurement(values: Sequence[float]) -> Measurement:
+    """From the 12 controller inputs q, qd, qdd, tau in that order."""
+    v = list(values)
+    return Measurement(tuple(v[0:3]), tuple(v[3:6]), tuple(v[6:9]), tuple(v[9:12]))

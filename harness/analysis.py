@@ -1,0 +1,140 @@
+"""Loop analysis that predicts what each run does (SPEC section 4), with python-control.
+
+- The RMAC-PD loop sampled with step h: per eigen-direction of the loop gain
+  L = H^-1 IN the task error is a double integrator with gain lambda (an eigenvalue of L),
+  driven by a PD law held over each step (zero-order hold). ``pd_step_limit`` finds the
+  largest stable step by bisection on the poles of the discretised closed loop. lambda = 1
+  is RMAC with exact linearisation (AFC working): the limit is about 2/Kd.
+- The AFC loop sampled with a one-step delay multiplies the torque error by I - H^-1 IN per
+  step: it converges iff the spectral radius is below 1 (``afc_spectral_radius``). Solving
+  the loop at each communication point (strong coupling) removes that factor.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Callable, Dict, List, Optional, Sequence
+
+import control as ct
+import numpy as np
+
+from controller.afc import Sym3
+from controller.design import path_configurations, region_configurations
+from controller.trajectory import Circle
+from plant.dynamics import mass_matrix, sym3_to_array
+from plant.kinematics import augmented_jacobian
+from plant.params import PAPER_ARM, ArmParameters
+
+
+def pd_closed_loop(gain: float, kp: float, kd: float, h_s: float):
+    """The sampled PD loop of e'' = gain * u, u = -(kp e + kd e') held over each step."""
+    plant = ct.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0], [gain]], np.eye(2), np.zeros((2, 1)))
+    discrete = ct.c2d(plant, h_s, method="zoh")
+    law = ct.ss([], [], [], [[kp, kd]], dt=h_s)
+    return ct.feedback(discrete, law)
+
+
+def pd_spectral_radius(gain: float, kp: float, kd: float, h_s: float) -> float:
+    return float(np.abs(pd_closed_loop(gain, kp, kd, h_s).poles()).max())
+
+
+@lru_cache(maxsize=256)
+def pd_step_limit(gain: float, kp: float = 800.0, kd: float = 600.0,
+                  upper_s: float = 0.05) -> float:
+    """Largest communication step (s) for which the sampled PD loop is stable."""
+    lo, hi = 0.0, upper_s
+    if pd_spectral_radius(gain, kp, kd, hi) < 1:
+        return hi
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if mid > 0 and pd_spectral_radius(gain, kp, kd, mid) < 1:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def afc_spectral_radius(estimator: Callable[[Sequence[float]], Sym3], qs: np.ndarray,
+                        arm: ArmParameters = PAPER_ARM) -> np.ndarray:
+    """rho(I - H^-1 IN) at each configuration (the per-step factor of the sampled AFC loop)."""
+    out = np.empty(len(qs))
+    for k, q in enumerate(qs):
+        h = mass_matrix(q, arm)
+        m = np.eye(3) - np.linalg.solve(h, sym3_to_array(estimator(tuple(q))))
+        out[k] = np.abs(np.linalg.eigvals(m)).max()
+    return out
+
+
+def loop_gains(estimator, qs: np.ndarray, arm: ArmParameters = PAPER_ARM) -> np.ndarray:
+    """Eigenvalues of H^-1 IN at each configuration (the PD loop's gain per direction)."""
+    return np.array([np.linalg.eigvals(np.linalg.solve(mass_matrix(q, arm),
+                                                       sym3_to_array(estimator(tuple(q))))).real
+                     for q in qs])
+
+
+def static_torque_error_m(estimator, torque_nm: Sequence[float], kp: float,
+                          q: Sequence[float], arm: ArmParameters = PAPER_ARM) -> float:
+    """Tip error (m) at which the PD law balances a constant joint torque: the law commands
+    IN qdd_ref, so qdd_ref = -IN^-1 tau_d and the task error is Ja IN^-1 tau_d / Kp."""
+    inertia = sym3_to_array(estimator(tuple(q)))
+    task = augmented_jacobian(q, arm) @ np.linalg.solve(inertia, np.asarray(torque_nm)) / kp
+    return float(np.hypot(task[0], task[1]))
+
+
+@dataclass
+class Prediction:
+    verdict: str      # "stable" or "unstable" (or "diverges" when a load overwhelms the law)
+    why: str
+
+
+@dataclass
+class LoopAnalysis:
+    """What the analysis of one campaign found, per IN estimator."""
+
+    kp: float
+    kd: float
+    rho_path: Dict[str, List[float]]      # estimator -> [min, max] of rho along the path
+    rho_region: Dict[str, List[float]]    # estimator -> [min, max] over the region
+    pd_gain_max: float                    # max eigenvalue of H^-1 IN_diag along the path
+    pd_limit_s: float                     # sampled PD stability limit for that gain
+    exact_limit_s: float                  # RMAC with exact linearisation (gain 1)
+
+    def predict(self, controller: str, coupling: str, step_s: float, disturbance: str,
+                static_error_m: Optional[float] = None, bound_m: float = 0.5) -> Prediction:
+        if controller == "pd":
+            if step_s >= self.pd_limit_s:
+                return Prediction("unstable", f"sampled PD loop: step {step_s * 1e3:g} ms >= "
+                                  f"{self.pd_limit_s * 1e3:.3g} ms (loop gain up to "
+                                  f"{self.pd_gain_max:.3g})")
+            if static_error_m is not None and static_error_m > bound_m:
+                return Prediction("diverges", f"stable loop, but the constant torque needs a "
+                                  f"{static_error_m:.3g} m error (> {bound_m:g} m)")
+            return Prediction("stable", f"step {step_s * 1e3:g} ms < {self.pd_limit_s * 1e3:.3g} ms")
+        if step_s >= self.exact_limit_s:
+            return Prediction("unstable", f"step >= {self.exact_limit_s * 1e3:.3g} ms even with "
+                              "exact linearisation")
+        if coupling == "strong":
+            return Prediction("stable", "loop solved at every point: qdd = qdd_ref whatever IN; "
+                              f"step < {self.exact_limit_s * 1e3:.3g} ms")
+        est = {"afcafl": "diagonal", "afcafl_full": "full", "afc_model": "model"}[controller]
+        rho = self.rho_path[est][1]
+        if rho >= 1:
+            return Prediction("unstable", f"sampled AFC loop: rho(I - H^-1 IN) up to {rho:.3g} > 1")
+        return Prediction("stable", f"sampled AFC loop: rho(I - H^-1 IN) <= {rho:.3g} < 1")
+
+
+def analyse(estimators: Dict[str, Callable], kp: float = 800.0, kd: float = 600.0,
+            trajectory=Circle(), arm: ArmParameters = PAPER_ARM) -> LoopAnalysis:
+    """estimators: "diagonal", "full", "model" (and optionally more) -> callables of q."""
+    path = path_configurations(trajectory, arm=arm)
+    region = region_configurations(trajectory, arm=arm)
+    rho_path, rho_region = {}, {}
+    for name, est in estimators.items():
+        r = afc_spectral_radius(est, path, arm)
+        rho_path[name] = [float(r.min()), float(r.max())]
+        r = afc_spectral_radius(est, region, arm)
+        rho_region[name] = [float(r.min()), float(r.max())]
+    gains = loop_gains(estimators["diagonal"], path, arm)
+    gain_max = float(gains.max())
+    return LoopAnalysis(kp, kd, rho_path, rho_region, gain_max,
+                        pd_step_limit(round(gain_max, 12), kp, kd), pd_step_limit(1.0, kp, kd))
