@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/data/* fmus/*.py fmus/native/*.c)
-FMUS   := fmus/build/ThreeLinkArm.fmu
+FMUS   := fmus/build/ThreeLinkArm.fmu fmus/build/AfcaflController.fmu
 
 .PHONY: run test fmus bench clean venv
 

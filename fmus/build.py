@@ -37,6 +37,7 @@ class FmuSpec:
 
 FMUS = (
     FmuSpec("ThreeLinkArm", "plant_fmu", ("plant",)),
+    FmuSpec("AfcaflController", "controller_fmu", ("plant", "controller")),
 )
 
 

@@ -45,6 +45,7 @@ UNITS: Dict[str, Dict[str, int]] = {
     "1": {},
     "s": {"s": 1},
     "m": {"m": 1},
+    "m2": {"m": 2},
     "m/s": {"m": 1, "s": -1},
     "m/s2": {"m": 1, "s": -2},
     "rad": {"rad": 1},
@@ -64,6 +65,7 @@ UNITS: Dict[str, Dict[str, int]] = {
 REAL_TYPES: Dict[str, Tuple[str, str]] = {
     "Time": ("Time", "s"),
     "Length": ("Length", "m"),
+    "Area": ("Area", "m2"),
     "Velocity": ("Velocity", "m/s"),
     "Acceleration": ("Acceleration", "m/s2"),
     "Angle": ("Angle", "rad"),
@@ -82,8 +84,11 @@ REAL_TYPES: Dict[str, Tuple[str, str]] = {
 
 
 @dataclass(frozen=True)
-class Enumeration:
-    """An FMI enumeration type: items are (name, description), values 1..n."""
+class Choices:
+    """The meaning of an Integer parameter's values 1..n: items are (name, description).
+
+    Integers rather than FMI Enumerations because several importers (libcosim among them)
+    ignore Enumeration variables; the values and their meaning go into the description."""
 
     name: str
     items: Tuple[Tuple[str, str], ...]
@@ -94,6 +99,9 @@ class Enumeration:
 
     def item(self, value: int) -> str:
         return self.items[value - 1][0]
+
+    def legend(self) -> str:
+        return ", ".join(f"{i} = {n}" for i, (n, _) in enumerate(self.items, start=1))
 
 
 @dataclass(frozen=True)
@@ -108,7 +116,7 @@ class Var:
     name: str
     causality: str
     description: str
-    type: str = "Real"           # Real, Integer, Enumeration, String, Boolean
+    type: str = "Real"           # Real, Integer, String, Boolean
     declared_type: Optional[str] = None
     start: object = None
     size: int = 1
@@ -119,6 +127,7 @@ class Var:
     depends_on: Tuple[str, ...] = ()
     init_depends_on: Tuple[str, ...] = ()
     elementwise: bool = False
+    choices: Optional["Choices"] = None  # Integer parameters: what each value means
 
     @property
     def resolved_variability(self) -> str:
@@ -155,7 +164,7 @@ class Var:
 
     @property
     def buffer(self) -> str:
-        return {"Real": "real", "Integer": "int", "Enumeration": "int"}.get(self.type, "py")
+        return {"Real": "real", "Integer": "int"}.get(self.type, "py")
 
     def set_mask(self) -> int:
         if self.causality == "input":
@@ -214,7 +223,6 @@ class FmuModel(Fmi2Slave):
     AUTHOR = "afcafl developers"
     LICENSE = "MIT"
     VARIABLES: Tuple[Var, ...] = ()
-    ENUMERATIONS: Tuple[Enumeration, ...] = ()
     DEFAULT_EXPERIMENT = (0.0, math.pi, 1e-4)  # start (s), stop (s), step (s)
     log_categories = LOG_CATEGORIES
     #: Exceptions that are the user's mistake: logged as a message, without a traceback.
@@ -264,8 +272,8 @@ class FmuModel(Fmi2Slave):
                 self._int_access[s.indices] = s.var.set_mask()
 
     def _start_value(self, var: Var, value):
-        if var.type == "Enumeration" and isinstance(value, str):
-            return self._enum(var.declared_type).value(value)
+        if var.choices is not None and isinstance(value, str):
+            return var.choices.value(value)
         return value
 
     def _write_starts(self):
@@ -277,9 +285,6 @@ class FmuModel(Fmi2Slave):
                 self._int[s.indices] = [0 if v is None else v for v in starts]
             else:
                 self._py[s.indices] = starts
-
-    def _enum(self, name: str) -> Enumeration:
-        return next(e for e in self.ENUMERATIONS if e.name == name)
 
     # --- access for the models ---------------------------------------------------------------
 
@@ -295,15 +300,15 @@ class FmuModel(Fmi2Slave):
         vals = vals.tolist() if isinstance(vals, np.ndarray) else list(vals)
         return vals[0] if s.var.size == 1 else tuple(vals)
 
-    def enum_item(self, name: str) -> str:
-        """The item name of an Enumeration variable; ParameterError if out of range."""
+    def choice(self, name: str) -> str:
+        """The item name of an Integer parameter with choices; ParameterError if invalid."""
         s = self.slots()[name]
-        enum = self._enum(s.var.declared_type)
+        choices = s.var.choices
         v = int(self._int[s.first])
-        if not 1 <= v <= len(enum.items):
-            items = ", ".join(f"{i + 1} = {n}" for i, (n, _) in enumerate(enum.items))
-            raise ParameterError(f"{name} = {v} is not a valid {enum.name} ({items})")
-        return enum.item(v)
+        if not 1 <= v <= len(choices.items):
+            raise ParameterError(f"{name} = {v} is not a valid {choices.name} "
+                                 f"({choices.legend()})")
+        return choices.item(v)
 
     def set_outputs(self, name: str, values):
         self._real[self.slots()[name].indices] = values
@@ -322,7 +327,8 @@ class FmuModel(Fmi2Slave):
         Called on entering and on exiting initialization mode."""
 
     def compute_outputs(self):
-        """Write the outputs from the state and the current inputs into the buffers."""
+        """Write the outputs from the state and the current inputs into the buffers;
+        may return WARNING (after logging why)."""
 
     def step(self, t: float, h: float):
         """Advance the internal state from t to t + h with the current inputs."""
@@ -366,7 +372,7 @@ class FmuModel(Fmi2Slave):
     def _fmi_refresh(self):
         if self.mode == "initialization":
             self.initialize()  # parameters may have changed in initialization mode
-        self.compute_outputs()
+        return self.compute_outputs()
 
     @_status_guard
     def _fmi_do_step(self, t, h):
@@ -497,11 +503,6 @@ def model_description(cls, instance: FmuModel) -> Element:
         quantity, unit = REAL_TYPES[t]
         SubElement(SubElement(types, "SimpleType", {"name": t}), "Real",
                    {"quantity": quantity, "unit": unit})
-    for e in cls.ENUMERATIONS:
-        st = SubElement(types, "SimpleType", {"name": e.name, "description": e.description})
-        en = SubElement(st, "Enumeration")
-        for i, (item, desc) in enumerate(e.items, start=1):
-            SubElement(en, "Item", {"name": item, "value": str(i), "description": desc})
 
     cats = SubElement(root, "LogCategories")
     for name, desc in cls.log_categories.items():
@@ -518,9 +519,9 @@ def model_description(cls, instance: FmuModel) -> Element:
         v = s.var
         for k, (name, start_value) in enumerate(zip(v.element_names(), v.starts())):
             index[name] = len(index) + 1
+            text = v.description if v.choices is None else f"{v.description}: {v.choices.legend()}"
             attrs = {"name": name, "valueReference": str(s.first + k),
-                     "description": v.description if v.size == 1 else
-                     f"{v.description} ({k + 1} of {v.size})",
+                     "description": text if v.size == 1 else f"{text} ({k + 1} of {v.size})",
                      "causality": v.causality, "variability": v.resolved_variability}
             if v.resolved_initial:
                 attrs["initial"] = v.resolved_initial
@@ -530,10 +531,11 @@ def model_description(cls, instance: FmuModel) -> Element:
                 tattrs["declaredType"] = v.declared_type
             if v.type == "Real" and v.declared_type:
                 tattrs["unit"] = REAL_TYPES[v.declared_type][1]
-            if v.min is not None:
-                tattrs["min"] = _fmt(v.min)
-            if v.max is not None:
-                tattrs["max"] = _fmt(v.max)
+            lo, hi = (1, len(v.choices.items)) if v.choices else (v.min, v.max)
+            if lo is not None:
+                tattrs["min"] = _fmt(lo)
+            if hi is not None:
+                tattrs["max"] = _fmt(hi)
             if v.resolved_initial in ("exact", "approx") or v.causality == "input":
                 value = instance._start_value(v, start_value)
                 if value is None:

@@ -1,17 +1,17 @@
 """ThreeLinkArm: the plant FMU (SPEC section 7), a thin map from FMI variables onto plant/."""
 import math
 
-from fmus.framework import Enumeration, FmuModel, ParameterError, StepRejected, Var
-from plant import PAPER_ARM, PHI0_RAD, TIP_START_M, ArmParameters, Inputs, inverse_kinematics
+from fmus.framework import Choices, FmuModel, ParameterError, StepRejected, Var
+from plant import PAPER_ARM, ArmParameters, Inputs
 from plant.dynamics import accelerations, generalized_forces
 from plant.integrate import SOLVERS, advance
-from plant.kinematics import tip_terms
+from plant.kinematics import start_configuration, tip_terms
 from plant.params import ParameterError as ArmParameterError
 
 VERSION = "0.1.0"
-Q0 = tuple(inverse_kinematics(TIP_START_M, PHI0_RAD, PAPER_ARM).tolist())
+Q0 = tuple(start_configuration().tolist())
 INPUTS = ("I", "tau_d", "F_tip")
-SOLVER = Enumeration("Solver", (
+SOLVER = Choices("Solver", (
     ("rk4", "fixed-step classical Runge-Kutta with sub-steps of at most max_substep"),
     ("dop853", "adaptive Dormand-Prince 8(5,3) (scipy), rtol / atol"),
     ("lsoda", "adaptive Adams / BDF switching (scipy LSODA), rtol / atol"),
@@ -26,7 +26,6 @@ class ThreeLinkArm(FmuModel):
     DESCRIPTION = ("Rigid three-link horizontal planar arm, point masses at the distal link "
                    "ends, current-driven motors; inputs held constant over a step.")
     USER_ERRORS = FmuModel.USER_ERRORS + (ArmParameterError,)
-    ENUMERATIONS = (SOLVER,)
     VARIABLES = (
         Var("I", "input", "armature current of the joint motor", declared_type="Current",
             start=0.0, size=3),
@@ -64,7 +63,7 @@ class ThreeLinkArm(FmuModel):
         Var("qd0", "parameter", "initial joint velocity", declared_type="AngularVelocity",
             start=0.0, size=3),
         Var("solver", "parameter", "ODE solver inside each communication step",
-            type="Enumeration", declared_type="Solver", start="rk4"),
+            type="Integer", choices=SOLVER, start="rk4"),
         Var("max_substep", "parameter", "longest internal RK4 step", declared_type="Time",
             start=1e-4, min=0.0),
         Var("rtol", "parameter", "relative tolerance of the adaptive solvers",
@@ -88,7 +87,7 @@ class ThreeLinkArm(FmuModel):
             for i, x in enumerate(v(name), start=1):
                 if not math.isfinite(x):
                     raise ParameterError(f"{name}[{i}] = {x!r} is not finite")
-        self.solver = self.enum_item("solver")
+        self.solver = self.choice("solver")
         for name in ("max_substep", "rtol", "atol"):
             x = v(name)
             if not (math.isfinite(x) and x > 0):

@@ -10,7 +10,7 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from harness.fmu import FmuError, Instance, load
-from plant import PAPER_ARM, Inputs, forward_dynamics, integrate_reference, tip_position
+from plant import PAPER_ARM, SOLVERS, Inputs, forward_dynamics, integrate_reference, tip_position
 
 Q = ["q[1]", "q[2]", "q[3]"]
 QD = ["qd[1]", "qd[2]", "qd[3]"]
@@ -69,7 +69,8 @@ def test_variable_communication_steps(plant_fmu):
 @pytest.mark.parametrize("solver", ["dop853", "lsoda"])
 def test_adaptive_solver_option(plant_fmu, solver):
     steps = [1e-3] * 200
-    times, states = run_fmu(plant_fmu, steps, {"solver": solver, "rtol": 1e-10, "atol": 1e-12})
+    times, states = run_fmu(plant_fmu, steps, {"solver": SOLVERS.index(solver) + 1,
+                                               "rtol": 1e-10, "atol": 1e-12})
     ref = integrate_reference(PAPER_ARM, states[0, :3], states[0, 3:], profile, times, rtol=1e-11)
     assert np.abs(states[:, :3] - ref[:, :3]).max() < 1e-7
 

@@ -14,6 +14,7 @@
  * The interpreter is never finalized and this library is linked with -z nodelete.
  */
 #define _GNU_SOURCE
+#define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
 #include <dlfcn.h>
@@ -701,13 +702,14 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     CHECK_ARRAY(c, "fmi2GetReal", vr, nvr);
     CHECK_ARRAY(c, "fmi2GetReal", value, nvr);
     if (!check_get(m, "fmi2GetReal", "Real", vr, nvr, N_REAL(m))) return fmi2Error;
+    fmi2Status s = fmi2OK;
     if (m->state != ST_ERROR) {
-        fmi2Status s = refresh(m);
+        s = refresh(m);
         if (s > fmi2Warning) return fail(m, s);
     }
     const double *r = REALS(m);
     for (size_t i = 0; i < nvr; i++) value[i] = r[vr[i]];
-    return fmi2OK;
+    return s;
 }
 
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -719,13 +721,14 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     CHECK_ARRAY(c, "fmi2GetInteger", vr, nvr);
     CHECK_ARRAY(c, "fmi2GetInteger", value, nvr);
     if (!check_get(m, "fmi2GetInteger", "Integer", vr, nvr, N_INT(m))) return fmi2Error;
+    fmi2Status s = fmi2OK;
     if (m->state != ST_ERROR) {
-        fmi2Status s = refresh(m);
+        s = refresh(m);
         if (s > fmi2Warning) return fail(m, s);
     }
     const fmi2Integer *r = INTS(m);
     for (size_t i = 0; i < nvr; i++) value[i] = r[vr[i]];
-    return fmi2OK;
+    return s;
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
