@@ -170,6 +170,15 @@ class Instance:
                 raise FmuError(self.name, function, 3, self.messages[mark:]) from e
             raise
 
+    def _fail(self, function: str, status: int):
+        """Raise FmuError for a raw call that failed (messages since the last failure)."""
+        mark = getattr(self, "_mark", 0)
+        self._mark = len(self.messages)
+        raise FmuError(self.name, function, status, self.messages[mark:])
+
+    def port(self, names: Sequence[str]) -> "RealPort":
+        return RealPort(self, names)
+
     def errors(self) -> List[LogMessage]:
         return [m for m in self.messages if m.status >= 3]
 
@@ -244,8 +253,8 @@ class Instance:
         by_kind: Dict[str, Tuple[list, list]] = {}
         for name, value in values.items():
             v = self.fmu.variable(name)
-            if v.type == "Enumeration" and isinstance(value, str):
-                value = _enum_value(self.fmu.model_description, v, value)
+            if v.type in ("Integer", "Enumeration") and isinstance(value, str):
+                raise TypeError(f"{name} is an {v.type}: give its number ({v.description})")
             vrs, vals = by_kind.setdefault(v.type, ([], []))
             vrs.append(v.valueReference)
             vals.append(value)
@@ -253,8 +262,6 @@ class Instance:
             setter = {"Real": self._slave.setReal, "Integer": self._slave.setInteger,
                       "Enumeration": self._slave.setInteger, "Boolean": self._slave.setBoolean,
                       "String": self._slave.setString}[kind]
-            if kind == "String":
-                vals = [s.encode("utf-8") if isinstance(s, str) else s for s in vals]
             self._call(f"fmi2Set{kind}", lambda: setter(vrs, vals))
 
     def set_real(self, names: Sequence[str], values: Iterable[float]):
@@ -281,13 +288,32 @@ class Instance:
                           lambda: self._slave.deserializeFMUstate(bytearray(data)))
 
 
-def _enum_value(md, variable, item: str) -> int:
-    for t in md.typeDefinitions:
-        if t.name == variable.declaredType.name:
-            for it in t.items:
-                if it.name == item:
-                    return int(it.value)
-            raise ValueError(f"{variable.name}: {item!r} is not one of "
-                             f"{[it.name for it in t.items]}")
-    raise ValueError(f"{variable.name} has no enumeration type")
+class RealPort:
+    """Fast access to a fixed list of Real variables of one instance: value references and
+    buffers are built once, each get/set is one raw FMI call. ``values`` is a numpy view of
+    the buffer (copy it to keep it)."""
 
+    def __init__(self, instance: "Instance", names: Sequence[str]):
+        kind, vrs = instance.resolve(list(names))
+        if kind != "Real":
+            raise TypeError(f"{names} are {kind}, not Real")
+        self.instance, self.names, self.n = instance, list(names), len(vrs)
+        self._vr = (ctypes.c_uint * self.n)(*vrs)
+        self._buf = (ctypes.c_double * self.n)()
+        self.values = np.ctypeslib.as_array(self._buf) if self.n else np.zeros(0)
+        functions = instance._slave._functions  # fmpy's loaded ctypes functions
+        self._get, self._set = functions["fmi2GetReal"], functions["fmi2SetReal"]
+        self._component = instance._slave.component
+
+    def get(self) -> np.ndarray:
+        status = self._get(self._component, self._vr, self.n, self._buf)
+        if status > 1:
+            self.instance._fail("fmi2GetReal", status)
+        return self.values
+
+    def set(self, values=None):
+        if values is not None:
+            self.values[:] = values
+        status = self._set(self._component, self._vr, self.n, self._buf)
+        if status > 1:
+            self.instance._fail("fmi2SetReal", status)

@@ -1,0 +1,74 @@
+"""Benchmarks that print figures (no timed assertions anywhere in the tests).
+
+Every speed is reported with the baseline it is compared with, measured in the same
+invocation: machines are shared and noisy, so ratios travel better than microseconds.
+Medians and spreads over repeats; the medians also go to results/bench.json.
+"""
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from pathlib import Path
+from typing import Callable, Dict, List
+
+from plant import PAPER_ARM, Inputs
+from plant.integrate import advance
+from plant.kinematics import start_configuration
+
+from .fmu import Instance
+from .runner import FMU_DIR, PLANT_FMU
+
+BENCH_JSON = Path("results") / "bench.json"
+
+
+def _repeat(fn: Callable[[], int], repeats: int) -> List[float]:
+    """Seconds per operation for each repeat; fn returns how many operations it did."""
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        n = fn()
+        out.append((time.perf_counter() - t0) / n)
+    return out
+
+
+def _stats(samples: List[float], scale: float = 1e6) -> Dict[str, float]:
+    s = [x * scale for x in samples]
+    return {"median": statistics.median(s), "min": min(s), "max": max(s)}
+
+
+def plant_step(h_s: float = 1e-3, steps: int = 300, repeats: int = 7,
+               fmu_dir: Path = FMU_DIR) -> Dict[str, dict]:
+    """Cost of one plant step of h_s: through the FMU (fmpy) and the library directly."""
+    u = Inputs(current=(0.3, -0.2, 0.1))
+    q0 = tuple(start_configuration().tolist())
+
+    def library():
+        q, qd = q0, (0.0, 0.0, 0.0)
+        for _ in range(steps):
+            q, qd = advance(PAPER_ARM, q, qd, u, h_s)
+        return steps
+
+    with Instance(Path(fmu_dir) / PLANT_FMU, "bench") as arm:
+        arm.initialize({"I[1]": 0.3, "I[2]": -0.2, "I[3]": 0.1})
+        t = [0.0]
+
+        def fmu():
+            for _ in range(steps):
+                arm.do_step(t[0], h_s)
+                t[0] += h_s
+            return steps
+        fmu_s = _repeat(fmu, repeats)
+    lib_s = _repeat(library, repeats)
+    return {"plant_fmu_step_us": _stats(fmu_s), "plant_library_step_us": _stats(lib_s),
+            "plant_fmu_over_library": statistics.median(fmu_s) / statistics.median(lib_s),
+            "h_s": h_s}
+
+
+def write_json(figures: Dict[str, object], path: Path = BENCH_JSON) -> Path:
+    """Merge figures into bench.json (medians as plain numbers)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    doc = json.loads(path.read_text()) if path.exists() else {}
+    doc.update(figures)
+    path.write_text(json.dumps(doc, indent=2))
+    return path

@@ -1,0 +1,172 @@
+"""The ``afcafl`` command line: campaign, run, analyze, build (and more as they land)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .runner import FMU_DIR
+
+
+def _positive_step(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}")
+    if not 0 < v <= 0.1:
+        raise argparse.ArgumentTypeError(f"the step must be in (0, 0.1] s, got {v:g}")
+    return v
+
+
+def cmd_campaign(args) -> int:
+    from .campaign import paper_scenarios, run_campaign
+    meta, scenarios = paper_scenarios(args.scenarios, args.step)
+    summary = run_campaign(scenarios, args.out, args.fmu_dir, args.workers, meta,
+                           progress=not args.quiet)
+    print(f"\n{len(summary['runs'])} runs in {summary['wall_s']:.1f} s; report: "
+          f"{Path(args.out) / 'report.md'}")
+    for t in summary["targets"]:
+        print(f"  [{'met' if t['met'] else 'NOT MET'}] {t['target']}: {t['measured']}")
+    return 0
+
+
+def _find(scenarios, scenario: str, controller: str, coupling):
+    hits = [s for s in scenarios if s.scenario == scenario and s.controller_label == controller
+            and (coupling is None or s.coupling == coupling)]
+    if not hits:
+        have = sorted({(s.scenario, s.controller_label, s.coupling) for s in scenarios})
+        raise SystemExit(f"error: no run {scenario}/{controller}/{coupling or '*'} in the "
+                         f"campaign file; it has: " + ", ".join("/".join(h) for h in have))
+    return hits[0]
+
+
+def cmd_run(args) -> int:
+    from dataclasses import replace
+
+    from tqdm import tqdm
+
+    from .campaign import paper_scenarios
+    from .runner import run_scenario, save_run
+    _, scenarios = paper_scenarios(args.scenarios)
+    s = _find(scenarios, args.scenario, args.controller, args.coupling)
+    if args.step is not None:
+        s = replace(s, step_s=args.step)
+    if args.t_end is not None:
+        s = replace(s, t_end_s=args.t_end)
+    bar = tqdm(total=int(round(s.t_end_s / s.step_s)) + 1, desc=s.run_id, unit="step",
+               disable=args.quiet, mininterval=0.5)
+    last = [0]
+
+    def progress(k, n):
+        if k - last[0] >= 200 or k == n:
+            bar.update(k + 1 - bar.n)
+            last[0] = k
+    result, summary = run_scenario(s, args.fmu_dir, progress)
+    bar.close()
+    folder = save_run(Path(args.out), s, result, summary, args.fmu_dir)
+    print(json.dumps(summary.to_dict(), indent=2))
+    print(f"results: {folder}")
+    return 0
+
+
+def cmd_analyze(args) -> int:
+    from .analysis import analyse
+    from .report import estimators
+    a = analyse(estimators(), args.kp, args.kd)
+    print(f"sampled PD loop: loop gain up to {a.pd_gain_max:.4g}, stable for step < "
+          f"{a.pd_limit_s * 1e3:.4g} ms (exact linearisation: < {a.exact_limit_s * 1e3:.4g} ms)")
+    for name in a.rho_path:
+        print(f"AFC loop, IN {name:8s}: rho(I - H^-1 IN) along the path "
+              f"{a.rho_path[name][0]:.4g}-{a.rho_path[name][1]:.4g}, over the region "
+              f"{a.rho_region[name][0]:.4g}-{a.rho_region[name][1]:.4g} -> "
+              f"{'stable' if a.rho_path[name][1] < 1 else 'UNSTABLE'} when sampled")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from .bench import plant_step, write_json
+    figures = {}
+    if args.plant:
+        p = plant_step(fmu_dir=args.fmu_dir)
+        fmu, lib = p["plant_fmu_step_us"], p["plant_library_step_us"]
+        print(f"plant, one {p['h_s'] * 1e3:g} ms step (RK4, 0.1 ms sub-steps), median "
+              f"[min-max] over repeats:\n  through the FMU (fmpy doStep): {fmu['median']:.1f} us "
+              f"[{fmu['min']:.1f}-{fmu['max']:.1f}]\n  library call:                 "
+              f"{lib['median']:.1f} us [{lib['min']:.1f}-{lib['max']:.1f}]\n  ratio FMU / library: "
+              f"{p['plant_fmu_over_library']:.2f}")
+        figures.update(plant_fmu_step_1ms_us=fmu["median"], plant_library_step_1ms_us=lib["median"])
+    print(f"written to {write_json(figures)}")
+    return 0
+
+
+def cmd_build(args) -> int:
+    from fmus.build import main as build_main
+    return build_main(["--out", str(args.out)])
+
+
+def parser() -> argparse.ArgumentParser:
+    from .scenario import PAPER_CAMPAIGN
+    p = argparse.ArgumentParser(prog="afcafl", description="AFCAFL three-link arm: FMI 2.0 "
+                                "co-simulation of active force control with a fuzzy IN.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    c = sub.add_parser("campaign", help="run the paper campaign and write the report",
+                       description="Run every scenario of a campaign file (default: the "
+                       "paper's), the loop analysis, and write summary.json, plots and report.md.")
+    c.add_argument("--scenarios", type=Path, default=PAPER_CAMPAIGN, help="campaign TOML file")
+    c.add_argument("--step", type=_positive_step, default=None,
+                   help="communication step (s) for every run (default: the file's, 1e-4)")
+    c.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder")
+    c.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
+    c.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
+    c.add_argument("--quiet", action="store_true", help="no progress bar")
+    c.set_defaults(func=cmd_campaign)
+
+    r = sub.add_parser("run", help="run one scenario of the campaign",
+                       description="Run one disturbance/controller pair, e.g. "
+                       "`afcafl run --scenario pulse --controller afcafl`.")
+    r.add_argument("--scenario", required=True, help="disturbance: none, torque, pulse, spring")
+    r.add_argument("--controller", required=True,
+                   help="controller entry: pd, afcafl, afcafl_full, afc_model")
+    r.add_argument("--coupling", choices=("strong", "loose"), default=None,
+                   help="coupling (default: the first entry of that controller in the file)")
+    r.add_argument("--step", type=_positive_step, default=None, help="communication step (s)")
+    r.add_argument("--t-end", type=float, default=None, help="stop time (s)")
+    r.add_argument("--scenarios", type=Path, default=PAPER_CAMPAIGN, help="campaign TOML file")
+    r.add_argument("--out", type=Path, default=Path("results/runs"), help="output folder")
+    r.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.set_defaults(func=cmd_run)
+
+    a = sub.add_parser("analyze", help="loop analysis: stability limits and spectral radii")
+    a.add_argument("--kp", type=float, default=800.0, help="Kp (1/s2)")
+    a.add_argument("--kd", type=float, default=600.0, help="Kd (1/s)")
+    a.set_defaults(func=cmd_analyze)
+
+    k = sub.add_parser("bench", help="benchmarks: print figures, write results/bench.json")
+    k.add_argument("--plant", action="store_true", default=True,
+                   help="one plant doStep, FMU vs library (the default)")
+    k.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
+    k.set_defaults(func=cmd_bench)
+
+    b = sub.add_parser("build", help="build the FMUs (what `make fmus` runs)")
+    b.add_argument("--out", type=Path, default=FMU_DIR, help="output folder")
+    b.set_defaults(func=cmd_build)
+    return p
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except (FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,415 @@
+"""A co-simulation master for FMI 2.0 Co-Simulation FMUs (fmpy underneath).
+
+Declarative: components (FMU, instance name, parameters), connections
+("instance.output" -> "instance.input") and sources (small objects that compute inputs from
+the clock and from outputs: references, disturbances). A fixed communication step, counted
+in integers; output recording every ``record_every`` steps, independent of the step.
+
+Coupling at each communication point:
+  loose   one pass in ``order`` (Gauss-Seidel: each FMU's inputs are set from the outputs as
+          they are at that moment, so an output of an FMU later in the order still reflects
+          its inputs of the previous step) or, with ``jacobi``, every input from the outputs
+          read at the start of the point;
+  strong  the algebraic loops through direct-feedthrough connections (the FMUs'
+          ModelStructure) are torn and solved with Newton / Broyden on the tear variables,
+          using set/get without stepping; non-convergence is an error naming the residual
+          and the time.
+Initialization (t = 0, in initialization mode) applies every source first, then the same
+coupling pass, so a loop is solved (strong) or initialised with the t = 0 measurement.
+"""
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import networkx as nx
+import numpy as np
+
+from .disturbances import Clock
+from .fmu import FmuError, Instance, load
+
+
+@dataclass(frozen=True)
+class Component:
+    name: str
+    fmu: str
+    parameters: Mapping[str, object] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Connection:
+    source: str  # "instance.output"
+    target: str  # "instance.input"
+
+
+@dataclass(frozen=True)
+class Coupling:
+    kind: str = "strong"                 # "strong" or "loose"
+    order: Tuple[str, ...] = ()          # instances and sources, loose evaluation order
+    jacobi: bool = False
+    tolerance: float = 1e-10             # on the loop residual, relative to 1 + |tear|
+    max_iterations: int = 20
+
+    def __post_init__(self):
+        if self.kind not in ("strong", "loose"):
+            raise ValueError(f"coupling must be 'strong' or 'loose', got {self.kind!r}")
+        if not (self.tolerance > 0 and self.max_iterations >= 1):
+            raise ValueError("coupling tolerance must be > 0 and max_iterations >= 1")
+
+
+class Source:
+    """Writes ``targets`` ("instance.input") from the clock and the ``reads`` outputs.
+
+    Subclasses implement ``values(clock, read) -> sequence`` (one value per target)."""
+
+    name = "source"
+    targets: Tuple[str, ...] = ()
+    reads: Tuple[str, ...] = ()
+
+    def values(self, clock: Clock, read: np.ndarray):
+        raise NotImplementedError
+
+
+class LoopNotConverged(RuntimeError):
+    pass
+
+
+class Diverged(RuntimeError):
+    """The run ended early; ``t`` (s) and the reason are in the message."""
+
+    def __init__(self, t: float, reason: str):
+        super().__init__(f"diverged at t = {t:.6g} s: {reason}")
+        self.t, self.reason = t, reason
+
+
+def _split(name: str) -> Tuple[str, str]:
+    inst, _, var = name.partition(".")
+    if not var:
+        raise ValueError(f"{name!r} must be 'instance.variable'")
+    return inst, var
+
+
+@dataclass
+class RunResult:
+    """Recorded values as an fmpy-style structured array ('time' then the names)."""
+
+    data: np.ndarray
+    diverged: bool = False
+    diverged_at_s: Optional[float] = None
+    reason: str = ""
+    steps: int = 0
+    loop_iterations: int = 0
+    residual_evaluations: int = 0
+    wall_s: float = 0.0
+
+
+class Master:
+    """Couples FMU instances; see the module docstring for the semantics."""
+
+    def __init__(self, components: Sequence[Component], connections: Sequence[Connection],
+                 sources: Sequence[Source] = (), coupling: Coupling = Coupling(),
+                 logging_on: bool = False, echo=None):
+        self.components = {c.name: c for c in components}
+        if len(self.components) != len(components):
+            raise ValueError("instance names must be unique")
+        self.connections = list(connections)
+        self.sources = list(sources)
+        self.coupling = coupling
+        self.instances: Dict[str, Instance] = {}
+        for c in components:
+            self.instances[c.name] = Instance(load(c.fmu), c.name, logging_on=logging_on,
+                                              echo=echo)
+        self._check_connections()
+        self.loop_iterations = 0
+        self.residual_evaluations = 0
+        self._jacobian: Optional[np.ndarray] = None
+        self._plan()
+
+    # --- setup -------------------------------------------------------------------------------
+
+    def _variable(self, name: str, causality: str):
+        inst, var = _split(name)
+        if inst not in self.instances:
+            raise ValueError(f"{name}: no instance {inst!r} (have {list(self.instances)})")
+        v = self.instances[inst].fmu.variable(var)
+        if v.causality != causality:
+            raise ValueError(f"{name} is a {v.causality}, expected an {causality}")
+        return v
+
+    def _check_connections(self):
+        seen = {}
+        for c in self.connections:
+            self._variable(c.source, "output")
+            self._variable(c.target, "input")
+            if c.target in seen:
+                raise ValueError(f"{c.target} is connected twice ({seen[c.target]} and {c.source})")
+            seen[c.target] = c.source
+        for s in self.sources:
+            for t in s.targets:
+                self._variable(t, "input")
+                if t in seen:
+                    raise ValueError(f"{t} is written by source {s.name} and by {seen[t]}")
+                seen[t] = s.name
+            for r in s.reads:
+                self._variable(r, "output")
+
+    def _graph(self) -> nx.DiGraph:
+        """Variables as nodes; connections and direct feedthrough as edges."""
+        g = nx.DiGraph()
+        for c in self.connections:
+            g.add_edge(c.source, c.target, connection=c)
+        for name, inst in self.instances.items():
+            for out, inputs in inst.fmu.direct_dependencies().items():
+                for i in inputs:
+                    g.add_edge(f"{name}.{i}", f"{name}.{out}")
+        return g
+
+    def _plan(self):
+        """Tear the algebraic loops and fix the order in which connections are set."""
+        g = self._graph()
+        self.tears: List[Connection] = []
+        if self.coupling.kind == "strong":
+            work = g.copy()
+            while True:
+                loops = [c for c in nx.strongly_connected_components(work) if len(c) > 1]
+                if not loops:
+                    break
+                loop = loops[0]
+                # tear every loop connection into the instance with the fewest of them
+                into: Dict[str, List[Connection]] = {}
+                for u, v, d in work.subgraph(loop).edges(data=True):
+                    if "connection" in d:
+                        into.setdefault(_split(v)[0], []).append(d["connection"])
+                inst = min(into, key=lambda k: (len(into[k]), k))
+                for c in into[inst]:
+                    self.tears.append(c)
+                    work.remove_edge(c.source, c.target)
+            g = work
+        self._graph_no_tears = g
+        topo = {n: i for i, n in enumerate(nx.topological_sort(g))} if self.coupling.kind == "strong" else {}
+        torn = set(self.tears)
+        plain = [c for c in self.connections if c not in torn]
+        if self.coupling.kind == "strong":
+            plain.sort(key=lambda c: topo[c.target])
+            reach = set()
+            for c in self.tears:
+                reach |= nx.descendants(g, c.target) | {c.target}
+            self._inside = [c for c in plain if c.source in reach]   # depend on the tears
+            self._outside = [c for c in plain if c.source not in reach]
+        self._read_tear_sources = self._reader([c.source for c in self.tears])
+        self._read_tears = self._reader([c.target for c in self.tears])
+        self._write_tears = self._writer([c.target for c in self.tears])
+        # loose: connections grouped by target instance, sources by name
+        self._by_target: Dict[str, List[Connection]] = {}
+        for c in self.connections:
+            self._by_target.setdefault(_split(c.target)[0], []).append(c)
+        names = list(self.instances) + [s.name for s in self.sources]
+        order = list(self.coupling.order) or names
+        unknown = set(order) - set(names)
+        if unknown:
+            raise ValueError(f"coupling order names unknown {sorted(unknown)}; have {names}")
+        self.order = order + [n for n in names if n not in order]
+        self._source_ports = {s.name: (self._reader(s.reads), self._writer(s.targets))
+                              for s in self.sources}
+        self._sources_by_name = {s.name: s for s in self.sources}
+        self._conn_ports = {}
+        self._all = (self._reader([c.source for c in self.connections]),
+                     self._writer([c.target for c in self.connections]))
+
+    # --- port helpers ------------------------------------------------------------------------
+
+    def _ports_by_instance(self, names: Sequence[str]):
+        groups: Dict[str, List[str]] = {}
+        for n in names:
+            inst, var = _split(n)
+            groups.setdefault(inst, []).append(var)
+        return [(self.instances[i].port(vs), [names.index(f"{i}.{v}") for v in vs])
+                for i, vs in groups.items()]
+
+    def _reader(self, names: Sequence[str]):
+        """A function returning the current values of the named outputs, in order."""
+        groups = self._ports_by_instance(list(names))
+        n = len(names)
+
+        def read():
+            out = np.empty(n)
+            for port, idx in groups:
+                out[idx] = port.get()
+            return out
+        return read
+
+    def _writer(self, names: Sequence[str]):
+        groups = self._ports_by_instance(list(names))
+
+        def write(values):
+            values = np.asarray(values, dtype=float)
+            for port, idx in groups:
+                port.set(values[idx])
+        return write
+
+    def _transfer(self, conns: Sequence[Connection]):
+        """Read the sources and set the targets of these connections (cached plan)."""
+        key = tuple(conns)
+        if key not in self._conn_ports:
+            self._conn_ports[key] = (self._reader([c.source for c in conns]),
+                                     self._writer([c.target for c in conns]))
+        read, write = self._conn_ports[key]
+        if conns:
+            write(read())
+
+    # --- coupling passes ---------------------------------------------------------------------
+
+    def _apply_source(self, s: Source, clock: Clock):
+        read, write = self._source_ports[s.name]
+        write(s.values(clock, read() if s.reads else np.zeros(0)))
+
+    def _loose(self, clock: Clock):
+        if self.coupling.jacobi:  # every input from the outputs at the start of the point
+            read, write = self._all
+            values = read()
+            for s in self.sources:
+                self._apply_source(s, clock)
+            write(values)
+            return
+        for name in self.order:
+            if name in self.instances:
+                self._transfer(self._by_target.get(name, []))
+            else:
+                self._apply_source(self._sources_by_name[name], clock)
+
+    def _strong(self, clock: Clock):
+        for s in self.sources:
+            self._apply_source(s, clock)
+        self._transfer(self._outside)
+        if not self.tears:
+            self._transfer(self._inside)
+            return
+
+        def residual(u):
+            self._write_tears(u)
+            self._transfer(self._inside)
+            self.residual_evaluations += 1
+            return self._read_tear_sources() - u
+
+        # start from the inputs as they are: the solution of the previous point
+        self._solve(residual, self._read_tears(), clock)
+
+    def _solve(self, residual: Callable, u0: np.ndarray, clock: Clock) -> np.ndarray:
+        """Newton with a finite-difference Jacobian, kept and Broyden-updated between calls."""
+        tol, n = self.coupling.tolerance, len(u0)
+        u = np.array(u0, dtype=float)
+        r = residual(u)
+        for it in range(self.coupling.max_iterations + 1):
+            scale = 1.0 + np.abs(u).max()
+            if np.all(np.isfinite(r)) and np.abs(r).max() <= tol * scale:
+                self.loop_iterations += it
+                return u
+            if it == self.coupling.max_iterations:
+                break
+            if self._jacobian is None or not np.all(np.isfinite(self._jacobian)):
+                eps = 1e-7 * scale
+                self._jacobian = np.column_stack(
+                    [(residual(u + eps * e) - r) / eps for e in np.eye(n)])
+            try:
+                du = -np.linalg.solve(self._jacobian, r)
+            except np.linalg.LinAlgError:
+                self._jacobian = None
+                continue
+            u_new = u + du
+            r_new = residual(u_new)
+            # Broyden's update keeps the Jacobian good as the loop's coefficients drift
+            dr = r_new - r
+            self._jacobian = self._jacobian + np.outer(dr - self._jacobian @ du, du) / (du @ du)
+            u, r = u_new, r_new
+        raise LoopNotConverged(
+            f"algebraic loop not solved at t = {clock.t:.6g} s after "
+            f"{self.coupling.max_iterations} iterations: residual {np.abs(r).max():.3e} "
+            f"(tolerance {tol:g}) on {[c.target for c in self.tears]}")
+
+    def _couple(self, clock: Clock, initial: bool = False):
+        if self.coupling.kind == "strong":
+            self._strong(clock)
+        else:
+            if initial:
+                for s in self.sources:
+                    self._apply_source(s, clock)
+            self._loose(clock)
+
+    # --- running -----------------------------------------------------------------------------
+
+    def initialize(self, h_s: float, stop_s: Optional[float] = None):
+        for name, inst in self.instances.items():
+            inst.setup(0.0, stop_s)
+            params = dict(self.components[name].parameters)
+            if params:
+                inst.set(params)
+            inst.enter_initialization()
+        self._couple(Clock(0, h_s), initial=True)
+        for inst in self.instances.values():
+            inst.exit_initialization()
+
+    def run(self, h_s: float, t_end_s: float, record: Sequence[str] = (), record_every: int = 1,
+            monitor=None, progress: Optional[Callable[[int, int], None]] = None) -> RunResult:
+        """Initialize and run to t_end_s with step h_s; record the named variables every
+        ``record_every`` steps (and at the end).
+
+        ``monitor`` (optional) has ``reads`` (variable names) and ``update(clock, values)``,
+        called at every communication point; a string it returns ends the run as diverged.
+        Non-finite recorded values, any FMU error and an unsolvable loop also end the run as
+        diverged, with the time and the reason (run never raises for those).
+        """
+        if not (h_s > 0 and math.isfinite(h_s)):
+            raise ValueError(f"communication step must be > 0, got {h_s!r}")
+        if record_every < 1:
+            raise ValueError(f"record_every must be >= 1, got {record_every}")
+        n = int(round(t_end_s / h_s))
+        record = list(record)
+        reader = self._reader(record) if record else (lambda: np.zeros(0))
+        watch = self._reader(list(monitor.reads)) if monitor is not None else None
+        rows = []
+        t0 = _time.perf_counter()
+        diverged, reason, at = False, "", None
+        k = 0
+        try:
+            self.initialize(h_s, n * h_s)
+            for k in range(n + 1):
+                clock = Clock(k, h_s)
+                if k > 0:
+                    for inst in self.instances.values():
+                        inst.do_step((k - 1) * h_s, h_s)
+                    self._couple(clock)
+                last = k == n
+                if k % record_every == 0 or last:
+                    values = reader()
+                    rows.append((clock.t, *values))
+                    if not np.all(np.isfinite(values)):
+                        raise Diverged(clock.t, "non-finite " + ", ".join(
+                            r for r, v in zip(record, values) if not math.isfinite(v)))
+                if watch is not None:
+                    why = monitor.update(clock, watch())
+                    if why:
+                        if not (k % record_every == 0 or last):
+                            rows.append((clock.t, *reader()))
+                        raise Diverged(clock.t, why)
+                if progress is not None:
+                    progress(k, n)
+        except Diverged as e:
+            diverged, reason, at = True, e.reason, e.t
+        except (FmuError, LoopNotConverged) as e:
+            diverged, reason, at = True, str(e), k * h_s
+        dtype = [("time", np.float64)] + [(r, np.float64) for r in record]
+        data = np.array(rows, dtype=dtype) if rows else np.zeros(0, dtype=dtype)
+        return RunResult(data, diverged, at, reason, k, self.loop_iterations,
+                         self.residual_evaluations, _time.perf_counter() - t0)
+
+    def free(self):
+        for inst in self.instances.values():
+            inst.free()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.free()

@@ -1,0 +1,293 @@
+"""The campaign report: summary.json content, plots in the style of the paper's Figures
+12-15, the spectral-radius figure, and report.md with Tables 2 and 3 beside ours."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from fmpy.util import read_csv  # noqa: E402
+
+from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelInertia  # noqa: E402
+from plant.params import PAPER_ARM  # noqa: E402
+
+from . import paper  # noqa: E402
+from .analysis import afc_spectral_radius, analyse, path_configurations, static_torque_error_m  # noqa: E402
+from .runner import start_configuration  # noqa: E402
+from .scenario import Scenario  # noqa: E402
+
+STYLE = {"afcafl-strong": ("AFCAFL diagonal IN, loop solved", "C0"),
+         "afcafl-loose": ("AFCAFL diagonal IN, sampled", "C3"),
+         "afcafl_full-loose": ("AFCAFL full IN, sampled", "C2"),
+         "afc_model-loose": ("AFC model IN, sampled", "C4"),
+         "pd-loose": ("PD baseline", "C1")}
+
+
+def estimators() -> Dict[str, object]:
+    return {"diagonal": FuzzyInertia.from_file(DIAGONAL_FILE),
+            "full": FuzzyInertia.from_file(FULL_FILE), "model": ModelInertia(PAPER_ARM)}
+
+
+def _key(run: dict) -> str:
+    return f"{run['controller']}-{run['coupling']}"
+
+
+def _fmt_mm(run: Optional[dict]) -> str:
+    if run is None:
+        return "-"
+    if run["diverged"]:
+        at = run["diverged_at_s"]
+        return f"diverged at {at:.4g} s" if at is not None else "failed"
+    return f"{run['max_error_mm']:.3g}"
+
+
+def _series(out_dir: Path, run: dict):
+    path = out_dir / "runs" / run["run_id"] / "result.csv"
+    if not path.exists():
+        return None
+    d = read_csv(str(path))
+    err = np.hypot(d["plant.x"] - d["controller.x_ref"], d["plant.y"] - d["controller.y_ref"])
+    return d, err * 1e3
+
+
+def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Path]:
+    by = {_key(r): r for r in runs if r["scenario"] == scenario}
+    main = by.get("afcafl-strong") or next(iter(by.values()), None)
+    if main is None:
+        return None
+    fig = plt.figure(figsize=(12, 8))
+    ax_xy = fig.add_subplot(2, 3, 1)
+    ax_err = fig.add_subplot(2, 3, (2, 3))
+    ax_in = [fig.add_subplot(2, 3, 4 + i) for i in range(3)]
+    shown = False
+    for key, (label, color) in STYLE.items():
+        run = by.get(key)
+        s = _series(out_dir, run) if run else None
+        if s is None:
+            continue
+        d, err = s
+        if key in ("afcafl-strong", "pd-loose"):
+            ax_xy.plot(d["plant.x"], d["plant.y"], color=color, lw=1, label=label)
+        if not shown:
+            ax_xy.plot(d["controller.x_ref"], d["controller.y_ref"], "k--", lw=0.8,
+                       label="desired")
+            shown = True
+        tail = f" (diverged at {run['diverged_at_s']:.3g} s)" if run["diverged"] else ""
+        ax_err.semilogy(d["time"], np.maximum(err, 1e-6), color=color, lw=0.8,
+                        label=label + tail)
+        if key == "afcafl-strong":
+            for i, ax in enumerate(ax_in):
+                ax.plot(d["time"], d[f"controller.IN[{i + 1}]"], color=color, lw=1, label=label)
+    for i, ax in enumerate(ax_in):
+        lo, hi = paper.IN_RANGES[scenario][i] if scenario in paper.IN_RANGES else (None, None)
+        if lo is not None:
+            ax.axhspan(lo, hi, color="0.85", label="paper, Table 3")
+        ax.set_title(f"({'cde'[i]}) IN{i + 1}")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("kg m$^2$")
+        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, -3), useOffset=False)
+        ax.legend(fontsize=7)
+    ax_xy.set_title("(a) actual and desired trajectory")
+    ax_xy.set_xlabel("x (m)")
+    ax_xy.set_ylabel("y (m)")
+    ax_xy.set_aspect("equal", adjustable="datalim")
+    ax_xy.legend(fontsize=7)
+    ax_err.set_title("(b) track error |tip - reference| (mm, log scale)")
+    ax_err.set_xlabel("time (s)")
+    ax_err.set_ylabel("mm")
+    ax_err.legend(fontsize=7, loc="upper right")
+    fig.suptitle(f"{paper.DISTURBANCE_TITLES.get(scenario, scenario)}: step "
+                 f"{main['step_s'] * 1e3:g} ms")
+    fig.tight_layout()
+    path = out_dir / f"fig_{scenario}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_spectral_radius(out_dir: Path, ests: dict) -> Path:
+    qs = path_configurations()
+    t = np.linspace(0, math.pi, len(qs))
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for name, est in ests.items():
+        ax.semilogy(t, np.maximum(afc_spectral_radius(est, qs), 1e-16), label=f"IN {name}")
+    ax.axhline(1.0, color="k", lw=0.8, ls="--", label="stability limit")
+    ax.set_xlabel("time along the circle (s)")
+    ax.set_ylabel("rho(I - H$^{-1}$ IN)")
+    ax.set_title("Per-step factor of the sampled AFC loop along the path")
+    ax.legend()
+    fig.tight_layout()
+    path = out_dir / "fig_spectral_radius.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _predictions(summary: dict, scenarios: Sequence[Scenario], analysis) -> List[dict]:
+    ests = summary["_estimators"]
+    by_id = {s.run_id: s for s in scenarios}
+    rows = []
+    for run in summary["runs"]:
+        s = by_id[run["run_id"]]
+        static = None
+        dist = s.make_disturbance()
+        if run["controller"] == "pd" and hasattr(dist, "torque_nm"):
+            kp = float(s.controller_parameters.get("Kp", analysis.kp))
+            static = static_torque_error_m(ests["diagonal"], dist.torque_nm, kp,
+                                           start_configuration(s))
+        pred = analysis.predict(run["mode"], run["coupling"], run["step_s"], run["scenario"], static)
+        did = "diverged" if run["diverged"] else "stable"
+        agree = (pred.verdict == "stable") == (not run["diverged"])
+        rows.append({"run_id": run["run_id"], "predicted": pred.verdict, "why": pred.why,
+                     "did": did, "agree": agree})
+    return rows
+
+
+def _within(r: dict, envelope) -> bool:
+    return all(r["IN_min"][i] is not None and envelope[i][0] <= r["IN_min"][i]
+               and r["IN_max"][i] <= envelope[i][1] for i in range(3))
+
+
+def targets(summary: dict) -> List[dict]:
+    runs = summary["runs"]
+    by = {(r["scenario"], _key(r)): r for r in runs}
+    scen = _scenarios(runs)
+    out = []
+
+    def add(name, ok, measured):
+        out.append({"target": name, "met": bool(ok), "measured": measured})
+
+    strong = [by.get((s, "afcafl-strong")) for s in scen]
+    if all(strong):
+        worst = max((r["max_error_mm"] or math.inf) if not r["diverged"] else math.inf for r in strong)
+        add("AFCAFL diagonal, strong: max error <= 0.35 mm in all scenarios", worst <= 0.35,
+            ", ".join(f"{s} {_fmt_mm(r)}" for s, r in zip(scen, strong)))
+        add("AFCAFL diagonal, strong: IN inside Table 3's ranges",
+            all(_within(r, paper.IN_ENVELOPE) for r in strong),
+            "; ".join(f"{s} IN1 {r['IN_min'][0]:.5f}-{r['IN_max'][0]:.5f}" for s, r in zip(scen, strong)
+                      if r["IN_min"][0] is not None))
+    full = [by.get((s, "afcafl_full-loose")) for s in scen]
+    if all(full):
+        worst = max((r["max_error_mm"] or math.inf) if not r["diverged"] else math.inf for r in full)
+        add("AFCAFL full IN, loose: max error <= 1.0 mm in all scenarios", worst <= 1.0,
+            ", ".join(f"{s} {_fmt_mm(r)}" for s, r in zip(scen, full)))
+    pd = [(s, by.get((s, "pd-loose")), by.get((s, "afcafl-strong"))) for s in scen if s != "none"]
+    if all(p and a for _, p, a in pd):
+        ok = all(p["diverged"] or (not a["diverged"] and p["max_error_mm"] >= 10 * a["max_error_mm"])
+                 for _, p, a in pd)
+
+        def ratio(p, a):
+            if p["diverged"]:
+                return "diverged"
+            return f"{p['max_error_mm'] / a['max_error_mm']:.3g}x"
+        add("PD baseline >= 10x the AFCAFL max error under each disturbance (or diverged)", ok,
+            ", ".join(f"{s} {ratio(p, a)}" for s, p, a in pd))
+    preds = summary.get("analysis", {}).get("predictions", [])
+    if preds:
+        add("The analysis verdicts agree with what every run did", all(p["agree"] for p in preds),
+            f"{sum(p['agree'] for p in preds)} of {len(preds)} agree")
+    add("The whole campaign well under 5 minutes", summary["wall_s"] < 300,
+        f"{summary['wall_s']:.1f} s on {summary['workers']} worker(s)")
+    return out
+
+
+def _scenarios(runs: List[dict]) -> List[str]:
+    """The paper's disturbances first, in its order, then any others."""
+    scen = [s for s in paper.MAX_ERROR_MM if any(r["scenario"] == s for r in runs)]
+    return scen + sorted({r["scenario"] for r in runs} - set(scen))
+
+
+def markdown(summary: dict) -> str:
+    runs = summary["runs"]
+    scen = _scenarios(runs)
+    keys = [k for k in STYLE if any(_key(r) == k for r in runs)]
+    by = {(r["scenario"], _key(r)): r for r in runs}
+    steps = sorted({r["step_s"] for r in runs})
+    a = summary.get("analysis", {})
+    lines = [f"# AFCAFL campaign: {summary['campaign'].get('name', '')}", "",
+             summary["campaign"].get("description", ""), "",
+             f"{len(runs)} runs, communication step {', '.join(f'{h * 1e3:g} ms' for h in steps)}, "
+             f"0 to {max(r['step_s'] * r['steps'] for r in runs):.4g} s; wall time "
+             f"{summary['wall_s']:.1f} s on {summary['workers']} worker(s). Produced by "
+             "`afcafl campaign`; every number below comes from `summary.json` beside this file.",
+             "", "## Table 2: maximum trajectory track error (mm)", "",
+             "| disturbance | paper | " + " | ".join(STYLE[k][0] for k in keys) + " |",
+             "|---|---|" + "---|" * len(keys)]
+    for s in scen:
+        lines.append(f"| {s} | {paper.MAX_ERROR_MM.get(s, '-')} | "
+                     + " | ".join(_fmt_mm(by.get((s, k))) for k in keys) + " |")
+    lines += ["", "## Table 3: IN ranges (kg m2), paper vs ours (AFCAFL diagonal fuzzy IN, "
+              "loop solved)", "", "| disturbance | IN1 paper | IN1 ours | IN2 paper | IN2 ours "
+              "| IN3 paper | IN3 ours |", "|---|---|---|---|---|---|---|"]
+    for s in scen:
+        r = by.get((s, "afcafl-strong"))
+        cells = []
+        for i in range(3):
+            p = paper.IN_RANGES.get(s)
+            cells.append(f"{p[i][0]:.5g}-{p[i][1]:.5g}" if p else "-")
+            cells.append(f"{r['IN_min'][i]:.5g}-{r['IN_max'][i]:.5g}"
+                         if r and r["IN_min"][i] is not None else "-")
+        lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    if a:
+        lines += ["", "## Loop analysis (python-control) and what the runs did", "",
+                  f"- Sampled RMAC-PD loop, gains Kp = {a['kp']:g}, Kd = {a['kd']:g}: with the "
+                  f"diagonal fuzzy IN the loop gain H^-1 IN reaches {a['pd_gain_max']:.3g}, "
+                  f"stable for a step below **{a['pd_limit_s'] * 1e3:.3g} ms**; with exact "
+                  f"linearisation (gain 1) below {a['exact_limit_s'] * 1e3:.3g} ms.",
+                  "- Sampled AFC loop (one-step delay): per-step factor rho(I - H^-1 IN):", "",
+                  "| IN | along the path | over the task region |", "|---|---|---|"]
+        for name in a["rho_path"]:
+            lo, hi = a["rho_path"][name]
+            rlo, rhi = a["rho_region"][name]
+            lines.append(f"| {name} | {lo:.3g} - {hi:.3g} | {rlo:.3g} - {rhi:.3g} |")
+        lines += ["", "| run | predicted | why | the run | agree |", "|---|---|---|---|---|"]
+        by_id = {r["run_id"]: r for r in runs}
+        for p in a.get("predictions", []):
+            r = by_id[p["run_id"]]
+            did = (f"diverged at {r['diverged_at_s']:.4g} s" if r["diverged"]
+                   else f"stable, max {r['max_error_mm']:.3g} mm")
+            lines.append(f"| {p['run_id']} | {p['predicted']} | {p['why']} | {did} | "
+                         f"{'yes' if p['agree'] else '**no**'} |")
+    lines += ["", "## Targets", "", "| target | met | measured |", "|---|---|---|"]
+    for t in summary.get("targets", []):
+        lines.append(f"| {t['target']} | {'yes' if t['met'] else '**no**'} | {t['measured']} |")
+    diverged = [r for r in runs if r["diverged"]]
+    if diverged:
+        lines += ["", "## Diverged runs", ""]
+        lines += [f"- `{r['run_id']}` at {r['diverged_at_s']} s: {r['reason']}" for r in diverged]
+    lines += ["", "## Figures", ""]
+    lines += [f"![{s}](fig_{s}.png)" for s in scen]
+    lines += ["", "![spectral radius](fig_spectral_radius.png)", "", "## Versions", "", "```"]
+    lines += [f"{k}: {v}" for k, v in summary.get("versions", {}).items()]
+    lines += ["```", ""]
+    return "\n".join(lines)
+
+
+def write_report(summary: dict, scenarios: Sequence[Scenario], out_dir: Path) -> dict:
+    """Analysis, targets, plots and report.md; returns the summary with them added."""
+    out_dir = Path(out_dir)
+    ests = estimators()
+    kp = float(scenarios[0].controller_parameters.get("Kp", 800.0)) if scenarios else 800.0
+    kd = float(scenarios[0].controller_parameters.get("Kd", 600.0)) if scenarios else 600.0
+    analysis = analyse(ests, kp, kd)
+    summary["_estimators"] = ests
+    preds = _predictions(summary, scenarios, analysis)
+    del summary["_estimators"]
+    summary["analysis"] = {"kp": kp, "kd": kd, "rho_path": analysis.rho_path,
+                           "rho_region": analysis.rho_region,
+                           "pd_gain_max": analysis.pd_gain_max,
+                           "pd_limit_s": analysis.pd_limit_s,
+                           "exact_limit_s": analysis.exact_limit_s, "predictions": preds}
+    summary["paper"] = {"max_error_mm": paper.MAX_ERROR_MM,
+                        "IN_ranges": {k: [list(r) for r in v] for k, v in paper.IN_RANGES.items()}}
+    summary["targets"] = targets(summary)
+    for s in sorted({r["scenario"] for r in summary["runs"]}):
+        plot_scenario(out_dir, s, summary["runs"])
+    plot_spectral_radius(out_dir, ests)
+    (out_dir / "report.md").write_text(markdown(summary))
+    return summary

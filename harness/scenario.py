@@ -1,0 +1,137 @@
+"""Scenarios: one closed-loop run of the arm, as data (and read from TOML campaign files).
+
+A scenario names a disturbance, a controller mode, the coupling, the step and the FMU
+parameters. Parameters are written once here, with the FMU's variable names (``Kp``,
+``m_payload``, ``q0[1]`` ...), and go to the FMUs as they are.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Dict, List, Mapping, Tuple
+
+from controller.law import Mode
+from controller.trajectory import TRAJECTORIES
+
+from . import disturbances
+
+PAPER_CAMPAIGN = Path(__file__).resolve().parent / "scenarios" / "paper.toml"
+
+
+class ScenarioError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class Scenario:
+    disturbance: str = "none"                  # a kind of harness.disturbances.KINDS
+    disturbance_params: Mapping[str, object] = field(default_factory=dict)
+    controller: str = "afcafl"                 # a controller mode label (controller.law.Mode)
+    coupling: str = "strong"                   # strong | loose
+    jacobi: bool = False                       # loose coupling in Jacobi order
+    step_s: float = 1e-4
+    t_end_s: float = math.pi
+    trajectory: str = "circle"
+    trajectory_params: Mapping[str, object] = field(default_factory=dict)
+    plant_parameters: Mapping[str, object] = field(default_factory=dict)
+    controller_parameters: Mapping[str, object] = field(default_factory=dict)
+    record_every: int = 10
+    label: str = ""                            # the controller entry's name in a campaign
+    name: str = ""                             # the disturbance scenario's name in a campaign
+
+    def __post_init__(self):
+        try:
+            Mode.from_label(self.controller)
+        except ValueError as e:
+            raise ScenarioError(str(e)) from None
+        if self.coupling not in ("strong", "loose"):
+            raise ScenarioError(f"coupling must be 'strong' or 'loose', got {self.coupling!r}")
+        if self.trajectory not in TRAJECTORIES:
+            raise ScenarioError(f"unknown trajectory {self.trajectory!r}; choose one of "
+                                f"{sorted(TRAJECTORIES)}")
+        if not (isinstance(self.step_s, (int, float)) and 0 < self.step_s <= 0.1):
+            raise ScenarioError(f"step_s = {self.step_s!r} must be in (0, 0.1] s")
+        if not (self.t_end_s > 0 and math.isfinite(self.t_end_s)):
+            raise ScenarioError(f"t_end_s = {self.t_end_s!r} must be positive")
+        if not (isinstance(self.record_every, int) and self.record_every >= 1):
+            raise ScenarioError(f"record_every = {self.record_every!r} must be an integer >= 1")
+        try:
+            self.make_disturbance()
+            self.make_trajectory()
+        except (ValueError, TypeError) as e:
+            raise ScenarioError(str(e)) from None
+
+    @property
+    def scenario(self) -> str:
+        return self.name or self.disturbance
+
+    @property
+    def controller_label(self) -> str:
+        return self.label or self.controller
+
+    @property
+    def run_id(self) -> str:
+        return f"{self.scenario}-{self.controller_label}-{self.coupling}"
+
+    def make_disturbance(self):
+        return disturbances.make(self.disturbance, **dict(self.disturbance_params))
+
+    def make_trajectory(self):
+        params = {k: tuple(v) if isinstance(v, list) else v
+                  for k, v in dict(self.trajectory_params).items()}
+        try:
+            return TRAJECTORIES[self.trajectory](**params)
+        except TypeError as e:
+            raise ScenarioError(f"trajectory {self.trajectory!r}: {e}") from None
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        return {k: dict(v) if isinstance(v, Mapping) else v for k, v in d.items()}
+
+    def with_(self, **changes) -> "Scenario":
+        return replace(self, **changes)
+
+
+SCENARIO_KEYS = {f for f in Scenario.__dataclass_fields__}
+
+
+def _scenario_fields(table: Mapping, where: str) -> dict:
+    unknown = set(table) - SCENARIO_KEYS - {"kind", "mode"}
+    if unknown:
+        raise ScenarioError(f"{where}: unknown keys {sorted(unknown)}; scenario keys are "
+                            f"{sorted(SCENARIO_KEYS)}")
+    return dict(table)
+
+
+def load_campaign(path: Path = PAPER_CAMPAIGN) -> Tuple[dict, List[Scenario]]:
+    """Read a campaign file: [campaign] settings, [defaults] for every run, [disturbances.X]
+    tables and [[controllers]] entries; every disturbance runs with every controller."""
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise ScenarioError(f"cannot read campaign {path}: {e}") from None
+    meta = dict(doc.get("campaign", {}))
+    defaults = _scenario_fields(doc.get("defaults", {}), f"{path} [defaults]")
+    dists: Dict[str, dict] = doc.get("disturbances", {})
+    ctrls: List[dict] = doc.get("controllers", [])
+    if not dists or not ctrls:
+        raise ScenarioError(f"{path}: needs [disturbances.NAME] tables and [[controllers]]")
+    runs = []
+    for dname, dtable in dists.items():
+        dtable = dict(dtable)
+        kind = dtable.pop("kind", dname)
+        for i, c in enumerate(ctrls, start=1):
+            c = _scenario_fields(c, f"{path} controllers #{i}")
+            fields = {**defaults, **{k: v for k, v in c.items() if k not in ("name", "mode")}}
+            fields.update(disturbance=kind, disturbance_params=dtable,
+                          controller=c.get("mode", c.get("name")),
+                          label=c.get("name", c.get("mode", "")), name=dname)
+            try:
+                runs.append(Scenario(**fields))
+            except (ScenarioError, TypeError) as e:
+                raise ScenarioError(f"{path}: disturbance {dname!r}, controller "
+                                    f"{c.get('name')!r}: {e}") from None
+    return meta, runs

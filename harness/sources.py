@@ -1,0 +1,68 @@
+"""Master sources for the arm: the reference trajectory, disturbances, sensor noise.
+
+Each adapts a pure object (controller.trajectory, harness.disturbances) to the master's
+``Source`` interface: which inputs it writes, which outputs it reads.
+"""
+from __future__ import annotations
+
+from typing import Sequence, Tuple
+
+import numpy as np
+
+from .disturbances import Clock, Tip
+from .master import Source
+
+TIP_OUTPUTS = ("x", "y", "xd", "yd")
+REFERENCE_INPUTS = ("x_ref", "y_ref", "xd_ref", "yd_ref", "xdd_ref", "ydd_ref")
+LOAD_INPUTS = ("tau_d[1]", "tau_d[2]", "tau_d[3]", "F_tip[1]", "F_tip[2]")
+
+
+class ReferenceSource(Source):
+    """Writes the trajectory's position, velocity and acceleration into the controller."""
+
+    name = "reference"
+
+    def __init__(self, trajectory, controller: str = "controller"):
+        self.trajectory = trajectory
+        self.targets = tuple(f"{controller}.{v}" for v in REFERENCE_INPUTS)
+        self.reads = ()
+
+    def values(self, clock: Clock, read):
+        return tuple(self.trajectory.at(clock.t))
+
+
+class DisturbanceSource(Source):
+    """Writes a disturbance's joint torques and tip force into the plant, from its tip."""
+
+    name = "disturbance"
+
+    def __init__(self, disturbance, plant: str = "plant"):
+        self.disturbance = disturbance
+        self.targets = tuple(f"{plant}.{v}" for v in LOAD_INPUTS)
+        self.reads = tuple(f"{plant}.{v}" for v in TIP_OUTPUTS)
+
+    def values(self, clock: Clock, read):
+        load = self.disturbance.plant_inputs(clock, Tip(*read))
+        return (*load.tau_d, *load.f_tip)
+
+
+class SensorNoise(Source):
+    """Gaussian noise with a seed on measured signals: writes ``target = source + noise``.
+
+    Replaces the plain connections of the named signals; the noise is drawn once per
+    communication point (the same value while a strong-coupling loop iterates), from a
+    generator seeded with (seed, step), so runs are reproducible. Sources are applied before
+    a strong-coupling loop is solved: use it on signals outside the algebraic loop (q, qd);
+    on qdd or tau it would feed the solver values from before the solve."""
+
+    name = "noise"
+
+    def __init__(self, signals: Sequence[Tuple[str, str, float]], seed: int = 0):
+        self.reads = tuple(s for s, _, _ in signals)
+        self.targets = tuple(t for _, t, _ in signals)
+        self.sigma = np.array([sd for _, _, sd in signals], dtype=float)
+        self.seed = int(seed)
+
+    def values(self, clock: Clock, read):
+        rng = np.random.default_rng((self.seed, clock.step))
+        return read + self.sigma * rng.standard_normal(len(self.sigma))
