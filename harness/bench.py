@@ -65,6 +65,21 @@ def plant_step(h_s: float = 1e-3, steps: int = 300, repeats: int = 7,
             "h_s": h_s}
 
 
+def fuzzy_evaluation(stock_calls: int = 10) -> Dict[str, dict]:
+    """One fuzzy evaluation of each shipped system: the fast evaluator against skfuzzy's
+    ControlSystemSimulation as skfuzzy ships it, and against our rule-order-cached skfuzzy
+    (the tests' reference), in the same call."""
+    from controller.estimators import DIAGONAL_FILE, FULL_FILE
+    from controller.fuzzy import load_system
+    from controller.fuzzy_reference import benchmark
+    out = {}
+    for path in (DIAGONAL_FILE, FULL_FILE):
+        system = load_system(path)
+        out[system.name] = benchmark(system, n=300, repeats=5, n_skfuzzy=30,
+                                     stock_calls=stock_calls)
+    return out
+
+
 def write_json(figures: Dict[str, object], path: Path = BENCH_JSON) -> Path:
     """Merge figures into bench.json (medians as plain numbers)."""
     path.parent.mkdir(parents=True, exist_ok=True)

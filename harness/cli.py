@@ -87,6 +87,8 @@ def cmd_analyze(args) -> int:
 def cmd_bench(args) -> int:
     from .bench import plant_step, write_json
     figures = {}
+    if not (args.plant or args.fuzzy):
+        args.plant = args.fuzzy = True
     if args.plant:
         p = plant_step(fmu_dir=args.fmu_dir)
         fmu, lib = p["plant_fmu_step_us"], p["plant_library_step_us"]
@@ -96,6 +98,17 @@ def cmd_bench(args) -> int:
               f"{lib['median']:.1f} us [{lib['min']:.1f}-{lib['max']:.1f}]\n  ratio FMU / library: "
               f"{p['plant_fmu_over_library']:.2f}")
         figures.update(plant_fmu_step_1ms_us=fmu["median"], plant_library_step_1ms_us=lib["median"])
+    if args.fuzzy:
+        from .bench import fuzzy_evaluation
+        for name, b in fuzzy_evaluation().items():
+            print(f"fuzzy {name} ({b['n']} inputs, median of {b['repeats']} rounds): fast "
+                  f"{b['fast_us']:.1f} us per call; skfuzzy as shipped {b['stock_us']:.0f} us "
+                  f"({b['ratio_stock']:.0f}x); skfuzzy with its rule order cached "
+                  f"{b['skfuzzy_us']:.0f} us ({b['ratio']:.0f}x); max difference "
+                  f"{b['max_abs_diff']:.1e} abs, {b['max_rel_diff']:.1e} rel")
+            figures[f"fuzzy_{name}"] = b
+        b = figures["fuzzy_in_diagonal"]
+        figures.update(fuzzy_us_fast=b["fast_us"], fuzzy_us_skfuzzy=b["stock_us"])
     print(f"written to {write_json(figures)}")
     return 0
 
@@ -145,8 +158,9 @@ def parser() -> argparse.ArgumentParser:
     a.set_defaults(func=cmd_analyze)
 
     k = sub.add_parser("bench", help="benchmarks: print figures, write results/bench.json")
-    k.add_argument("--plant", action="store_true", default=True,
-                   help="one plant doStep, FMU vs library (the default)")
+    k.add_argument("--plant", action="store_true", help="one plant doStep, FMU vs library")
+    k.add_argument("--fuzzy", action="store_true",
+                   help="one fuzzy evaluation, fast evaluator vs skfuzzy")
     k.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
     k.set_defaults(func=cmd_bench)
 
