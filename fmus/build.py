@@ -15,6 +15,7 @@ import sys
 import sysconfig
 import tempfile
 import zipfile
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Tuple
@@ -31,13 +32,13 @@ PLATFORM = "linux64"
 @dataclass(frozen=True)
 class FmuSpec:
     model: str                 # modelIdentifier and class name
-    script: str                # module in fmus/ that defines the class
+    script: Path               # the module that defines the class
     packages: Tuple[str, ...]  # top-level project packages the FMU carries
 
 
 FMUS = (
-    FmuSpec("ThreeLinkArm", "plant_fmu", ("plant",)),
-    FmuSpec("AfcaflController", "controller_fmu", ("plant", "controller")),
+    FmuSpec("ThreeLinkArm", HERE / "plant_fmu.py", ("plant",)),
+    FmuSpec("AfcaflController", HERE / "controller_fmu.py", ("plant", "controller")),
 )
 
 
@@ -89,10 +90,11 @@ def _stage(spec: FmuSpec, staging: Path) -> list:
     return files
 
 
-def _post_process(fmu: Path, spec: FmuSpec, native: Path, guid: str) -> None:
+def _post_process(fmu: Path, spec: FmuSpec, native: Path) -> None:
     """Replace pythonfmu's binaries with the native layer; add bootstrap and descriptor."""
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+        guid = ET.fromstring(src.read("modelDescription.xml")).get("guid")
         for item in src.infolist():
             if item.filename.startswith("binaries/") or item.filename == "resources/slavemodule.txt":
                 continue
@@ -101,26 +103,29 @@ def _post_process(fmu: Path, spec: FmuSpec, native: Path, guid: str) -> None:
         dst.write(HERE / "bootstrap.py", "resources/fmu_bootstrap.py")
         dst.writestr("resources/python.txt", sys.executable + "\n")
         dst.writestr("resources/afcafl_fmu.json", json.dumps(
-            {"model": spec.model, "module": spec.script, "class": spec.model, "guid": guid,
+            {"model": spec.model, "module": spec.script.stem, "class": spec.model, "guid": guid,
              "python_version": sys.version.split()[0]}, indent=2))
     tmp.replace(fmu)
 
 
-def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = ()) -> list:
-    """Build every FMU (or those named in ``only``); returns the FMU paths."""
+def build_fmu(spec: FmuSpec, out_dir: Path, native: Path) -> Path:
+    """One FMU: pythonfmu packages it, then the native layer goes in."""
+    with tempfile.TemporaryDirectory(prefix="afcafl_stage_") as staging:
+        files = _stage(spec, Path(staging))
+        fmu = Path(FmuBuilder.build_FMU(spec.script, dest=Path(out_dir) / f"{spec.model}.fmu",
+                                        project_files=files))
+    _post_process(fmu, spec, native)
+    return fmu
+
+
+def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = (), cross_check: bool = True) -> list:
+    """Build every FMU (or those named in ``only``) and their cross-check material."""
     out_dir.mkdir(parents=True, exist_ok=True)
     native = compile_native(out_dir / "native" / "pyfmi2.so")
-    built = []
-    for spec in FMUS:
-        if only and spec.model not in only:
-            continue
-        with tempfile.TemporaryDirectory(prefix="afcafl_stage_") as staging:
-            files = _stage(spec, Path(staging))
-            fmu = FmuBuilder.build_FMU(HERE / f"{spec.script}.py", dest=out_dir / f"{spec.model}.fmu",
-                                       project_files=files)
-        module = __import__(f"fmus.{spec.script}", fromlist=[spec.model])
-        _post_process(Path(fmu), spec, native, getattr(module, spec.model).guid_text())
-        built.append(Path(fmu))
+    built = [build_fmu(spec, out_dir, native) for spec in FMUS if not only or spec.model in only]
+    if cross_check:
+        from harness.crosscheck import write_material  # the reference runs use the libraries
+        built += write_material(out_dir)
     return built
 
 
@@ -128,9 +133,11 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=BUILD_DIR, help="output folder")
     parser.add_argument("--only", nargs="*", default=(), help="model identifiers to build")
+    parser.add_argument("--no-cross-check", action="store_true",
+                        help="skip the cross-check material (reference runs)")
     args = parser.parse_args(argv)
     try:
-        for fmu in build(args.out, tuple(args.only)):
+        for fmu in build(args.out, tuple(args.only), not args.no_cross_check):
             print(f"built {fmu}")
     except BuildError as e:
         print(f"error: {e}", file=sys.stderr)

@@ -113,6 +113,14 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_check(args) -> int:
+    from .check import run_checks
+    checks = run_checks(args.fmu_dir, args.native_runs, report=lambda c: print(c.line(), flush=True))
+    failed = [c for c in checks if not c.passed]
+    print(f"\n{len(checks) - len(failed)} passed, {len(failed)} failed")
+    return 1 if failed else 0
+
+
 def cmd_build(args) -> int:
     from fmus.build import main as build_main
     return build_main(["--out", str(args.out)])
@@ -163,6 +171,15 @@ def parser() -> argparse.ArgumentParser:
                    help="one fuzzy evaluation, fast evaluator vs skfuzzy")
     k.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
     k.set_defaults(func=cmd_bench)
+
+    ch = sub.add_parser("check", help="the FMI conformance suite on the built FMUs",
+                        description="fmpy validation, model description completeness, call "
+                        "sequence, FMU state round trips, cross-check references, a native C "
+                        "host and libcosim (FMI Library) as second importers.")
+    ch.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
+    ch.add_argument("--native-runs", type=int, default=10,
+                    help="how many times the native host runs each FMU (teardown check)")
+    ch.set_defaults(func=cmd_check)
 
     b = sub.add_parser("build", help="build the FMUs (what `make fmus` runs)")
     b.add_argument("--out", type=Path, default=FMU_DIR, help="output folder")

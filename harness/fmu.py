@@ -285,7 +285,7 @@ class Instance:
 
     def deserialize_state(self, data: bytes):
         return self._call("fmi2DeSerializeFMUstate",
-                          lambda: self._slave.deserializeFMUstate(bytearray(data)))
+                          lambda: self._slave.deSerializeFMUstate(bytes(data)))
 
 
 class RealPort:

@@ -598,17 +598,16 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nC
     CHECK_COMP(c);
     Comp *m = COMP(c);
     CHECK_ARRAY(c, "fmi2SetDebugLogging", categories, nCategories);
-    static const char *known[] = {"logAll", "logEvents", "logStatusWarning", "logStatusDiscard",
-                                  "logStatusError", "logStatusFatal"};
-    for (size_t i = 0; i < nCategories; i++) {
-        int found = 0;
-        for (size_t k = 0; k < sizeof known / sizeof *known; k++)
-            found |= categories[i] && strcmp(categories[i], known[k]) == 0;
-        if (!found) {
-            LOG_ERROR(m, "fmi2SetDebugLogging: unknown log category '%s'",
-                      categories[i] ? categories[i] : "(null)");
-            return fmi2Error;
-        }
+    if (nCategories) { /* the slave knows its categories (those of the model description) */
+        PyGILState_STATE g = PyGILState_Ensure();
+        PyObject *names = PyList_New((Py_ssize_t)nCategories);
+        for (size_t i = 0; names && i < nCategories; i++)
+            PyList_SET_ITEM(names, (Py_ssize_t)i,
+                            PyUnicode_FromString(categories[i] ? categories[i] : ""));
+        PyObject *args = names ? PyTuple_Pack(1, names) : NULL;
+        Py_XDECREF(names);
+        PyGILState_Release(g);
+        if (call(m, "_fmi_check_categories", args) > fmi2Warning) return fmi2Error;
     }
     for (int i = 0; i < m->nCategories; i++) free(m->categories[i]);
     free(m->categories);

@@ -1,0 +1,64 @@
+"""What a Python exception inside an FMU becomes (the shared native layer and framework)."""
+from pathlib import Path
+
+import pytest
+
+from fmus.build import FmuSpec, build_fmu, compile_native
+from harness.fmu import FmuError, Instance
+
+
+@pytest.fixture(scope="module")
+def faulty_fmu(tmp_path_factory):
+    out = tmp_path_factory.mktemp("faulty")
+    native = compile_native(out / "native" / "pyfmi2.so")
+    return build_fmu(FmuSpec("FaultyModel", Path(__file__).with_name("faulty_model.py"), ()),
+                     out, native)
+
+
+def test_exception_is_fmi2Error_with_traceback_logged_with_logging_off(faulty_fmu):
+    with Instance(faulty_fmu, "faulty", logging_on=False) as f:
+        f.initialize()
+        f.set({"u": 1.0})
+        with pytest.raises(FmuError) as e:
+            f.get(["y"])
+        assert e.value.status == 3
+        text = "\n".join(m.text for m in f.errors())
+        assert "ZeroDivisionError" in text and "Traceback" in text and "faulty_model.py" in text
+        # the instance is in the error state now: calls are refused, not undefined
+        with pytest.raises(FmuError, match="error"):
+            f.do_step(0.0, 1e-3)
+        f.reset()  # and fmi2Reset makes it usable again
+        f.initialize()
+        f.set({"u": 0.5})
+        assert f.get(["y"]) == [2.0]
+
+
+def test_exception_in_a_step(faulty_fmu):
+    with Instance(faulty_fmu, "faulty") as f:
+        f.initialize()
+        f.do_step(0.0, 1e-3)
+        f.set({"u": -1.0})
+        with pytest.raises(FmuError) as e:
+            f.do_step(1e-3, 1e-3)
+        assert e.value.status == 3
+        assert any("RuntimeError: a negative input" in m.text for m in f.errors())
+
+
+def test_unknown_log_category_is_an_error_naming_the_known_ones(faulty_fmu):
+    with Instance(faulty_fmu, "faulty") as f:
+        f._slave.setDebugLogging(True, ["logEvents", "logStatusError"])
+        with pytest.raises(Exception):
+            f._slave.setDebugLogging(True, ["bogus"])
+        assert any("bogus" in m.text and "logStatusWarning" in m.text for m in f.errors())
+
+
+def test_wrong_guid_is_refused(faulty_fmu):
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from harness.fmu import load
+    fmu = load(faulty_fmu)
+    slave = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=fmu.unzipdir,
+                      modelIdentifier="FaultyModel", instanceName="wrong")
+    with pytest.raises(Exception, match="instantiate"):
+        slave.instantiate()
+    assert read_model_description(str(faulty_fmu)).guid == fmu.model_description.guid
