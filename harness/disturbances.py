@@ -9,7 +9,7 @@ see ``SinusoidalTorque``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import NamedTuple, Tuple
 
 
@@ -159,7 +159,9 @@ def make(kind: str, **params):
         cls = KINDS[kind]
     except KeyError:
         raise ValueError(f"unknown disturbance {kind!r}; choose one of {sorted(KINDS)}") from None
-    try:
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in params.items()})
-    except TypeError as e:
-        raise ValueError(f"disturbance {kind!r}: {e}") from None
+    allowed = [f.name for f in fields(cls) if f.name not in ("name", "description")]
+    unknown = sorted(set(params) - set(allowed))
+    if unknown:
+        raise ValueError(f"disturbance {kind!r}: unknown parameters {unknown}; it takes "
+                         f"{', '.join(allowed) or 'none'}")
+    return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in params.items()})

@@ -9,8 +9,10 @@ from __future__ import annotations
 import atexit
 import ctypes
 import hashlib
+import itertools
 import shutil
 import tempfile
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, Iterable, List, Optional, Sequence, Tuple
@@ -120,6 +122,20 @@ def load(path) -> LoadedFmu:
     return _LOADED[digest]
 
 
+_ENV_IDS = itertools.count(1)
+_INSTANCES: Dict[int, "weakref.ref"] = {}
+
+
+def _dispatch(env, instance_name, status, category, message):
+    ref = _INSTANCES.get(env or 0)
+    inst = ref() if ref else None
+    if inst is not None:
+        inst._log(env, instance_name, status, category, message)
+
+
+_DISPATCH = fmi2CallbackLoggerTYPE(_dispatch)
+
+
 class Instance:
     """One FMU instance with name-based access and captured log messages.
 
@@ -136,11 +152,16 @@ class Instance:
         self._slave = FMU2Slave(guid=md.guid, unzipDirectory=self.fmu.unzipdir,
                                 modelIdentifier=self.fmu.model_identifier, instanceName=name)
         self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.logger = _DISPATCH
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        # fmpy's native proxy formats printf-style messages but keeps one Python logger for
+        # the whole process: all instances share one dispatcher, routed by the environment
+        self._env_id = next(_ENV_IDS)
+        self._callbacks.componentEnvironment = self._env_id
+        _INSTANCES[self._env_id] = weakref.ref(self)
         try:
-            from fmpy.logging import addLoggerProxy  # formats the printf-style messages
+            from fmpy.logging import addLoggerProxy
             addLoggerProxy(ctypes.byref(self._callbacks))
         except Exception:  # pragma: no cover - the proxy is optional
             pass
@@ -217,6 +238,7 @@ class Instance:
         if self._alive:
             self._alive = False
             self._slave.freeInstance()
+        _INSTANCES.pop(self._env_id, None)
 
     def __enter__(self):
         return self

@@ -1,0 +1,84 @@
+"""Scenario files, the campaign end to end on a small matrix, the CLI, the analysis."""
+import json
+
+import pytest
+
+from harness import cli
+from harness.analysis import pd_step_limit
+from harness.campaign import paper_scenarios, run_campaign
+from harness.scenario import PAPER_CAMPAIGN, Scenario, ScenarioError, load_campaign
+
+RUN_KEYS = {"scenario", "controller", "coupling", "step_s", "max_error_mm", "rms_error_mm",
+            "diverged", "diverged_at_s", "IN_min", "IN_max"}
+
+
+def test_paper_campaign_file():
+    meta, runs = load_campaign(PAPER_CAMPAIGN)
+    assert meta["name"] == "paper" and len(runs) == 20
+    assert len({r.run_id for r in runs}) == 20
+    assert {(r.controller_label, r.coupling) for r in runs} == {
+        ("pd", "loose"), ("afcafl", "strong"), ("afcafl", "loose"), ("afcafl_full", "loose"),
+        ("afc_model", "loose")}
+    assert all(r.step_s == 1e-4 for r in runs)
+    assert {r.scenario for r in runs} == {"none", "torque", "pulse", "spring"}
+    _, fast = paper_scenarios(step_s=2e-4)
+    assert all(r.step_s == 2e-4 for r in fast)
+
+
+@pytest.mark.parametrize("text, message", [
+    ('[disturbances.a]\nkind = "gust"\n[[controllers]]\nmode = "pd"\n', "unknown disturbance 'gust'"),
+    ('[disturbances.a]\nkind = "none"\n[[controllers]]\nmode = "lqr"\n', "unknown controller 'lqr'"),
+    ('[defaults]\nstep = 1e-4\n[disturbances.a]\n[[controllers]]\nmode = "pd"\n', "unknown keys ['step']"),
+    ('[defaults]\nstep_s = 0.0\n[disturbances.none]\n[[controllers]]\nmode = "pd"\n', "step_s = 0.0"),
+    ('[disturbances.none]\n', "needs [disturbances.NAME] tables and [[controllers]]"),
+    ('not toml at all = = =', "cannot read campaign"),
+])
+def test_bad_campaign_files_say_what_is_wrong(tmp_path, text, message):
+    f = tmp_path / "c.toml"
+    f.write_text(text)
+    with pytest.raises(ScenarioError) as e:
+        load_campaign(f)
+    assert message in str(e.value)
+
+
+def test_small_campaign_end_to_end(tmp_path, plant_fmu):
+    s = [Scenario(disturbance=d, controller=c, coupling=cp, step_s=1e-4, t_end_s=0.05,
+                  label=c, name=d)
+         for d in ("none", "pulse") for c, cp in (("afcafl", "strong"), ("afcafl", "loose"))]
+    summary = run_campaign(s, tmp_path, plant_fmu.parent, workers=2, meta={"name": "tiny"},
+                           progress=False)
+    doc = json.loads((tmp_path / "summary.json").read_text())
+    assert len(doc["runs"]) == 4 and all(RUN_KEYS <= set(r) for r in doc["runs"])
+    by = {(r["scenario"], r["coupling"]): r for r in doc["runs"]}
+    assert not by[("none", "strong")]["diverged"] and by[("none", "loose")]["diverged"]
+    assert all(p["agree"] for p in doc["analysis"]["predictions"])
+    report = (tmp_path / "report.md").read_text()
+    assert "Table 2" in report and "Table 3" in report and "predicted" in report
+    for name in ("fig_none.png", "fig_pulse.png", "fig_spectral_radius.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
+    run = tmp_path / "runs" / "pulse-afcafl-strong"
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["versions"]["fmpy"] and meta["scenario"]["disturbance"] == "pulse"
+    assert (run / "result.csv").read_text().startswith('"time"')
+    assert summary["targets"]
+
+
+def test_cli_runs_one_scenario(tmp_path, capsys, plant_fmu):
+    rc = cli.main(["run", "--scenario", "pulse", "--controller", "afcafl", "--t-end", "0.02",
+                   "--out", str(tmp_path), "--quiet"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert '"diverged": false' in out and "pulse-afcafl-strong" in out
+
+
+def test_cli_errors_are_clear(capsys):
+    with pytest.raises(SystemExit, match="no run gale/afcafl"):
+        cli.main(["run", "--scenario", "gale", "--controller", "afcafl"])
+    with pytest.raises(SystemExit):
+        cli.main(["campaign", "--step", "0"])
+    assert "the step must be in (0, 0.1]" in capsys.readouterr().err
+
+
+def test_pd_stability_limits():
+    assert pd_step_limit(1.0) == pytest.approx(2 / 600, rel=1e-6)  # RMAC, exact linearisation
+    assert pd_step_limit(12.0) == pytest.approx(2 / (12 * 600), rel=1e-6)

@@ -1,0 +1,99 @@
+"""The co-simulation master with the two FMUs, against the libraries' direct loop."""
+import math
+
+import numpy as np
+import pytest
+
+from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelInertia
+from controller.law import ControllerConfig, Mode
+from harness.direct import run_direct
+from harness.disturbances import PAPER_DISTURBANCES
+from harness.master import Coupling
+from harness.runner import build_master, run_scenario
+from harness.scenario import Scenario
+from plant import PAPER_ARM
+
+ESTIMATORS = {"afc_model": lambda: ModelInertia(PAPER_ARM),
+              "afcafl_full": lambda: FuzzyInertia.from_file(FULL_FILE),
+              "afcafl": lambda: FuzzyInertia.from_file(DIAGONAL_FILE),
+              "pd": lambda: FuzzyInertia.from_file(DIAGONAL_FILE)}
+
+
+@pytest.mark.parametrize("controller, coupling, step, tolerance", [
+    ("afc_model", "loose", 1e-3, 0.0), ("afcafl_full", "loose", 1e-3, 0.0),
+    ("pd", "loose", 2e-4, 0.0), ("afcafl", "strong", 1e-3, 1e-8),
+])
+@pytest.mark.parametrize("disturbance", ["pulse", "spring"])
+def test_fmu_cosimulation_reproduces_the_library_loop(controller, coupling, step, tolerance,
+                                                      disturbance):
+    """Same physics, same law, same coupling semantics: the same numbers (the strong loop is
+    solved to 1e-10 by two different solvers)."""
+    s = Scenario(disturbance=disturbance, controller=controller, coupling=coupling, step_s=step,
+                 t_end_s=1.0)
+    _, summary = run_scenario(s)
+    direct = run_direct(ControllerConfig(mode=Mode.from_label(controller)),
+                        ESTIMATORS[controller](), PAPER_DISTURBANCES[disturbance](), h_s=step,
+                        t_end_s=1.0, coupling=coupling)
+    assert not summary.diverged
+    assert summary.max_error_mm == pytest.approx(direct.max_error_mm, rel=tolerance, abs=0)
+
+
+def test_sampled_diagonal_in_diverges_and_is_recorded():
+    s = Scenario(disturbance="none", controller="afcafl", coupling="loose", step_s=1e-4,
+                 t_end_s=0.5)
+    result, summary = run_scenario(s)
+    assert summary.diverged and summary.diverged_at_s < 0.005
+    assert "tracking error" in summary.reason
+    assert len(result.data) >= 1 and result.data["time"][-1] == pytest.approx(summary.diverged_at_s)
+
+
+def test_strong_coupling_solves_the_loop_at_every_point():
+    s = Scenario(disturbance="torque", controller="afcafl", coupling="strong", step_s=1e-4,
+                 t_end_s=0.05, record_every=1)
+    result, summary = run_scenario(s)
+    assert not summary.diverged
+    assert summary.loop_iterations <= 3 * summary.steps + 10  # Broyden keeps it at a few
+
+
+def test_unsolvable_loop_ends_the_run_with_time_and_residual(monkeypatch):
+    s = Scenario(disturbance="none", controller="afcafl", coupling="strong", step_s=1e-4,
+                 t_end_s=0.01)
+    master = build_master(s)
+    master.coupling = Coupling(kind="strong", tolerance=1e-300, max_iterations=2)
+    with master:
+        result = master.run(s.step_s, s.t_end_s, ["plant.x"])
+    assert result.diverged
+    assert "algebraic loop not solved at t = 0" in result.reason and "residual" in result.reason
+
+
+def test_pulse_edges_fall_on_communication_points():
+    s = Scenario(disturbance="pulse", controller="afc_model", coupling="loose", step_s=1e-4,
+                 t_end_s=0.92, record_every=1)
+    result, _ = run_scenario(s)
+    t, f = result.data["time"], result.data["plant.F_tip[1]"]
+    k = np.rint(t / 1e-4).astype(int)
+    on = f > 0
+    assert set(np.unique(f)) == {0.0, 100.0}
+    assert np.array_equal(k[on], np.r_[np.arange(4000, 4100), np.arange(9000, 9100)])
+
+
+def test_pulse_that_misses_the_grid_is_a_clear_error():
+    with pytest.raises(ValueError, match="not a whole number of communication steps"):
+        run_scenario(Scenario(disturbance="pulse", controller="pd", coupling="loose",
+                              step_s=3e-4, t_end_s=0.5))
+
+
+def test_jacobi_order_runs_and_differs_from_gauss_seidel():
+    base = Scenario(disturbance="none", controller="afc_model", coupling="loose", step_s=1e-4,
+                    t_end_s=0.2)
+    _, gs = run_scenario(base)
+    _, jacobi = run_scenario(base.with_(jacobi=True))
+    assert not gs.diverged and not jacobi.diverged
+    assert jacobi.max_error_mm != gs.max_error_mm
+
+
+def test_results_are_structured_arrays_with_time_first():
+    result, _ = run_scenario(Scenario(controller="afc_model", coupling="loose", step_s=1e-3,
+                                      t_end_s=0.1, record_every=10))
+    assert result.data.dtype.names[0] == "time"
+    assert len(result.data) == 11 and math.isclose(result.data["time"][-1], 0.1)
