@@ -49,6 +49,9 @@ def disturbance_estimate(inertia: Sym3, tau_measured: Sequence[float],
 def afc_current(inertia: Sym3, qdd_ref: Sequence[float], kt: float,
                 td_estimate: Sequence[float], compensate: bool) -> AfcResult:
     """Ic = IN qdd_ref / Kt and Ia = Ic + Td*/Kt (or Ia = Ic when not compensating)."""
-    ic = tuple(v / kt for v in sym3_times(inertia, qdd_ref))
-    ia = tuple(ic[i] + td_estimate[i] / kt for i in range(3)) if compensate else ic
+    m = sym3_times(inertia, qdd_ref)
+    ic = (m[0] / kt, m[1] / kt, m[2] / kt)
+    if not compensate:
+        return AfcResult(ic, ic, tuple(td_estimate))
+    ia = (ic[0] + td_estimate[0] / kt, ic[1] + td_estimate[1] / kt, ic[2] + td_estimate[2] / kt)
     return AfcResult(ia, ic, tuple(td_estimate))

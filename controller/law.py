@@ -99,8 +99,7 @@ class ControllerConfig:
         return self.mode != Mode.PD
 
 
-@dataclass(frozen=True)
-class Measurement:
+class Measurement(NamedTuple):
     """What the sensors report: q (rad), qd (rad/s), qdd (rad/s2), tau = Kt It (N.m)."""
 
     q: Vec3
@@ -132,15 +131,22 @@ def _sample_due(config: ControllerConfig, state: ControllerState, t: float) -> b
         t >= state.next_sample_s - 1e-9 * max(1.0, abs(t))
 
 
+def rmac(config: ControllerConfig, meas: Measurement, ref: Sample) -> RmacResult:
+    """The outer loop alone (it depends on q, qd and the reference, not on qdd or tau)."""
+    return joint_acceleration_reference(config.lengths_m, config.gains, config.phi0_rad,
+                                        meas.q, meas.qd, (ref.x, ref.y), (ref.xd, ref.yd),
+                                        (ref.xdd, ref.ydd), config.min_det_m2, config.damping)
+
+
 def control(config: ControllerConfig, estimator, state: ControllerState, t: float,
-            meas: Measurement, ref: Sample, inertia: Optional[Sym3] = None) -> ControlOutput:
+            meas: Measurement, ref: Sample, inertia: Optional[Sym3] = None,
+            outer: Optional[RmacResult] = None) -> ControlOutput:
     """Currents for the measurements and the reference at time t (s).
 
-    ``estimator(q)`` gives IN; pass ``inertia`` to reuse an IN already evaluated at q.
+    ``estimator(q)`` gives IN; pass ``inertia`` to reuse an IN already evaluated at q, and
+    ``outer`` to reuse ``rmac(config, meas, ref)`` for the same q, qd and reference.
     """
-    rm = joint_acceleration_reference(config.lengths_m, config.gains, config.phi0_rad,
-                                      meas.q, meas.qd, (ref.x, ref.y), (ref.xd, ref.yd),
-                                      (ref.xdd, ref.ydd), config.min_det_m2, config.damping)
+    rm = rmac(config, meas, ref) if outer is None else outer
     if inertia is None:
         inertia = estimator(meas.q) if _sample_due(config, state, t) else state.in_held
     td_raw = disturbance_estimate(inertia, meas.tau, meas.qdd)
@@ -148,7 +154,8 @@ def control(config: ControllerConfig, estimator, state: ControllerState, t: floa
     if config.td_filter_s > 0 and state.td_filtered is not None:
         a = state.last_step_s / (config.td_filter_s + state.last_step_s)
         prev = state.td_filtered
-        td = tuple(prev[i] + a * (td_raw[i] - prev[i]) for i in range(3))
+        td = (prev[0] + a * (td_raw[0] - prev[0]), prev[1] + a * (td_raw[1] - prev[1]),
+              prev[2] + a * (td_raw[2] - prev[2]))
     afc = afc_current(inertia, rm.qdd_ref, config.kt_nm_per_a, td, config.compensates)
     return ControlOutput(afc.current, inertia, td, td_raw, rm)
 

@@ -45,7 +45,9 @@ def task_acceleration(gains: PDGains, ref: Sequence[float], ref_d: Sequence[floa
                       ref_dd: Sequence[float], pos: Sequence[float], vel: Sequence[float]) -> Vec3:
     """Eq. (3) on three task coordinates."""
     kp, kd = gains.kp, gains.kd
-    return tuple(ref_dd[i] + kd * (ref_d[i] - vel[i]) + kp * (ref[i] - pos[i]) for i in range(3))
+    return (ref_dd[0] + kd * (ref_d[0] - vel[0]) + kp * (ref[0] - pos[0]),
+            ref_dd[1] + kd * (ref_d[1] - vel[1]) + kp * (ref[1] - pos[1]),
+            ref_dd[2] + kd * (ref_d[2] - vel[2]) + kp * (ref[2] - pos[2]))
 
 
 def _det3(a):
@@ -56,13 +58,14 @@ def _det3(a):
 
 def _solve3(a, b, det):
     """Cramer's rule; det is a's determinant (non-zero)."""
-    out = []
-    for k in range(3):
-        m = [list(row) for row in a]
-        for i in range(3):
-            m[i][k] = b[i]
-        out.append(_det3(m) / det)
-    return tuple(out)
+    (a11, a12, a13), (a21, a22, a23), (a31, a32, a33) = a
+    b1, b2, b3 = b
+    return ((b1 * (a22 * a33 - a23 * a32) - a12 * (b2 * a33 - a23 * b3)
+             + a13 * (b2 * a32 - a22 * b3)) / det,
+            (a11 * (b2 * a33 - a23 * b3) - b1 * (a21 * a33 - a23 * a31)
+             + a13 * (a21 * b3 - b2 * a31)) / det,
+            (a11 * (a22 * b3 - b2 * a32) - a12 * (a21 * b3 - b2 * a31)
+             + b1 * (a21 * a32 - a22 * a31)) / det)
 
 
 def damped_solve(a, b, damping: float) -> Vec3:

@@ -6,7 +6,7 @@ from pathlib import Path
 from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelInertia
 from controller.fuzzy import FuzzyFileError
 from controller.law import (MODE_DESCRIPTIONS, ControllerConfig, ControllerState, Measurement,
-                            Mode, advance, control)
+                            Mode, advance, control, rmac)
 from controller.rmac import PDGains
 from controller.trajectory import Circle, Sample
 from fmus.framework import Choices, FmuModel, ParameterError, Var
@@ -98,7 +98,11 @@ class AfcaflController(FmuModel):
         self.estimator = None
         self.state = ControllerState()
         self._singular = False
-        self._cache = (None, None)  # (q, IN) of the last estimate
+        self._forget()
+
+    def _forget(self):
+        """Drop what _output remembers (the configuration or the state changed)."""
+        self._last = self._outer = self._in_cache = None
 
     def _load_estimator(self, mode: Mode):
         kind = ESTIMATOR_OF_MODE[mode]
@@ -126,43 +130,45 @@ class AfcaflController(FmuModel):
         except ValueError as e:
             raise ParameterError(str(e)) from None
         self.estimator = self._load_estimator(mode)
-        self._cache = (None, None)
+        self._forget()
 
     def initialize(self):
         self._configure()
         self.state = ControllerState()
 
-    def _measurement(self) -> Measurement:
-        r = self._real
-        values = [tuple(r[self.index(n)].tolist()) for n in MEASURED]
-        for name, vals in zip(MEASURED, values):
-            for i, x in enumerate(vals, start=1):
-                if not math.isfinite(x):
-                    raise ParameterError(f"input {name}[{i}] = {x!r} is not finite")
-        return Measurement(*values)
-
-    def _reference(self) -> Sample:
-        ref = Sample(*(self.value(n) for n in REFERENCE))
-        for name, x in zip(REFERENCE, ref):
-            if not math.isfinite(x):
-                raise ParameterError(f"input {name} = {x!r} is not finite")
-        return ref
-
     def _output(self):
-        meas = self._measurement()
-        q, inertia = self._cache
-        if q != meas.q:  # IN depends on q only: reuse it while the master iterates
-            inertia = None
-        out = control(self.config, self.estimator, self.state, self.time, meas,
-                      self._reference(), inertia)
-        self._cache = (meas.q, out.inertia)
+        """(measurement, ControlOutput) for the current inputs and state, remembered: the
+        master reads the outputs, then steps; strong coupling sets qdd and tau repeatedly
+        at one point, so the outer loop (q, qd, reference) and IN (q) are kept too."""
+        v = self._real[_INPUTS].tolist()
+        last = self._last
+        if last is not None and last[0] == v and last[1] is self.state and last[2] == self.time:
+            return last[3]
+        if not math.isfinite(sum(v)):  # one test for all; name the culprit only when needed
+            names = [n for name in ALL_INPUTS for n in self.slots()[name].var.element_names()]
+            bad = next(i for i, x in enumerate(v) if not math.isfinite(x))
+            raise ParameterError(f"input {names[bad]} = {v[bad]!r} is not finite")
+        meas = Measurement((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]),
+                           (v[9], v[10], v[11]))
+        ref = Sample(v[12], v[13], v[14], v[15], v[16], v[17])
+        outer_key = v[:6] + v[12:]
+        if self._outer is None or self._outer[0] != outer_key:
+            self._outer = (outer_key, rmac(self.config, meas, ref))
+        out = control(self.config, self._estimate, self.state, self.time, meas, ref,
+                      outer=self._outer[1])
+        self._last = (v, self.state, self.time, (meas, out))
         return meas, out
+
+    def _estimate(self, q):
+        """IN at q; IN depends on q only, so the last value serves while q stays."""
+        if self._in_cache is None or self._in_cache[0] != q:
+            self._in_cache = (q, self.estimator(q))
+        return self._in_cache[1]
 
     def compute_outputs(self):
         meas, out = self._output()
-        self.set_outputs("I", out.current)
-        self.set_outputs("IN", (out.inertia[0], out.inertia[3], out.inertia[5]))
-        self.set_outputs("Td_est", out.td_estimate)
+        self._real[_OUTPUTS] = out.current + (out.inertia[0], out.inertia[3], out.inertia[5]) \
+            + out.td_estimate
         if out.rmac.damped != self._singular:
             self._singular = out.rmac.damped
             if out.rmac.damped:
@@ -185,3 +191,7 @@ class AfcaflController(FmuModel):
             self._configure()
         self.state = ControllerState(**state["controller"])
         self._singular = state["singular"]
+
+
+
+_INPUTS, _OUTPUTS = AfcaflController.span("q", "ydd_ref"), AfcaflController.span("I", "Td_est")

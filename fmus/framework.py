@@ -292,6 +292,18 @@ class FmuModel(Fmi2Slave):
         """The buffer slice of a (vector) variable."""
         return self.slots()[name].indices
 
+    @classmethod
+    def span(cls, first: str, last: str) -> slice:
+        """The buffer slice from variable ``first`` through ``last``, which must be declared
+        one after the other in one buffer (for reading or writing them at once)."""
+        slots = cls.slots()
+        a, b = slots[first], slots[last]
+        names = list(slots)
+        between = names[names.index(first):names.index(last) + 1]
+        if a.kind != b.kind or any(slots[n].kind != a.kind for n in between):
+            raise ValueError(f"{first}..{last} are not contiguous in one buffer")
+        return slice(a.indices.start, b.indices.stop)
+
     def value(self, name: str):
         """Current value: a float / int / str, or a tuple of them for a vector variable."""
         s = self.slots()[name]

@@ -3,7 +3,7 @@ import math
 
 from fmus.framework import Choices, FmuModel, ParameterError, StepRejected, Var
 from plant import PAPER_ARM, ArmParameters, Inputs
-from plant.dynamics import accelerations, generalized_forces
+from plant.dynamics import bias_terms, generalized_forces, inertia_terms, solve_sym3
 from plant.integrate import SOLVERS, advance
 from plant.kinematics import start_configuration, tip_terms
 from plant.params import ParameterError as ArmParameterError
@@ -77,6 +77,7 @@ class ThreeLinkArm(FmuModel):
     def clear_state(self):
         self.arm = PAPER_ARM
         self.q, self.qd = Q0, (0.0, 0.0, 0.0)
+        self._shown = self._shown_qd = None  # the (q, qd) whose outputs are in the buffer
 
     def _configure(self):
         """Validate the parameters and build the arm and solver settings from them."""
@@ -100,27 +101,28 @@ class ThreeLinkArm(FmuModel):
         self.q, self.qd = self.value("q0"), self.value("qd0")
 
     def _inputs(self) -> Inputs:
-        r = self._real
-        values = r[self.index("I")], r[self.index("tau_d")], r[self.index("F_tip")]
-        for name, vals in zip(INPUTS, values):
-            for i, x in enumerate(vals.tolist(), start=1):
-                if not math.isfinite(x):
-                    raise ParameterError(f"input {name}[{i}] = {x!r} is not finite")
-        return Inputs(*(tuple(vals.tolist()) for vals in values))
+        v = self._real[_INPUTS].tolist()
+        if not math.isfinite(sum(v)):  # one test for all; name the culprit only when needed
+            names = [n for name in INPUTS for n in self.slots()[name].var.element_names()]
+            bad = next(i for i, x in enumerate(v) if not math.isfinite(x))
+            raise ParameterError(f"input {names[bad]} = {v[bad]!r} is not finite")
+        return Inputs((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7]))
 
     def compute_outputs(self):
         u = self._inputs()
-        arm, q, qd = self.arm, self.q, self.qd
-        tau_total = generalized_forces(arm, q, u.current, u.tau_d, u.f_tip)
-        kin = tip_terms(arm.lengths_m, q, qd)
-        self.set_outputs("q", q)
-        self.set_outputs("qd", qd)
-        self.set_outputs("qdd", accelerations(arm, q, qd, tau_total))
-        self.set_outputs("tau", [arm.kt_nm_per_a * c for c in u.current])
-        self.set_outputs("x", kin.x)
-        self.set_outputs("y", kin.y)
-        self.set_outputs("xd", kin.xd)
-        self.set_outputs("yd", kin.yd)
+        arm, q, qd, r = self.arm, self.q, self.qd, self._real
+        if self._shown is not self.q or self._shown_qd is not self.qd:
+            # what depends on the state alone is computed once per state, not per input
+            kin = tip_terms(arm.lengths_m, q, qd)
+            r[_Q_QD] = q + qd
+            r[_TIP] = (kin.x, kin.y, kin.xd, kin.yd)
+            self._h_matrix = inertia_terms(arm.coeffs, q[1], q[2])
+            self._h_bias = bias_terms(arm.coeffs, q, qd)
+            self._shown, self._shown_qd = q, qd
+        tau, h = generalized_forces(arm, q, u.current, u.tau_d, u.f_tip), self._h_bias
+        kt = arm.kt_nm_per_a
+        r[_QDD_TAU] = solve_sym3(self._h_matrix, (tau[0] - h[0], tau[1] - h[1], tau[2] - h[2])) \
+            + (kt * u.current[0], kt * u.current[1], kt * u.current[2])
 
     def step(self, t, h):
         inputs = self._inputs()
@@ -142,3 +144,8 @@ class ThreeLinkArm(FmuModel):
         if self.mode in ("initialization", "step", "terminated"):
             self._configure()
         self.q, self.qd = state["q"], state["qd"]
+
+
+
+_INPUTS, _Q_QD, _QDD_TAU, _TIP = ThreeLinkArm.span("I", "F_tip"), ThreeLinkArm.span("q", "qd"), ThreeLinkArm.span("qdd", "tau"), \
+    ThreeLinkArm.span("x", "yd")

@@ -65,6 +65,65 @@ def plant_step(h_s: float = 1e-3, steps: int = 300, repeats: int = 7,
             "h_s": h_s}
 
 
+#: The benchmark run: the paper's pulse scenario at 0.1 ms with AFCAFL and the full fuzzy IN
+#: (the controller that is stable with both couplings).
+BENCH_SCENARIO = dict(disturbance="pulse", controller="afcafl_full", step_s=1e-4)
+
+
+def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR) -> Dict:
+    """(a) FMUs + master, strong; (b) the same, loose; (c) the libraries in one loop."""
+    from controller.estimators import FULL_FILE, FuzzyInertia
+    from controller.law import ControllerConfig, Mode
+
+    from .direct import run_direct
+    from .disturbances import TipPulse
+    from .runner import run_scenario
+    from .scenario import Scenario
+
+    estimator = FuzzyInertia.from_file(FULL_FILE)
+    config = ControllerConfig(mode=Mode.AFCAFL_FULL)
+    steps = int(round(t_end_s / BENCH_SCENARIO["step_s"]))
+    cases = {
+        "strong": lambda: run_scenario(Scenario(**BENCH_SCENARIO, coupling="strong",
+                                                t_end_s=t_end_s), fmu_dir)[1].steps,
+        "loose": lambda: run_scenario(Scenario(**BENCH_SCENARIO, coupling="loose",
+                                               t_end_s=t_end_s), fmu_dir)[1].steps,
+        "direct": lambda: len(run_direct(config, estimator, TipPulse(), h_s=1e-4,
+                                         t_end_s=t_end_s, coupling="loose").t) - 1,
+        "direct_strong": lambda: len(run_direct(config, estimator, TipPulse(), h_s=1e-4,
+                                                t_end_s=t_end_s, coupling="strong").t) - 1,
+    }
+    samples = {name: [] for name in cases}
+    for _ in range(repeats):  # interleaved, so that a noisy moment hits every case alike
+        for name, fn in cases.items():
+            t0 = time.perf_counter()
+            n = fn()
+            if n != steps:
+                raise RuntimeError(f"benchmark run {name} stopped after {n} of {steps} steps")
+            samples[name].append((time.perf_counter() - t0) / steps)
+    med = {k: statistics.median(v) for k, v in samples.items()}
+    return {"steps": steps, "step_s": BENCH_SCENARIO["step_s"],
+            "us_per_step": {k: _stats(v) for k, v in samples.items()},
+            "rtf": {k: BENCH_SCENARIO["step_s"] / v for k, v in med.items()},
+            "strong_over_direct_strong": med["strong"] / med["direct_strong"],
+            "strong_over_direct": med["strong"] / med["direct"],
+            "loose_over_direct": med["loose"] / med["direct"]}
+
+
+def campaign_wall(fmu_dir: Path = FMU_DIR) -> Dict:
+    """(e) The full paper campaign on all cores, written to a scratch folder."""
+    import tempfile
+
+    from .campaign import paper_scenarios, run_campaign
+    meta, scenarios = paper_scenarios()
+    with tempfile.TemporaryDirectory(prefix="afcafl_bench_") as out:
+        t0 = time.perf_counter()
+        summary = run_campaign(scenarios, Path(out), fmu_dir, meta=meta, progress=False)
+        total = time.perf_counter() - t0
+    return {"campaign_wall_s": total, "campaign_runs_wall_s": summary["wall_s"],
+            "workers": summary["workers"], "runs": len(summary["runs"])}
+
+
 def fuzzy_evaluation(stock_calls: int = 10) -> Dict[str, dict]:
     """One fuzzy evaluation of each shipped system: the fast evaluator against skfuzzy's
     ControlSystemSimulation as skfuzzy ships it, and against our rule-order-cached skfuzzy

@@ -85,23 +85,32 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from .bench import plant_step, write_json
+    from . import bench
     figures = {}
-    if not (args.plant or args.fuzzy):
-        args.plant = args.fuzzy = True
-    if args.plant:
-        p = plant_step(fmu_dir=args.fmu_dir)
-        fmu, lib = p["plant_fmu_step_us"], p["plant_library_step_us"]
-        print(f"plant, one {p['h_s'] * 1e3:g} ms step (RK4, 0.1 ms sub-steps), median "
-              f"[min-max] over repeats:\n  through the FMU (fmpy doStep): {fmu['median']:.1f} us "
-              f"[{fmu['min']:.1f}-{fmu['max']:.1f}]\n  library call:                 "
-              f"{lib['median']:.1f} us [{lib['min']:.1f}-{lib['max']:.1f}]\n  ratio FMU / library: "
-              f"{p['plant_fmu_over_library']:.2f}")
-        figures.update(plant_fmu_step_1ms_us=fmu["median"], plant_library_step_1ms_us=lib["median"])
-    if args.fuzzy:
-        from .bench import fuzzy_evaluation
-        for name, b in fuzzy_evaluation().items():
-            print(f"fuzzy {name} ({b['n']} inputs, median of {b['repeats']} rounds): fast "
+    everything = not (args.plant or args.fuzzy or args.loop or args.campaign)
+    if args.loop or everything:
+        r = bench.closed_loop(repeats=args.repeats, fmu_dir=args.fmu_dir)
+        u = r["us_per_step"]
+        print(f"pulse scenario, AFCAFL full fuzzy IN, {r['step_s'] * 1e3:g} ms step, "
+              f"{r['steps']} steps, median [min-max] of {args.repeats} repeats:")
+        for key, label in (("strong", "(a) FMUs + master, strong coupling"),
+                           ("loose", "(b) FMUs + master, loose coupling "),
+                           ("direct", "(c) libraries in one loop, loose  "),
+                           ("direct_strong", "    libraries in one loop, strong ")):
+            print(f"  {label} {u[key]['median']:7.1f} us/step [{u[key]['min']:.1f}-"
+                  f"{u[key]['max']:.1f}]  real-time factor {r['rtf'][key]:.2f}")
+        print(f"  ratios: (a)/(c) {r['strong_over_direct']:.2f} (against the strong direct loop "
+              f"{r['strong_over_direct_strong']:.2f}), (b)/(c) {r['loose_over_direct']:.2f}")
+        figures.update(us_per_step_strong=u["strong"]["median"],
+                       us_per_step_loose=u["loose"]["median"],
+                       us_per_step_direct=u["direct"]["median"],
+                       us_per_step_direct_strong=u["direct_strong"]["median"],
+                       rtf_strong=r["rtf"]["strong"], rtf_loose=r["rtf"]["loose"],
+                       ratio_strong_direct=r["strong_over_direct"],
+                       ratio_loose_direct=r["loose_over_direct"])
+    if args.fuzzy or everything:
+        for name, b in bench.fuzzy_evaluation().items():
+            print(f"(d) fuzzy {name} ({b['n']} inputs, median of {b['repeats']} rounds): fast "
                   f"{b['fast_us']:.1f} us per call; skfuzzy as shipped {b['stock_us']:.0f} us "
                   f"({b['ratio_stock']:.0f}x); skfuzzy with its rule order cached "
                   f"{b['skfuzzy_us']:.0f} us ({b['ratio']:.0f}x); max difference "
@@ -109,7 +118,20 @@ def cmd_bench(args) -> int:
             figures[f"fuzzy_{name}"] = b
         b = figures["fuzzy_in_diagonal"]
         figures.update(fuzzy_us_fast=b["fast_us"], fuzzy_us_skfuzzy=b["stock_us"])
-    print(f"written to {write_json(figures)}")
+    if args.plant or everything:
+        p = bench.plant_step(fmu_dir=args.fmu_dir)
+        fmu, lib = p["plant_fmu_step_us"], p["plant_library_step_us"]
+        print(f"plant, one {p['h_s'] * 1e3:g} ms step (RK4, 0.1 ms sub-steps): through the FMU "
+              f"{fmu['median']:.1f} us [{fmu['min']:.1f}-{fmu['max']:.1f}], library call "
+              f"{lib['median']:.1f} us [{lib['min']:.1f}-{lib['max']:.1f}], ratio "
+              f"{p['plant_fmu_over_library']:.2f}")
+        figures.update(plant_fmu_step_1ms_us=fmu["median"], plant_library_step_1ms_us=lib["median"])
+    if args.campaign or everything:
+        c = bench.campaign_wall(args.fmu_dir)
+        print(f"(e) the full paper campaign: {c['runs']} runs in {c['campaign_wall_s']:.1f} s wall "
+              f"on {c['workers']} workers")
+        figures.update(campaign_wall_s=c["campaign_wall_s"])
+    print(f"written to {bench.write_json(figures)}")
     return 0
 
 
@@ -165,10 +187,16 @@ def parser() -> argparse.ArgumentParser:
     a.add_argument("--kd", type=float, default=600.0, help="Kd (1/s)")
     a.set_defaults(func=cmd_analyze)
 
-    k = sub.add_parser("bench", help="benchmarks: print figures, write results/bench.json")
-    k.add_argument("--plant", action="store_true", help="one plant doStep, FMU vs library")
+    k = sub.add_parser("bench", help="benchmarks: print figures, write results/bench.json",
+                       description="Benchmarks measured in one invocation (no option: all). "
+                       "Speeds are medians over repeats, with ratios to baselines of the same run.")
+    k.add_argument("--loop", action="store_true",
+                   help="(a)-(c): closed loop through the FMUs, strong and loose, and direct")
     k.add_argument("--fuzzy", action="store_true",
-                   help="one fuzzy evaluation, fast evaluator vs skfuzzy")
+                   help="(d): one fuzzy evaluation, fast evaluator vs skfuzzy")
+    k.add_argument("--campaign", action="store_true", help="(e): the full paper campaign")
+    k.add_argument("--plant", action="store_true", help="one plant doStep, FMU vs library")
+    k.add_argument("--repeats", type=int, default=5, help="repeats of each loop measurement")
     k.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
     k.set_defaults(func=cmd_bench)
 

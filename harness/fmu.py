@@ -228,6 +228,16 @@ class Instance:
     def do_step(self, t: float, h: float):
         return self._call("fmi2DoStep", lambda: self._slave.doStep(t, h))
 
+    def stepper(self):
+        """A fast ``step(t, h)``: one raw fmi2DoStep call (FmuError on failure)."""
+        raw, component = self._slave._functions["fmi2DoStep"], self._slave.component
+
+        def step(t: float, h: float):
+            status = raw(component, t, h, 1)
+            if status > 1:
+                self._fail("fmi2DoStep", status)
+        return step
+
     def terminate(self):
         self._call("fmi2Terminate", self._slave.terminate)
 

@@ -124,7 +124,8 @@ class Master:
         self._check_connections()
         self.loop_iterations = 0
         self.residual_evaluations = 0
-        self._jacobian: Optional[np.ndarray] = None
+        self._jinv: Optional[np.ndarray] = None  # the loop's inverse Jacobian
+        self._tear_history: List[np.ndarray] = []
         self._plan()
 
     # --- setup -------------------------------------------------------------------------------
@@ -211,12 +212,16 @@ class Master:
         if unknown:
             raise ValueError(f"coupling order names unknown {sorted(unknown)}; have {names}")
         self.order = order + [n for n in names if n not in order]
-        self._source_ports = {s.name: (self._reader(s.reads), self._writer(s.targets))
-                              for s in self.sources}
-        self._sources_by_name = {s.name: s for s in self.sources}
-        self._conn_ports = {}
-        self._all = (self._reader([c.source for c in self.connections]),
-                     self._writer([c.target for c in self.connections]))
+        appliers = {s.name: self._applier(s) for s in self.sources}
+        self._apply_sources = list(appliers.values())
+        # the coupling passes, planned once: lists of functions to call at every point
+        self._loose_pass = [self._transfer(self._by_target.get(n, [])) if n in self.instances
+                            else appliers[n] for n in self.order]
+        self._jacobi = (self._reader([c.source for c in self.connections]),
+                        self._writer([c.target for c in self.connections]))
+        if self.coupling.kind == "strong":
+            self._transfer_outside = self._transfer(self._outside)
+            self._transfer_inside = self._transfer(self._inside)
 
     # --- port helpers ------------------------------------------------------------------------
 
@@ -229,8 +234,15 @@ class Master:
                 for i, vs in groups.items()]
 
     def _reader(self, names: Sequence[str]):
-        """A function returning the current values of the named outputs, in order."""
-        groups = self._ports_by_instance(list(names))
+        """A function returning the current values of the named outputs (a new array)."""
+        names = list(names)
+        if not names:
+            return lambda: np.zeros(0)
+        groups = self._ports_by_instance(names)
+        if len(groups) == 1:  # one instance, in order: one FMI call, one copy
+            port, idx = groups[0]
+            if idx == list(range(len(names))):
+                return lambda: port.get().copy()
         n = len(names)
 
         def read():
@@ -241,7 +253,12 @@ class Master:
         return read
 
     def _writer(self, names: Sequence[str]):
-        groups = self._ports_by_instance(list(names))
+        names = list(names)
+        if not names:
+            return lambda values: None
+        groups = self._ports_by_instance(names)
+        if len(groups) == 1 and groups[0][1] == list(range(len(names))):
+            return groups[0][0].set
 
         def write(values):
             values = np.asarray(values, dtype=float)
@@ -250,82 +267,93 @@ class Master:
         return write
 
     def _transfer(self, conns: Sequence[Connection]):
-        """Read the sources and set the targets of these connections (cached plan)."""
-        key = tuple(conns)
-        if key not in self._conn_ports:
-            self._conn_ports[key] = (self._reader([c.source for c in conns]),
-                                     self._writer([c.target for c in conns]))
-        read, write = self._conn_ports[key]
-        if conns:
-            write(read())
+        """A function that reads the sources and sets the targets of these connections
+        (it takes the clock, unused, like the source appliers of the same pass)."""
+        if not conns:
+            return lambda clock=None: None
+        read = self._reader([c.source for c in conns])
+        write = self._writer([c.target for c in conns])
+        return lambda clock=None: write(read())
 
     # --- coupling passes ---------------------------------------------------------------------
 
-    def _apply_source(self, s: Source, clock: Clock):
-        read, write = self._source_ports[s.name]
-        write(s.values(clock, read() if s.reads else np.zeros(0)))
+    def _applier(self, source: Source):
+        read, write = self._reader(source.reads), self._writer(source.targets)
+        empty = np.zeros(0)
+        if source.reads:
+            return lambda clock: write(source.values(clock, read()))
+        return lambda clock: write(source.values(clock, empty))
 
     def _loose(self, clock: Clock):
         if self.coupling.jacobi:  # every input from the outputs at the start of the point
-            read, write = self._all
+            read, write = self._jacobi
             values = read()
-            for s in self.sources:
-                self._apply_source(s, clock)
+            for apply in self._apply_sources:
+                apply(clock)
             write(values)
             return
-        for name in self.order:
-            if name in self.instances:
-                self._transfer(self._by_target.get(name, []))
-            else:
-                self._apply_source(self._sources_by_name[name], clock)
+        for step in self._loose_pass:
+            step(clock)
 
     def _strong(self, clock: Clock):
-        for s in self.sources:
-            self._apply_source(s, clock)
-        self._transfer(self._outside)
+        for apply in self._apply_sources:
+            apply(clock)
+        self._transfer_outside()
         if not self.tears:
-            self._transfer(self._inside)
+            self._transfer_inside()
             return
+        write, transfer, read = self._write_tears, self._transfer_inside, self._read_tear_sources
 
         def residual(u):
-            self._write_tears(u)
-            self._transfer(self._inside)
+            write(u)
+            transfer()
             self.residual_evaluations += 1
-            return self._read_tear_sources() - u
+            return read() - u
 
-        # start from the inputs as they are: the solution of the previous point
-        self._solve(residual, self._read_tears(), clock)
+        # start from the solutions of the last two points, extrapolated linearly
+        last = self._tear_history
+        guess = self._read_tears() if len(last) < 2 else 2.0 * last[-1] - last[-2]
+        last.append(self._solve(residual, guess, clock))
+        del last[:-2]
 
     def _solve(self, residual: Callable, u0: np.ndarray, clock: Clock) -> np.ndarray:
-        """Newton with a finite-difference Jacobian, kept and Broyden-updated between calls."""
+        """Quasi-Newton on residual(u) = 0 (the inputs are left at the solution).
+
+        The inverse Jacobian comes from finite differences the first time (or after a
+        failure) and is then kept across communication points with Broyden's update: the
+        loop's coefficients drift slowly, so one or two updates per point suffice."""
         tol, n = self.coupling.tolerance, len(u0)
         u = np.array(u0, dtype=float)
         r = residual(u)
         for it in range(self.coupling.max_iterations + 1):
-            scale = 1.0 + np.abs(u).max()
-            if np.all(np.isfinite(r)) and np.abs(r).max() <= tol * scale:
+            err = float(np.abs(r).max())
+            if err <= tol * (1.0 + float(np.abs(u).max())):  # False for NaN
                 self.loop_iterations += it
                 return u
-            if it == self.coupling.max_iterations:
+            if it == self.coupling.max_iterations or not np.isfinite(err):
                 break
-            if self._jacobian is None or not np.all(np.isfinite(self._jacobian)):
-                eps = 1e-7 * scale
-                self._jacobian = np.column_stack(
-                    [(residual(u + eps * e) - r) / eps for e in np.eye(n)])
-            try:
-                du = -np.linalg.solve(self._jacobian, r)
-            except np.linalg.LinAlgError:
-                self._jacobian = None
-                continue
+            if self._jinv is None:
+                eps = 1e-7 * (1.0 + float(np.abs(u).max()))
+                jac = np.column_stack([(residual(u + eps * e) - r) / eps for e in np.eye(n)])
+                try:
+                    self._jinv = np.linalg.inv(jac)
+                except np.linalg.LinAlgError:
+                    break
+            du = -(self._jinv @ r)
             u_new = u + du
             r_new = residual(u_new)
-            # Broyden's update keeps the Jacobian good as the loop's coefficients drift
-            dr = r_new - r
-            self._jacobian = self._jacobian + np.outer(dr - self._jacobian @ du, du) / (du @ du)
+            # Broyden's "good" update of the inverse (Sherman-Morrison)
+            jdr = self._jinv @ (r_new - r)
+            denom = du @ jdr
+            if denom != 0.0 and np.isfinite(denom):
+                self._jinv += np.outer(du - jdr, du @ self._jinv) / denom
+            else:
+                self._jinv = None
             u, r = u_new, r_new
+        self._jinv = None
         raise LoopNotConverged(
             f"algebraic loop not solved at t = {clock.t:.6g} s after "
-            f"{self.coupling.max_iterations} iterations: residual {np.abs(r).max():.3e} "
+            f"{self.coupling.max_iterations} iterations: residual {float(np.abs(r).max()):.3e} "
             f"(tolerance {tol:g}) on {[c.target for c in self.tears]}")
 
     def _couple(self, clock: Clock, initial: bool = False):
@@ -333,8 +361,8 @@ class Master:
             self._strong(clock)
         else:
             if initial:
-                for s in self.sources:
-                    self._apply_source(s, clock)
+                for apply in self._apply_sources:
+                    apply(clock)
             self._loose(clock)
 
     # --- running -----------------------------------------------------------------------------
@@ -374,11 +402,13 @@ class Master:
         k = 0
         try:
             self.initialize(h_s, n * h_s)
+            steppers = [inst.stepper() for inst in self.instances.values()]
             for k in range(n + 1):
                 clock = Clock(k, h_s)
                 if k > 0:
-                    for inst in self.instances.values():
-                        inst.do_step((k - 1) * h_s, h_s)
+                    t = (k - 1) * h_s
+                    for step in steppers:
+                        step(t, h_s)
                     self._couple(clock)
                 last = k == n
                 if k % record_every == 0 or last:

@@ -25,7 +25,6 @@ from typing import Sequence, Tuple
 
 import numpy as np
 
-from .kinematics import tip_terms
 from .params import PAPER_ARM, ArmParameters, InertiaCoefficients
 
 #: Six independent entries of a symmetric 3x3 matrix: (11, 12, 13, 22, 23, 33).
@@ -97,9 +96,21 @@ def solve_sym3(m: Sym3, b: Sequence[float]):
 def generalized_forces(arm: ArmParameters, q, current, tau_d, f_tip):
     """tau_motor + tau_d + J^T F_tip (N.m), three floats."""
     kt = arm.kt_nm_per_a
-    jt = tip_terms(arm.lengths_m, q, (0.0, 0.0, 0.0))
     fx, fy = f_tip
-    return tuple(kt * current[i] + tau_d[i] + jt.jx[i] * fx + jt.jy[i] * fy for i in range(3))
+    if fx == 0.0 and fy == 0.0:  # most of the time: no tip force, no kinematics needed
+        return (kt * current[0] + tau_d[0], kt * current[1] + tau_d[1],
+                kt * current[2] + tau_d[2])
+    k = arm.coeffs
+    a1 = q[0]
+    a12 = a1 + q[1]
+    a123 = a12 + q[2]
+    # J^T F: the moment of F about each joint, r x F with r from the joint to the tip
+    x3, y3 = k.l3 * math.cos(a123), k.l3 * math.sin(a123)
+    x2, y2 = k.l2 * math.cos(a12) + x3, k.l2 * math.sin(a12) + y3
+    x1, y1 = k.l1 * math.cos(a1) + x2, k.l1 * math.sin(a1) + y2
+    return (kt * current[0] + tau_d[0] + x1 * fy - y1 * fx,
+            kt * current[1] + tau_d[1] + x2 * fy - y2 * fx,
+            kt * current[2] + tau_d[2] + x3 * fy - y3 * fx)
 
 
 def accelerations(arm: ArmParameters, q, qd, tau_total) -> Tuple[float, float, float]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Sequence, Tuple
+from typing import Callable, NamedTuple, Sequence, Tuple
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -23,8 +23,7 @@ Vec3 = Tuple[float, float, float]
 SOLVERS = ("rk4", "dop853", "lsoda")
 
 
-@dataclass(frozen=True)
-class Inputs:
+class Inputs(NamedTuple):
     """Plant inputs held over a step: armature currents (A), joint disturbance torques
     (N.m, acting on the arm) and a tip force (N, base frame, acting on the arm)."""
 
@@ -46,23 +45,30 @@ def joint_accelerations(arm: ArmParameters, q, qd, inputs: Inputs) -> Vec3:
 
 
 def step_rk4(arm: ArmParameters, q, qd, inputs: Inputs, h: float):
-    """One classical Runge-Kutta step of length h (s); returns (q, qd) as float tuples."""
+    """One classical Runge-Kutta step of length h (s); returns (q, qd) as float tuples.
+
+    Written out per joint: this is the inner loop of every plant step."""
     f = joint_accelerations
-    a1 = f(arm, q, qd, inputs)
+    q0, q1, q2 = q
+    v0, v1, v2 = qd
+    a = f(arm, q, qd, inputs)
     hh = 0.5 * h
-    q2 = [q[i] + hh * qd[i] for i in range(3)]
-    v2 = [qd[i] + hh * a1[i] for i in range(3)]
-    a2 = f(arm, q2, v2, inputs)
-    q3 = [q[i] + hh * v2[i] for i in range(3)]
-    v3 = [qd[i] + hh * a2[i] for i in range(3)]
-    a3 = f(arm, q3, v3, inputs)
-    q4 = [q[i] + h * v3[i] for i in range(3)]
-    v4 = [qd[i] + h * a3[i] for i in range(3)]
-    a4 = f(arm, q4, v4, inputs)
+    qb = (q0 + hh * v0, q1 + hh * v1, q2 + hh * v2)
+    vb = (v0 + hh * a[0], v1 + hh * a[1], v2 + hh * a[2])
+    b = f(arm, qb, vb, inputs)
+    qc = (q0 + hh * vb[0], q1 + hh * vb[1], q2 + hh * vb[2])
+    vc = (v0 + hh * b[0], v1 + hh * b[1], v2 + hh * b[2])
+    c = f(arm, qc, vc, inputs)
+    qe = (q0 + h * vc[0], q1 + h * vc[1], q2 + h * vc[2])
+    ve = (v0 + h * c[0], v1 + h * c[1], v2 + h * c[2])
+    d = f(arm, qe, ve, inputs)
     h6 = h / 6.0
-    q_new = tuple(q[i] + h6 * (qd[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i]) for i in range(3))
-    qd_new = tuple(qd[i] + h6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(3))
-    return q_new, qd_new
+    return ((q0 + h6 * (v0 + 2.0 * (vb[0] + vc[0]) + ve[0]),
+             q1 + h6 * (v1 + 2.0 * (vb[1] + vc[1]) + ve[1]),
+             q2 + h6 * (v2 + 2.0 * (vb[2] + vc[2]) + ve[2])),
+            (v0 + h6 * (a[0] + 2.0 * (b[0] + c[0]) + d[0]),
+             v1 + h6 * (a[1] + 2.0 * (b[1] + c[1]) + d[1]),
+             v2 + h6 * (a[2] + 2.0 * (b[2] + c[2]) + d[2])))
 
 
 def substeps(dt: float, max_substep_s: float) -> int:
