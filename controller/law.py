@@ -63,6 +63,8 @@ class ControllerConfig:
 
     td_filter_s : time constant (s) of a first-order low-pass on Td*; 0 = no filter.
     in_sample_s : IN is re-evaluated every in_sample_s (s) and held; 0 = at every call.
+    in_scale : the estimate is multiplied by this factor (1: as estimated); for studies of
+        how accurate IN must be.
     min_det_m2, damping : below |det Ja| = min_det_m2 the RMAC solve is damped.
     """
 
@@ -73,12 +75,14 @@ class ControllerConfig:
     phi0_rad: float = 0.379083
     td_filter_s: float = 0.0
     in_sample_s: float = 0.0
+    in_scale: float = 1.0
     min_det_m2: float = 1e-4
     damping: float = 1e-2
 
     def __post_init__(self):
         # names as the FMU parameters call them, so a message points at what to fix
-        positive = [("Kt", self.kt_nm_per_a), ("jacobian_damping", self.damping)]
+        positive = [("Kt", self.kt_nm_per_a), ("jacobian_damping", self.damping),
+                    ("IN_scale", self.in_scale)]
         positive += [(f"l[{i + 1}]", v) for i, v in enumerate(self.lengths_m)]
         nonnegative = [("Td_filter", self.td_filter_s), ("IN_sample_period", self.in_sample_s),
                        ("jacobian_min_det", self.min_det_m2)]
@@ -148,7 +152,12 @@ def control(config: ControllerConfig, estimator, state: ControllerState, t: floa
     """
     rm = rmac(config, meas, ref) if outer is None else outer
     if inertia is None:
-        inertia = estimator(meas.q) if _sample_due(config, state, t) else state.in_held
+        if _sample_due(config, state, t):
+            inertia = estimator(meas.q)
+            if config.in_scale != 1.0:
+                inertia = tuple(config.in_scale * v for v in inertia)
+        else:
+            inertia = state.in_held
     td_raw = disturbance_estimate(inertia, meas.tau, meas.qdd)
     td = td_raw
     if config.td_filter_s > 0 and state.td_filtered is not None:

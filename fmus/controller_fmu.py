@@ -81,6 +81,8 @@ class AfcaflController(FmuModel):
             type="String", start=""),
         Var("Td_filter", "parameter", "time constant of a low-pass filter on Td*; 0: none",
             declared_type="Time", start=0.0, min=0.0),
+        Var("IN_scale", "parameter", "factor on the estimated IN (1: as estimated)",
+            declared_type="Gain", start=1.0, min=0.0),
         Var("IN_sample_period", "parameter",
             "IN is re-estimated every period and held; 0: at every communication point",
             declared_type="Time", start=0.0, min=0.0),
@@ -125,7 +127,8 @@ class AfcaflController(FmuModel):
             self.config = ControllerConfig(
                 mode=mode, gains=PDGains(v("Kp"), v("Kd")), kt_nm_per_a=v("Kt"),
                 lengths_m=v("l"), phi0_rad=v("phi0"), td_filter_s=v("Td_filter"),
-                in_sample_s=v("IN_sample_period"), min_det_m2=v("jacobian_min_det"),
+                in_sample_s=v("IN_sample_period"), in_scale=v("IN_scale"),
+                min_det_m2=v("jacobian_min_det"),
                 damping=v("jacobian_damping"))
         except ValueError as e:
             raise ParameterError(str(e)) from None

@@ -139,6 +139,36 @@ def fuzzy_evaluation(stock_calls: int = 10) -> Dict[str, dict]:
     return out
 
 
+def sweep_throughput(runs: int = 16, t_end_s: float = 0.2, fmu_dir: Path = FMU_DIR) -> Dict:
+    """Runs per second of a small study with 1 and with 2 local dask workers, measured in
+    the same call. Each cluster is warmed up (one run per worker: FMUs extracted,
+    instances made) before the timed batch."""
+    import tempfile
+
+    from .scenario import Scenario
+    from .sweep import Study, make_client, run_study
+
+    base = Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s, record_every=100)
+    study = Study("bench", base, grid=(("controller_parameters.IN_scale",
+                                        tuple(1.0 + 1e-3 * i for i in range(runs))),))
+    out = {}
+    for workers in (1, 2):
+        client, cluster = make_client(workers=workers)
+        try:
+            with tempfile.TemporaryDirectory(prefix="afcafl_bench_sweep_") as tmp:
+                warm = Study("warm", base, grid=(("controller_parameters.IN_scale",
+                                                  (1.0,) * workers),))
+                run_study(warm, Path(tmp) / "warm", fmu_dir, client=client, progress=False)
+                t0 = time.perf_counter()
+                run_study(study, Path(tmp) / "runs", fmu_dir, client=client, progress=False)
+                out[workers] = runs / (time.perf_counter() - t0)
+        finally:
+            client.close()
+            cluster.close()
+    return {"runs": runs, "t_end_s": t_end_s, "sweep_runs_per_s_1": out[1],
+            "sweep_runs_per_s_2": out[2], "sweep_speedup_2_over_1": out[2] / out[1]}
+
+
 def write_json(figures: Dict[str, object], path: Path = BENCH_JSON) -> Path:
     """Merge figures into bench.json (medians as plain numbers)."""
     path.parent.mkdir(parents=True, exist_ok=True)

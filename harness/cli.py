@@ -87,7 +87,7 @@ def cmd_analyze(args) -> int:
 def cmd_bench(args) -> int:
     from . import bench
     figures = {}
-    everything = not (args.plant or args.fuzzy or args.loop or args.campaign)
+    everything = not (args.plant or args.fuzzy or args.loop or args.campaign or args.sweep)
     if args.loop or everything:
         r = bench.closed_loop(repeats=args.repeats, fmu_dir=args.fmu_dir)
         u = r["us_per_step"]
@@ -131,7 +131,26 @@ def cmd_bench(args) -> int:
         print(f"(e) the full paper campaign: {c['runs']} runs in {c['campaign_wall_s']:.1f} s wall "
               f"on {c['workers']} workers")
         figures.update(campaign_wall_s=c["campaign_wall_s"])
+    if args.sweep or everything:
+        w = bench.sweep_throughput(fmu_dir=args.fmu_dir)
+        print(f"sweep of {w['runs']} runs ({w['t_end_s']:g} s each) on dask: 1 worker "
+              f"{w['sweep_runs_per_s_1']:.2f} runs/s, 2 workers {w['sweep_runs_per_s_2']:.2f} "
+              f"runs/s, speed-up {w['sweep_speedup_2_over_1']:.2f}x")
+        figures.update({k: w[k] for k in ("sweep_runs_per_s_1", "sweep_runs_per_s_2",
+                                          "sweep_speedup_2_over_1")})
     print(f"written to {bench.write_json(figures)}")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from .sweep import load_study, run_study
+    from .sweep_plot import plot_study
+    study = load_study(args.study)
+    out = args.out or Path("results") / "sweeps" / study.name
+    table = run_study(study, out, args.fmu_dir, args.scheduler, args.workers, args.resume,
+                      progress=not args.quiet, limit=args.limit)
+    plots = plot_study(study, table)
+    print(f"table: {table}" + "".join(f"\nplot: {p}" for p in plots))
     return 0
 
 
@@ -196,9 +215,27 @@ def parser() -> argparse.ArgumentParser:
                    help="(d): one fuzzy evaluation, fast evaluator vs skfuzzy")
     k.add_argument("--campaign", action="store_true", help="(e): the full paper campaign")
     k.add_argument("--plant", action="store_true", help="one plant doStep, FMU vs library")
+    k.add_argument("--sweep", action="store_true",
+                   help="runs per second of a dask study with 1 and 2 local workers")
     k.add_argument("--repeats", type=int, default=5, help="repeats of each loop measurement")
     k.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
     k.set_defaults(func=cmd_bench)
+
+    w = sub.add_parser("sweep", help="a batch study (grid or Monte Carlo) on dask",
+                       description="Run a study file's runs on a dask.distributed cluster (a "
+                       "local one by default) and plot them. Rows go to OUT/runs.csv as runs "
+                       "finish; --resume continues an interrupted study.")
+    w.add_argument("study", type=Path, help="study TOML file (see harness/studies/)")
+    w.add_argument("--out", type=Path, default=None, help="folder (default results/sweeps/NAME)")
+    w.add_argument("--scheduler", default=None,
+                   help="address of an existing dask scheduler, e.g. tcp://10.0.0.5:8786")
+    w.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default: the cores); ignored with --scheduler")
+    w.add_argument("--resume", action="store_true", help="continue the study in OUT")
+    w.add_argument("--limit", type=int, default=None, help="run at most this many new runs")
+    w.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.set_defaults(func=cmd_sweep)
 
     ch = sub.add_parser("check", help="the FMI conformance suite on the built FMUs",
                         description="fmpy validation, model description completeness, call "
@@ -222,7 +259,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
-    except (FileNotFoundError, ValueError) as e:
+    except (FileNotFoundError, ValueError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
 

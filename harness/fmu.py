@@ -320,6 +320,40 @@ class Instance:
                           lambda: self._slave.deSerializeFMUstate(bytes(data)))
 
 
+class InstancePool:
+    """Instances kept for reuse across runs in one process (keyed by FMU hash and instance
+    name): a run takes one, fmi2Reset makes it as good as new, and it goes back afterwards.
+    Instantiating (importing the model, building the fuzzy evaluator) costs far more."""
+
+    def __init__(self):
+        self._free: Dict[Tuple[str, str], List[Instance]] = {}
+
+    def acquire(self, fmu, name: str, logging_on: bool = False, echo=None) -> "Instance":
+        loaded = fmu if isinstance(fmu, LoadedFmu) else load(fmu)
+        free = self._free.get((loaded.sha256, name), [])
+        while free:
+            inst = free.pop()
+            try:
+                inst.reset()
+            except FmuError:
+                inst.free()
+                continue
+            inst.messages.clear()
+            inst._echo = echo
+            return inst
+        return Instance(loaded, name, logging_on=logging_on, echo=echo)
+
+    def release(self, inst: "Instance"):
+        if inst._alive:
+            self._free.setdefault((inst.fmu.sha256, inst.name), []).append(inst)
+
+    def clear(self):
+        for insts in self._free.values():
+            for inst in insts:
+                inst.free()
+        self._free.clear()
+
+
 class RealPort:
     """Fast access to a fixed list of Real variables of one instance: value references and
     buffers are built once, each get/set is one raw FMI call. ``values`` is a numpy view of

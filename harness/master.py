@@ -28,7 +28,7 @@ import networkx as nx
 import numpy as np
 
 from .disturbances import Clock
-from .fmu import FmuError, Instance, load
+from .fmu import FmuError, Instance, InstancePool, load
 
 
 @dataclass(frozen=True)
@@ -110,17 +110,18 @@ class Master:
 
     def __init__(self, components: Sequence[Component], connections: Sequence[Connection],
                  sources: Sequence[Source] = (), coupling: Coupling = Coupling(),
-                 logging_on: bool = False, echo=None):
+                 logging_on: bool = False, echo=None, pool: Optional[InstancePool] = None):
         self.components = {c.name: c for c in components}
         if len(self.components) != len(components):
             raise ValueError("instance names must be unique")
         self.connections = list(connections)
         self.sources = list(sources)
         self.coupling = coupling
+        self.pool = pool
         self.instances: Dict[str, Instance] = {}
         for c in components:
-            self.instances[c.name] = Instance(load(c.fmu), c.name, logging_on=logging_on,
-                                              echo=echo)
+            self.instances[c.name] = (pool.acquire(c.fmu, c.name, logging_on, echo) if pool
+                                      else Instance(load(c.fmu), c.name, logging_on, echo))
         self._check_connections()
         self.loop_iterations = 0
         self.residual_evaluations = 0
@@ -385,8 +386,10 @@ class Master:
 
         ``monitor`` (optional) has ``reads`` (variable names) and ``update(clock, values)``,
         called at every communication point; a string it returns ends the run as diverged.
-        Non-finite recorded values, any FMU error and an unsolvable loop also end the run as
-        diverged, with the time and the reason (run never raises for those).
+        Non-finite recorded values, any FMU error and an unsolvable loop after t = 0 also end
+        the run as diverged, with the time and the reason (run never raises for those); a
+        failure to initialize (bad parameters, no solution at t = 0) raises FmuError or
+        LoopNotConverged.
         """
         if not (h_s > 0 and math.isfinite(h_s)):
             raise ValueError(f"communication step must be > 0, got {h_s!r}")
@@ -400,8 +403,8 @@ class Master:
         t0 = _time.perf_counter()
         diverged, reason, at = False, "", None
         k = 0
+        self.initialize(h_s, n * h_s)  # a failure here is a configuration error: it raises
         try:
-            self.initialize(h_s, n * h_s)
             steppers = [inst.stepper() for inst in self.instances.values()]
             for k in range(n + 1):
                 clock = Clock(k, h_s)
@@ -435,8 +438,12 @@ class Master:
                          self.residual_evaluations, _time.perf_counter() - t0)
 
     def free(self):
+        """Free the instances, or give them back to the pool they came from."""
         for inst in self.instances.values():
-            inst.free()
+            if self.pool is not None:
+                self.pool.release(inst)
+            else:
+                inst.free()
 
     def __enter__(self):
         return self

@@ -25,14 +25,14 @@ from plant.params import PHI0_RAD, ArmParameters
 from .fmu import load
 from .master import Component, Connection, Coupling, Master, RunResult
 from .scenario import Scenario
-from .sources import DisturbanceSource, ReferenceSource
+from .sources import DisturbanceSource, ReferenceSource, SensorNoise
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_DIR = ROOT / "fmus" / "build"
 PLANT_FMU, CONTROLLER_FMU = "ThreeLinkArm.fmu", "AfcaflController.fmu"
 DIVERGENCE_BOUND_M = 0.5   # a tip this far from its reference has diverged
 SIGNALS = ("q", "qd", "qdd", "tau")
-ORDER = ("reference", "controller", "disturbance", "plant")  # loose: Gauss-Seidel order
+ORDER = ("reference", "noise", "controller", "disturbance", "plant")  # loose: Gauss-Seidel
 RECORD = (["plant.x", "plant.y", "controller.x_ref", "controller.y_ref"]
           + [f"plant.q[{i}]" for i in (1, 2, 3)] + [f"controller.I[{i}]" for i in (1, 2, 3)]
           + [f"controller.IN[{i}]" for i in (1, 2, 3)]
@@ -106,7 +106,7 @@ def start_configuration(scenario: Scenario) -> tuple:
     return tuple(inverse_kinematics((start.x, start.y), phi0, ArmParameters(lengths_m=lengths)))
 
 
-def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR) -> Master:
+def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None) -> Master:
     plant_params = dict(scenario.plant_parameters)
     if not any(k.startswith("q0[") for k in plant_params):
         plant_params.update({f"q0[{i + 1}]": v for i, v in enumerate(start_configuration(scenario))})
@@ -114,19 +114,27 @@ def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR) -> Master:
                          **dict(scenario.controller_parameters)}
     components = [Component("plant", str(Path(fmu_dir) / PLANT_FMU), plant_params),
                   Component("controller", str(Path(fmu_dir) / CONTROLLER_FMU), controller_params)]
+    noisy = {s: sd for s, sd in scenario.noise.items() if sd > 0}
     connections = [Connection(f"plant.{s}[{i}]", f"controller.{s}[{i}]")
-                   for s in SIGNALS for i in (1, 2, 3)]
+                   for s in SIGNALS if s not in noisy for i in (1, 2, 3)]
     connections += [Connection(f"controller.I[{i}]", f"plant.I[{i}]") for i in (1, 2, 3)]
     sources = [ReferenceSource(scenario.make_trajectory()),
                DisturbanceSource(scenario.make_disturbance())]
-    coupling = Coupling(kind=scenario.coupling, order=ORDER, jacobi=scenario.jacobi)
-    return Master(components, connections, sources, coupling)
+    if noisy:  # the noisy signals reach the controller through the noise source instead
+        sources.append(SensorNoise([(f"plant.{s}[{i}]", f"controller.{s}[{i}]", sd)
+                                    for s, sd in noisy.items() for i in (1, 2, 3)],
+                                   scenario.noise_seed))
+    present = {"plant", "controller"} | {s.name for s in sources}
+    coupling = Coupling(kind=scenario.coupling, order=tuple(n for n in ORDER if n in present),
+                        jacobi=scenario.jacobi)
+    return Master(components, connections, sources, coupling, pool=pool)
 
 
-def run_scenario(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None):
-    """Run one scenario; returns (RunResult, RunSummary)."""
+def run_scenario(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None, pool=None):
+    """Run one scenario; returns (RunResult, RunSummary). With an InstancePool the FMU
+    instances are reused (fmi2Reset) instead of instantiated anew."""
     monitor = TrackingMonitor(scenario.make_trajectory())
-    with build_master(scenario, fmu_dir) as master:
+    with build_master(scenario, fmu_dir, pool) as master:
         result = master.run(scenario.step_s, scenario.t_end_s, RECORD, scenario.record_every,
                             monitor=monitor, progress=progress)
     finite = monitor.count > 0

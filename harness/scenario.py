@@ -38,6 +38,8 @@ class Scenario:
     plant_parameters: Mapping[str, object] = field(default_factory=dict)
     controller_parameters: Mapping[str, object] = field(default_factory=dict)
     record_every: int = 10
+    noise: Mapping[str, float] = field(default_factory=dict)  # signal (q, qd, qdd, tau) -> sigma
+    noise_seed: int = 0
     label: str = ""                            # the controller entry's name in a campaign
     name: str = ""                             # the disturbance scenario's name in a campaign
 
@@ -57,6 +59,15 @@ class Scenario:
             raise ScenarioError(f"t_end_s = {self.t_end_s!r} must be positive")
         if not (isinstance(self.record_every, int) and self.record_every >= 1):
             raise ScenarioError(f"record_every = {self.record_every!r} must be an integer >= 1")
+        unknown = set(self.noise) - {"q", "qd", "qdd", "tau"}
+        if unknown:
+            raise ScenarioError(f"noise on unknown signals {sorted(unknown)}; the measured "
+                                "signals are q, qd, qdd, tau")
+        if any(not (isinstance(v, (int, float)) and v >= 0) for v in self.noise.values()):
+            raise ScenarioError(f"noise sigmas must be numbers >= 0, got {dict(self.noise)}")
+        if self.coupling == "strong" and {"qdd", "tau"} & set(self.noise):
+            raise ScenarioError("noise on qdd or tau needs loose coupling: with strong coupling "
+                                "those signals are inside the solved algebraic loop")
         try:
             self.make_disturbance()
             self.make_trajectory()

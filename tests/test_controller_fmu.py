@@ -22,7 +22,7 @@ CONTRACT = {
     "parameter": {"mode", "Kp", "Kd", "Kt", "l[1]", "l[2]", "l[3]", "phi0",
                   "m[1]", "m[2]", "m[3]", "m_payload",  # mode afc_model only
                   # fuzzy-system and solver settings
-                  "fuzzy_diagonal", "fuzzy_full", "Td_filter", "IN_sample_period",
+                  "fuzzy_diagonal", "fuzzy_full", "Td_filter", "IN_sample_period", "IN_scale",
                   "jacobian_min_det", "jacobian_damping"},
 }
 RNG = np.random.default_rng(5)
@@ -144,6 +144,7 @@ def _errors(c):
     ("Kt", 0.0, "Kt = 0.0 must be > 0"),
     ("l[3]", -0.2, "l[3] = -0.2 must be > 0"),
     ("IN_sample_period", -1.0, "IN_sample_period = -1.0 must be >= 0"),
+    ("IN_scale", 0.0, "IN_scale = 0.0 must be > 0"),
 ])
 def test_bad_parameters_are_fmi2Error_naming_them(controller_fmu, name, value, text):
     with Instance(controller_fmu, "ctrl") as c:

@@ -136,3 +136,12 @@ def test_bad_configuration_names_the_parameter():
         ControllerConfig(kt_nm_per_a=0.0)
     with pytest.raises(ValueError, match=r"l\[2\] = nan is not finite"):
         ControllerConfig(lengths_m=(0.25, float("nan"), 0.2))
+
+
+def test_in_scale_multiplies_the_estimate():
+    meas, ref, inertia = random_case()
+    base = control(ControllerConfig(mode=Mode.AFCAFL_FULL), lambda q: sym6(inertia),
+                   ControllerState(), 0.0, meas, ref)
+    half = control(ControllerConfig(mode=Mode.AFCAFL_FULL, in_scale=0.5),
+                   lambda q: sym6(inertia), ControllerState(), 0.0, meas, ref)
+    np.testing.assert_allclose(half.inertia, 0.5 * np.array(base.inertia), rtol=1e-15)

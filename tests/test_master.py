@@ -8,7 +8,7 @@ from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelI
 from controller.law import ControllerConfig, Mode
 from harness.direct import run_direct
 from harness.disturbances import PAPER_DISTURBANCES
-from harness.master import Coupling
+from harness.master import Coupling, LoopNotConverged
 from harness.runner import build_master, run_scenario
 from harness.scenario import Scenario
 from plant import PAPER_ARM
@@ -60,10 +60,8 @@ def test_unsolvable_loop_ends_the_run_with_time_and_residual(monkeypatch):
                  t_end_s=0.01)
     master = build_master(s)
     master.coupling = Coupling(kind="strong", tolerance=1e-300, max_iterations=2)
-    with master:
-        result = master.run(s.step_s, s.t_end_s, ["plant.x"])
-    assert result.diverged
-    assert "algebraic loop not solved at t = 0" in result.reason and "residual" in result.reason
+    with master, pytest.raises(LoopNotConverged, match="not solved at t = 0 s .* residual"):
+        master.run(s.step_s, s.t_end_s, ["plant.x"])  # at t = 0 it is a configuration error
 
 
 def test_pulse_edges_fall_on_communication_points():

@@ -1,0 +1,366 @@
+"""Batch studies on dask.distributed: grids and Monte Carlo draws over scenario parameters.
+
+A study file (TOML) names a base scenario (a run of a campaign file, plus overrides),
+variants (sets of fields that go together, e.g. controller and coupling), grid axes
+(values) and drawn axes (distributions with a seed). Axis names address scenario fields:
+``step_s``, ``controller``, ``controller_parameters.IN_scale``,
+``disturbance_params.force_n[0]``, ``plant_parameters.m_payload``, ``noise.qdd``,
+``noise_seed`` ...
+
+Runs go to a dask.distributed cluster (a LocalCluster of worker processes by default, or
+``scheduler="tcp://HOST:PORT"``). Each run is a small picklable ``RunSpec``; local workers
+read the FMUs from the build folder, remote ones get them sent once (scattered bytes);
+each worker process extracts each FMU once, keyed by its hash, and reuses instances across
+runs with fmi2Reset (harness.fmu.InstancePool).
+Rows are appended to DIR/runs.csv as runs finish, so ``resume=True`` continues an
+interrupted study; a run that fails, or kills its worker, is recorded with its error.
+"""
+from __future__ import annotations
+
+import copy
+import csv
+import hashlib
+import json
+import math
+import os
+import random
+import re
+import tempfile
+import time
+import tomllib
+from dataclasses import dataclass, field, replace
+from itertools import product
+from pathlib import Path
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+
+from tqdm import tqdm
+
+from .runner import CONTROLLER_FMU, FMU_DIR, PLANT_FMU
+from .scenario import PAPER_CAMPAIGN, Scenario, ScenarioError, load_campaign
+
+STUDIES = Path(__file__).resolve().parent / "studies"
+DEFAULT_METRICS = ("max_error_mm", "rms_error_mm", "diverged", "diverged_at_s", "wall_s")
+METRICS = DEFAULT_METRICS + ("steps", "reason", "IN_min", "IN_max", "loop_iterations")
+_PATH = re.compile(r"^(?P<field>[a-z_]+)(\.(?P<key>[A-Za-z_][\w\[\]]*?))?(\[(?P<index>\d+)\])?$")
+
+
+class StudyError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class Draw:
+    """A random axis: ``uniform = [low, high]``, ``normal = [mean, sd]``, ``choice = [...]``,
+    ``integers = [low, high]`` (inclusive); ``step`` rounds a draw to multiples of it."""
+
+    kind: str
+    args: Tuple
+    step: Optional[float] = None
+
+    def sample(self, rng: random.Random):
+        if self.kind == "uniform":
+            v = rng.uniform(*self.args)
+        elif self.kind == "normal":
+            v = rng.gauss(*self.args)
+        elif self.kind == "integers":
+            return rng.randint(*self.args)
+        else:
+            return rng.choice(self.args)
+        return round(v / self.step) * self.step if self.step else v
+
+
+@dataclass(frozen=True)
+class Study:
+    name: str
+    base: Scenario
+    variants: Tuple[Mapping[str, object], ...] = ({},)
+    grid: Tuple[Tuple[str, Tuple], ...] = ()
+    draws: Tuple[Tuple[str, Draw], ...] = ()
+    samples: int = 0
+    seed: int = 0
+    metrics: Tuple[str, ...] = DEFAULT_METRICS
+    description: str = ""
+
+    @property
+    def axes(self) -> List[str]:
+        names = []
+        for v in self.variants:
+            names += [k for k in v if k not in names]
+        return names + [n for n, _ in self.grid] + [n for n, _ in self.draws]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a study: small and picklable, sent to a worker."""
+
+    index: int
+    scenario: Scenario
+    values: Mapping[str, object] = field(default_factory=dict)
+
+
+# --- study files -----------------------------------------------------------------------------
+
+def set_path(scenario: Scenario, path: str, value) -> Scenario:
+    """A copy of the scenario with the field at ``path`` set (see the module docstring)."""
+    m = _PATH.match(path)
+    if not m or m["field"] not in Scenario.__dataclass_fields__:
+        raise StudyError(f"axis {path!r} does not name a scenario field; fields are "
+                         f"{sorted(Scenario.__dataclass_fields__)}")
+    name, key, index = m["field"], m["key"], m["index"]
+    if key is None and index is None:
+        return replace(scenario, **{name: value})
+    current = copy.deepcopy(getattr(scenario, name))
+    if key is None:
+        current = list(current)
+        current[int(index)] = value
+    elif not isinstance(current, Mapping):
+        raise StudyError(f"axis {path!r}: {name} has no keys")
+    else:
+        current = dict(current)
+        if index is not None:
+            item = list(current.get(key, []))
+            if int(index) >= len(item):
+                raise StudyError(f"axis {path!r}: {name}.{key} has no element {index} "
+                                 f"(it is {item!r}; set it in [base] first)")
+            item[int(index)] = value
+            current[key] = item
+        else:
+            current[key] = value
+    try:
+        return replace(scenario, **{name: current})
+    except (ScenarioError, TypeError, ValueError) as e:
+        raise StudyError(f"axis {path!r} = {value!r}: {e}") from None
+
+
+def _draw(path: str, spec) -> Draw:
+    if not isinstance(spec, Mapping):
+        raise StudyError(f"draw {path!r} must be a table like {{ uniform = [0, 1] }}")
+    spec = dict(spec)
+    step = spec.pop("step", None)
+    if len(spec) != 1 or next(iter(spec)) not in ("uniform", "normal", "choice", "integers"):
+        raise StudyError(f"draw {path!r}: give one of uniform, normal, choice, integers "
+                         f"(and optionally step), got {sorted(spec)}")
+    kind, args = next(iter(spec.items()))
+    if not isinstance(args, list) or (kind != "choice" and len(args) != 2) or not args:
+        raise StudyError(f"draw {path!r}: {kind} needs a list of "
+                         f"{'values' if kind == 'choice' else 'two numbers'}, got {args!r}")
+    return Draw(kind, tuple(args), step)
+
+
+def load_study(path: Path) -> Study:
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise StudyError(f"cannot read study {path}: {e}") from None
+    meta = dict(doc.get("study", {}))
+    unknown = set(meta) - {"name", "description", "campaign", "base_run", "metrics", "seed",
+                           "samples"}
+    if unknown:
+        raise StudyError(f"{path} [study]: unknown keys {sorted(unknown)}")
+    campaign = meta.get("campaign")
+    campaign = PAPER_CAMPAIGN if campaign in (None, "paper") else (path.parent / campaign)
+    runs = {s.run_id: s for s in load_campaign(campaign)[1]}
+    base_run = meta.get("base_run")
+    if base_run not in runs:
+        raise StudyError(f"{path}: base_run {base_run!r} is not a run of {campaign}; it has "
+                         f"{', '.join(sorted(runs))}")
+    base = runs[base_run]
+    for k, v in doc.get("base", {}).items():
+        base = _set_table(base, k, v)
+    metrics = tuple(meta.get("metrics", DEFAULT_METRICS))
+    bad = set(metrics) - set(METRICS)
+    if bad:
+        raise StudyError(f"{path}: unknown metrics {sorted(bad)}; choose from {list(METRICS)}")
+    grid = tuple((k, tuple(v) if isinstance(v, list) else (v,))
+                 for k, v in doc.get("grid", {}).items())
+    draws_doc = dict(doc.get("draws", {}))
+    draws = tuple((k, _draw(k, v)) for k, v in draws_doc.items())
+    samples = int(meta.get("samples", 0))
+    if draws and samples < 1:
+        raise StudyError(f"{path}: [draws] need [study] samples >= 1")
+    variants = tuple(dict(v) for v in doc.get("variants", [])) or ({},)
+    study = Study(meta.get("name", path.stem), base, variants, grid, draws, samples,
+                  int(meta.get("seed", 0)), metrics, meta.get("description", ""))
+    expand(study)  # every combination must make a valid scenario: fail now, not on a worker
+    return study
+
+
+def _set_table(scenario: Scenario, key: str, value) -> Scenario:
+    if isinstance(value, Mapping) and key in Scenario.__dataclass_fields__:
+        for k, v in value.items():
+            scenario = set_path(scenario, f"{key}.{k}", v)
+        return scenario
+    return set_path(scenario, key, value)
+
+
+def expand(study: Study) -> List[RunSpec]:
+    """Every run of the study, numbered: variants x grid (x draws, seeded)."""
+    runs = []
+    grid_names = [n for n, _ in study.grid]
+    rng = random.Random(study.seed)
+    draws = [[(n, d.sample(rng)) for n, d in study.draws] for _ in range(study.samples)] \
+        if study.draws else [[]]
+    for variant in study.variants:
+        for combo in product(*(values for _, values in study.grid)):
+            for drawn in draws:
+                values = {**variant, **dict(zip(grid_names, combo)), **dict(drawn)}
+                s = study.base
+                for k, v in values.items():
+                    s = set_path(s, k, v)
+                runs.append(RunSpec(len(runs), s, values))
+    return runs
+
+
+# --- running ---------------------------------------------------------------------------------
+
+_WORKER_FMUS: Dict[str, Path] = {}
+_WORKER_POOL = None
+
+
+def _materialize(fmus: Mapping[str, bytes]) -> Path:
+    """Write the scattered FMU bytes to this worker's disk once; returns their folder."""
+    digest = hashlib.sha256(b"".join(fmus[k] for k in sorted(fmus))).hexdigest()[:16]
+    if digest not in _WORKER_FMUS:
+        folder = Path(tempfile.gettempdir()) / f"afcafl_sweep_fmus_{os.getpid()}_{digest}"
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, data in fmus.items():
+            (folder / name).write_bytes(data)
+        _WORKER_FMUS[digest] = folder
+    return _WORKER_FMUS[digest]
+
+
+def run_spec(spec: RunSpec, fmus, metrics: Sequence[str]) -> dict:
+    """Run one spec (on a worker): a row of the table. Never raises for a failed run."""
+    global _WORKER_POOL
+    from .fmu import InstancePool
+    from .runner import run_scenario
+    if _WORKER_POOL is None:
+        _WORKER_POOL = InstancePool()
+    t0 = time.perf_counter()
+    row = {"index": spec.index, **{k: _cell(v) for k, v in spec.values.items()}}
+    try:
+        folder = _materialize(fmus) if isinstance(fmus, Mapping) else Path(fmus)
+        _, summary = run_scenario(spec.scenario, folder, pool=_WORKER_POOL)
+        got = summary.to_dict()
+        for m in metrics:
+            value = got[m]
+            if isinstance(value, list):
+                row.update({f"{m}_{i + 1}": v for i, v in enumerate(value)})
+            else:
+                row[m] = value
+        row["error"] = ""
+    except Exception as e:  # recorded, the study goes on
+        row.update({m: None for m in metrics})
+        row["error"] = f"{type(e).__name__}: {e}"
+    row["run_wall_s"] = time.perf_counter() - t0
+    row["worker"] = os.getpid()
+    return row
+
+
+def _cell(v):
+    return json.dumps(v) if isinstance(v, (list, tuple, dict)) else v
+
+
+def _done(table: Path) -> Dict[int, dict]:
+    if not table.exists():
+        return {}
+    with table.open(newline="") as f:
+        return {int(r["index"]): r for r in csv.DictReader(f)}
+
+
+def _columns(study: Study) -> List[str]:
+    cols = ["index"] + study.axes
+    for m in study.metrics:
+        cols += [f"{m}_{i}" for i in (1, 2, 3)] if m in ("IN_min", "IN_max") else [m]
+    return cols + ["error", "run_wall_s", "worker"]
+
+
+def make_client(scheduler: Optional[str] = None, workers: Optional[int] = None):
+    """A dask client: to ``scheduler`` if given, else to a new LocalCluster of processes."""
+    from dask.distributed import Client, LocalCluster
+    if scheduler:
+        return Client(scheduler), None
+    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
+                           processes=True, dashboard_address=":0", silence_logs=40)
+    return Client(cluster), cluster
+
+
+def run_study(study: Study, out_dir: Path, fmu_dir: Path = FMU_DIR,
+              scheduler: Optional[str] = None, workers: Optional[int] = None,
+              resume: bool = False, progress: bool = True, client=None,
+              limit: Optional[int] = None) -> Path:
+    """Run the study's missing runs on dask; returns DIR/runs.csv. ``limit`` stops after
+    that many new runs (for trying a study out)."""
+    from dask.distributed import as_completed
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table = out_dir / "runs.csv"
+    specs = expand(study)
+    if table.exists() and not resume:
+        raise StudyError(f"{table} exists: resume it with --resume or write to another --out")
+    done = _done(table)
+    todo = [s for s in specs if s.index not in done][:limit]
+    (out_dir / "study.json").write_text(json.dumps(
+        {"name": study.name, "description": study.description, "runs": len(specs),
+         "axes": study.axes, "metrics": list(study.metrics), "base": study.base.to_dict()},
+        indent=2, default=str))
+    own = client is None
+    cluster = None
+    if own:
+        client, cluster = make_client(scheduler, workers)
+    columns = _columns(study)
+    failed = sum(1 for r in done.values() if r.get("error"))
+    bar = tqdm(total=len(specs), initial=len(done), desc=study.name, unit="run",
+               disable=not progress)
+    try:
+        if scheduler is None:  # local workers read the FMUs where they are
+            shipped = str(Path(fmu_dir).resolve())
+        else:  # remote workers get the FMU files themselves, once each
+            fmus = {n: (Path(fmu_dir) / n).read_bytes() for n in (PLANT_FMU, CONTROLLER_FMU)}
+            shipped = client.scatter(fmus, broadcast=True, hash=False) if todo else None
+        futures = {client.submit(run_spec, s, shipped, study.metrics, pure=False): s
+                   for s in todo}
+        with table.open("a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+            if not done:
+                writer.writeheader()
+            for fut in as_completed(futures):
+                spec = futures[fut]
+                try:
+                    row = fut.result()
+                except Exception as e:  # the worker died (KilledWorker) or the task broke
+                    row = {"index": spec.index, **{k: _cell(v) for k, v in spec.values.items()},
+                           "error": f"{type(e).__name__}: {e}"}
+                failed += bool(row.get("error"))
+                writer.writerow(row)
+                f.flush()  # a finished run is never lost
+                bar.set_postfix(failed=failed)
+                bar.update()
+    finally:
+        bar.close()
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    return table
+
+
+def read_table(table: Path) -> List[dict]:
+    """The rows of runs.csv with numbers as floats, flags as bools, empty cells as None."""
+    def convert(v):
+        if v in ("", None):
+            return None
+        if v in ("True", "False"):
+            return v == "True"
+        try:
+            return float(v)
+        except ValueError:
+            return v
+    with Path(table).open(newline="") as f:
+        return [{k: convert(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def finite(x) -> bool:
+    return isinstance(x, float) and math.isfinite(x)

@@ -1,0 +1,109 @@
+"""Batch studies on a dask LocalCluster: end to end, resume, a failing run recorded."""
+import pytest
+
+from harness.scenario import Scenario
+from harness.sweep import (Draw, Study, StudyError, expand, load_study, make_client, read_table,
+                           run_study, set_path)
+from harness.sweep_plot import plot_study
+
+STUDY = """
+[study]
+name = "tiny"
+base_run = "pulse-afcafl_full-loose"
+metrics = ["max_error_mm", "diverged", "diverged_at_s", "IN_max"]
+[base]
+t_end_s = 0.03
+[[variants]]
+controller = "afcafl_full"
+[[variants]]
+controller = "afcafl"
+[grid]
+step_s = [1e-4, 2e-4]
+"controller_parameters.Kp" = [800.0, -5.0]
+"""
+
+
+@pytest.fixture(scope="module")
+def client():
+    c, cluster = make_client(workers=2)
+    yield c
+    c.close()
+    cluster.close()
+
+
+def test_study_file_expands_to_valid_runs(tmp_path):
+    f = tmp_path / "tiny.toml"
+    f.write_text(STUDY)
+    study = load_study(f)
+    runs = expand(study)
+    assert len(runs) == 8 and [r.index for r in runs] == list(range(8))
+    assert runs[5].scenario.controller == "afcafl" and runs[5].scenario.step_s == 1e-4
+    assert runs[5].scenario.controller_parameters["Kp"] == -5.0
+    assert study.axes == ["controller", "step_s", "controller_parameters.Kp"]
+
+
+def test_set_path_and_draws():
+    s = Scenario(disturbance="pulse", disturbance_params={"force_n": [100.0, 0.0]})
+    assert set_path(s, "disturbance_params.force_n[0]", 50.0).disturbance_params["force_n"] == [50.0, 0.0]
+    assert set_path(s, "noise.q", 1e-5).noise == {"q": 1e-5}
+    with pytest.raises(StudyError, match="does not name a scenario field"):
+        set_path(s, "stepsize", 1e-3)
+    import random
+    d = Draw("uniform", (0.05, 0.3), step=1e-4)
+    v = d.sample(random.Random(1))
+    assert 0.05 <= v <= 0.3 and abs(v / 1e-4 - round(v / 1e-4)) < 1e-9
+    study = Study("mc", s, draws=(("disturbance_params.first_s", d),), samples=5, seed=3)
+    a, b = expand(study), expand(study)
+    assert [r.values for r in a] == [r.values for r in b]  # seeded
+
+
+def test_bad_study_files(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text('[study]\nbase_run = "nope"\n')
+    with pytest.raises(StudyError, match="base_run 'nope' is not a run"):
+        load_study(f)
+    f.write_text('[study]\nbase_run = "pulse-pd-loose"\n[grid]\nstep = [1e-4]\n')
+    with pytest.raises(StudyError, match="axis 'step' does not name a scenario field"):
+        load_study(f)
+    f.write_text('[study]\nbase_run = "pulse-pd-loose"\n[grid]\nstep_s = [3e-4]\n[base]\nt_end_s=0.1\n')
+    study = load_study(f)  # valid as a scenario; the pulse grid error shows when it runs
+    assert len(expand(study)) == 1
+
+
+def test_study_end_to_end_with_a_failing_run_and_resume(tmp_path, client, plant_fmu):
+    f = tmp_path / "tiny.toml"
+    f.write_text(STUDY)
+    study = load_study(f)
+    out = tmp_path / "out"
+    table = run_study(study, out, plant_fmu.parent, client=client, progress=False, limit=3)
+    assert len(read_table(table)) == 3
+    with pytest.raises(StudyError, match="exists"):
+        run_study(study, out, plant_fmu.parent, client=client, progress=False)
+    run_study(study, out, plant_fmu.parent, client=client, progress=False, resume=True)
+    rows = {int(r["index"]): r for r in read_table(table)}
+    assert sorted(rows) == list(range(8))  # every run once, none lost, none repeated
+    ok = rows[0]  # afcafl_full, 1e-4, Kp 800
+    assert ok["error"] is None and ok["diverged"] is False and 0.1 < ok["max_error_mm"] < 1
+    assert ok["IN_max_1"] > 0.1
+    bad = rows[1]  # Kp = -5: the controller FMU refuses it, the study goes on
+    assert bad["max_error_mm"] is None and "Kp = -5.0 must be positive" in bad["error"]
+    sampled_diagonal = rows[4]
+    assert sampled_diagonal["diverged"] is True, str(sampled_diagonal)
+    assert len({r["worker"] for r in rows.values()}) >= 1
+    plots = plot_study(study, table)
+    assert plots and plots[0].stat().st_size > 10_000
+
+
+def test_an_existing_cluster_by_address(tmp_path, plant_fmu):
+    """--scheduler tcp://HOST:PORT: the FMUs travel to the workers (scattered once)."""
+    from dask.distributed import LocalCluster
+    f = tmp_path / "tiny.toml"
+    f.write_text(STUDY)
+    study = load_study(f)
+    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0",
+                      silence_logs=40) as cluster:
+        table = run_study(study, tmp_path / "out", plant_fmu.parent,
+                          scheduler=cluster.scheduler_address, progress=False, limit=4)
+    rows = read_table(table)
+    assert len(rows) == 4 and all((r["error"] is None) == (r["controller_parameters.Kp"] > 0)
+                                  for r in rows)
