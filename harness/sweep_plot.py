@@ -48,8 +48,9 @@ def heat_maps(study: Study, rows: List[dict], out: Path, metric: str = "max_erro
     groups = _groups(study, rows)
     n = len(groups)
     cols = min(n, 3)
-    fig, axes = plt.subplots(math.ceil(n / cols), cols, figsize=(5.2 * cols, 4.2 * math.ceil(n / cols)),
-                             squeeze=False)
+    rows_n = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows_n, cols, figsize=(5.6 * cols + 1.5, 4.6 * rows_n),
+                             squeeze=False, constrained_layout=True)
     finite = [v for r in rows for v in [_value(r, metric)] if math.isfinite(v) and v > 0]
     norm = LogNorm(min(finite), max(finite)) if finite else None
     for ax, (key, group) in zip(axes.flat, groups.items()):
@@ -78,7 +79,7 @@ def heat_maps(study: Study, rows: List[dict], out: Path, metric: str = "max_erro
         fig.colorbar(mesh, ax=axes, shrink=0.8, label=f"{metric} ('div': diverged)")
     fig.suptitle(study.description or study.name, fontsize=10)
     path = out / f"heatmap_{metric}.png"
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
@@ -116,6 +117,10 @@ def line_plot(study: Study, rows: List[dict], out: Path, metric: str = "max_erro
 def monte_carlo(study: Study, rows: List[dict], out: Path, metric: str = "max_error_mm") -> Path:
     drawn = [n for n, _ in study.draws]
     fig, axes = plt.subplots(1, len(drawn) + 1, figsize=(5 * (len(drawn) + 1), 4), squeeze=False)
+    every = np.array([_value(r, metric) for r in rows])
+    every = every[np.isfinite(every) & (every > 0)]
+    bins = np.logspace(np.log10(every.min()) - 0.05, np.log10(every.max()) + 0.05, 40) \
+        if len(every) else 10
     for key, group in _groups(study, rows).items():
         y = np.array([_value(r, metric) for r in group])
         label = _label(study, key)
@@ -127,9 +132,8 @@ def monte_carlo(study: Study, rows: List[dict], out: Path, metric: str = "max_er
             ax.set_yscale("log")
         ok = y[np.isfinite(y) & (y > 0)]
         if len(ok):
-            axes[0][-1].hist(ok, bins=np.logspace(np.log10(ok.min()), np.log10(ok.max()) + 1e-9, 30),
-                             alpha=0.6, label=f"{label} ({int(np.sum(~np.isfinite(y)))} diverged "
-                             f"or failed)")
+            axes[0][-1].hist(ok, bins=bins, alpha=0.6, label=f"{label} "
+                             f"({int(np.sum(~np.isfinite(y)))} diverged or failed)")
     axes[0][-1].set_xscale("log")
     axes[0][-1].set_xlabel(metric)
     axes[0][-1].set_ylabel("runs")
