@@ -61,8 +61,9 @@ def instantiate(instance_name, resources, resource_uri, guid, visible, logging_o
         if key not in cache:
             prefix = f"_afcafl_fmu_{desc['model']}_{abs(hash(key)):x}"
             cache[key] = _isolated_import(res, desc["module"], desc["class"], prefix)
+        # debug logging (logging_on) is filtered by the native layer, not by the model
         return cache[key](instance_name=instance_name, resources=resources, visible=visible,
-                          logging_on=logging_on, log_queue=log_queue)
+                          log_queue=log_queue)
     except ModuleNotFoundError as e:
         _log(log_queue, f"fmi2Instantiate: the Python module '{e.name}' is missing from the "
                         f"Python environment {sys.executable} (sys.prefix {sys.prefix}); "

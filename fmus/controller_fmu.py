@@ -192,7 +192,8 @@ class AfcaflController(FmuModel):
     def restore_internal_state(self, state):
         if self.mode in ("initialization", "step", "terminated"):
             self._configure()
-        self.state = ControllerState(**state["controller"])
+        self.state = ControllerState(**{k: tuple(v) if isinstance(v, list) else v
+                                        for k, v in state["controller"].items()})
         self._singular = state["singular"]
 
 

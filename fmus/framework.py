@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import copy
 import datetime
+import json
 import math
-import pickle
 import traceback
 import uuid
 from dataclasses import dataclass
@@ -234,8 +234,7 @@ class FmuModel(Fmi2Slave):
         super().__init__(**kwargs)
         self.modelName = self.MODEL_NAME
         self.description = self.DESCRIPTION
-        self.log_queue = kwargs.get("log_queue", [])
-        self.logging_on = bool(kwargs.get("logging_on", False))
+        self.log_queue = kwargs.get("log_queue", [])  # drained by the native layer
         self.time = 0.0
         self.mode = "instantiated"
         self._layout()
@@ -288,10 +287,6 @@ class FmuModel(Fmi2Slave):
 
     # --- access for the models ---------------------------------------------------------------
 
-    def index(self, name: str) -> slice:
-        """The buffer slice of a (vector) variable."""
-        return self.slots()[name].indices
-
     @classmethod
     def span(cls, first: str, last: str) -> slice:
         """The buffer slice from variable ``first`` through ``last``, which must be declared
@@ -322,9 +317,6 @@ class FmuModel(Fmi2Slave):
                                  f"({choices.legend()})")
         return choices.item(v)
 
-    def set_outputs(self, name: str, values):
-        self._real[self.slots()[name].indices] = values
-
     def log(self, msg: str, status: int = OK, category: Optional[str] = None, debug=None):
         if category is None:
             category = {WARNING: "logStatusWarning", DISCARD: "logStatusDiscard",
@@ -354,7 +346,8 @@ class FmuModel(Fmi2Slave):
         return {}
 
     def restore_internal_state(self, state: dict):
-        pass
+        """Set the internal state from ``internal_state()``'s dict (after a JSON round trip
+        its tuples may come back as lists)."""
 
     def do_step(self, current_time, step_size):  # pythonfmu's abstract hook; unused
         return self._fmi_do_step(current_time, step_size) in (OK, WARNING)
@@ -458,13 +451,24 @@ class FmuModel(Fmi2Slave):
         self.restore_internal_state(copy.deepcopy(state["internal"]))
 
     def _fmi_serialize(self, state):
-        return pickle.dumps((self.MODEL_NAME, self.guid_text(), state), protocol=4)
+        """JSON, not pickle: a serialized state may come from anywhere, and loading it must
+        not run code. Floats are written in their shortest exact form: bit for bit."""
+        return json.dumps({"model": self.MODEL_NAME, "guid": self.guid_text(),
+                           "real": state["real"].tolist(), "int": state["int"].tolist(),
+                           "py": state["py"], "time": state["time"], "mode": state["mode"],
+                           "internal": state["internal"]}).encode("utf-8")
 
     def _fmi_deserialize(self, data):
-        model, guid, state = pickle.loads(data)
-        if (model, guid) != (self.MODEL_NAME, self.guid_text()):
-            raise ValueError(f"the state belongs to {model} {guid}, not to this FMU")
-        return state
+        doc = json.loads(bytes(data).decode("utf-8"))
+        if (doc.get("model"), doc.get("guid")) != (self.MODEL_NAME, self.guid_text()):
+            raise ValueError(f"the state belongs to {doc.get('model')} {doc.get('guid')}, not "
+                             f"to this FMU ({self.MODEL_NAME} {self.guid_text()})")
+        real = np.array(doc["real"], dtype=np.float64)
+        ints = np.array(doc["int"], dtype=np.int32)
+        if real.shape != self._real.shape or ints.shape != self._int.shape:
+            raise ValueError("the state does not fit this FMU's variables")
+        return {"real": real, "int": ints, "py": doc["py"], "time": doc["time"],
+                "mode": doc["mode"], "internal": doc["internal"]}
 
     # --- model description -------------------------------------------------------------------
 

@@ -143,7 +143,7 @@ class ThreeLinkArm(FmuModel):
     def restore_internal_state(self, state):
         if self.mode in ("initialization", "step", "terminated"):
             self._configure()
-        self.q, self.qd = state["q"], state["qd"]
+        self.q, self.qd = tuple(state["q"]), tuple(state["qd"])
 
 
 

@@ -168,33 +168,31 @@ class Master:
                     g.add_edge(f"{name}.{i}", f"{name}.{out}")
         return g
 
+    def _tear(self, g: nx.DiGraph) -> List[Connection]:
+        """Connections to cut so that no algebraic loop remains (g loses them): all the loop
+        connections into the instance with the fewest of them, until no cycle is left."""
+        tears = []
+        while True:
+            loops = [c for c in nx.strongly_connected_components(g) if len(c) > 1]
+            if not loops:
+                return tears
+            into: Dict[str, List[Connection]] = {}
+            for _, v, d in g.subgraph(loops[0]).edges(data=True):
+                if "connection" in d:
+                    into.setdefault(_split(v)[0], []).append(d["connection"])
+            for c in into[min(into, key=lambda k: (len(into[k]), k))]:
+                tears.append(c)
+                g.remove_edge(c.source, c.target)
+
     def _plan(self):
         """Tear the algebraic loops and fix the order in which connections are set."""
-        g = self._graph()
         self.tears: List[Connection] = []
         if self.coupling.kind == "strong":
-            work = g.copy()
-            while True:
-                loops = [c for c in nx.strongly_connected_components(work) if len(c) > 1]
-                if not loops:
-                    break
-                loop = loops[0]
-                # tear every loop connection into the instance with the fewest of them
-                into: Dict[str, List[Connection]] = {}
-                for u, v, d in work.subgraph(loop).edges(data=True):
-                    if "connection" in d:
-                        into.setdefault(_split(v)[0], []).append(d["connection"])
-                inst = min(into, key=lambda k: (len(into[k]), k))
-                for c in into[inst]:
-                    self.tears.append(c)
-                    work.remove_edge(c.source, c.target)
-            g = work
-        self._graph_no_tears = g
-        topo = {n: i for i, n in enumerate(nx.topological_sort(g))} if self.coupling.kind == "strong" else {}
-        torn = set(self.tears)
-        plain = [c for c in self.connections if c not in torn]
-        if self.coupling.kind == "strong":
-            plain.sort(key=lambda c: topo[c.target])
+            g = self._graph()
+            self.tears = self._tear(g)
+            topo = {n: i for i, n in enumerate(nx.topological_sort(g))}
+            plain = sorted((c for c in self.connections if c not in set(self.tears)),
+                           key=lambda c: topo[c.target])
             reach = set()
             for c in self.tears:
                 reach |= nx.descendants(g, c.target) | {c.target}

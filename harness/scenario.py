@@ -116,14 +116,20 @@ def _scenario_fields(table: Mapping, where: str) -> dict:
     return dict(table)
 
 
+def read_toml(path: Path, what: str, error=None) -> dict:
+    """A TOML file as a dict; ``error`` (default ScenarioError) names the file if it cannot
+    be read or parsed."""
+    try:
+        return tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as e:
+        raise (error or ScenarioError)(f"cannot read {what} {path}: {e}") from None
+
+
 def load_campaign(path: Path = PAPER_CAMPAIGN) -> Tuple[dict, List[Scenario]]:
     """Read a campaign file: [campaign] settings, [defaults] for every run, [disturbances.X]
     tables and [[controllers]] entries; every disturbance runs with every controller."""
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise ScenarioError(f"cannot read campaign {path}: {e}") from None
+    doc = read_toml(path, "campaign")
     meta = dict(doc.get("campaign", {}))
     defaults = _scenario_fields(doc.get("defaults", {}), f"{path} [defaults]")
     dists: Dict[str, dict] = doc.get("disturbances", {})

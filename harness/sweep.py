@@ -27,7 +27,6 @@ import random
 import re
 import tempfile
 import time
-import tomllib
 from dataclasses import dataclass, field, replace
 from itertools import product
 from pathlib import Path
@@ -36,7 +35,7 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 from tqdm import tqdm
 
 from .runner import CONTROLLER_FMU, FMU_DIR, PLANT_FMU
-from .scenario import PAPER_CAMPAIGN, Scenario, ScenarioError, load_campaign
+from .scenario import PAPER_CAMPAIGN, Scenario, ScenarioError, load_campaign, read_toml
 
 STUDIES = Path(__file__).resolve().parent / "studies"
 DEFAULT_METRICS = ("max_error_mm", "rms_error_mm", "diverged", "diverged_at_s", "wall_s")
@@ -149,10 +148,7 @@ def _draw(path: str, spec) -> Draw:
 
 def load_study(path: Path) -> Study:
     path = Path(path)
-    try:
-        doc = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise StudyError(f"cannot read study {path}: {e}") from None
+    doc = read_toml(path, "study", StudyError)
     meta = dict(doc.get("study", {}))
     unknown = set(meta) - {"name", "description", "campaign", "base_run", "metrics", "seed",
                            "samples"}
