@@ -317,6 +317,11 @@ class FmuModel(Fmi2Slave):
                                  f"({choices.legend()})")
         return choices.item(v)
 
+    def set_outputs(self, name: str, values):
+        """Write a (vector) output into the buffer (simple models; the project's FMUs write
+        contiguous spans at once, see ``span``)."""
+        self._real[self.slots()[name].indices] = values
+
     def log(self, msg: str, status: int = OK, category: Optional[str] = None, debug=None):
         if category is None:
             category = {WARNING: "logStatusWarning", DISCARD: "logStatusDiscard",

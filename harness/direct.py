@@ -8,7 +8,8 @@ Coupling at each communication point t_k (the plant holds its inputs over each s
           the previous step (qdd and tau "from the end of the previous step": the one-step
           delay of a sampled AFC loop); then the plant gets the new current and the
           disturbance for the next step;
-  strong  the algebraic loop current -> (qdd, tau) -> current is solved at t_k (Newton)
+  strong  the algebraic loop current -> (qdd, tau) -> current is solved at t_k (the
+          master's quasi-Newton LoopSolver)
           with the disturbance of the next step already applied, as a continuous-time
           model with a solved algebraic loop does.
 At t = 0 the loop is initialised with the t = 0 measurement, disturbance applied.
@@ -17,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Optional
+from typing import Optional
 
 import numpy as np
 
@@ -30,6 +31,7 @@ from plant.kinematics import tip_terms
 from plant.params import ArmParameters
 
 from .disturbances import Clock, NoDisturbance, Tip
+from .master import LoopSolver
 
 MAX_ERROR_M = 0.5  # a tip this far from the reference has diverged
 
@@ -43,31 +45,11 @@ class DirectRun:
     diverged: bool
     diverged_at_s: Optional[float]
     reason: str = ""
-    loop_iterations: int = 0     # Newton iterations in total (strong coupling)
+    loop_iterations: int = 0     # quasi-Newton updates in total (strong coupling)
 
     @property
     def max_error_mm(self) -> float:
         return float(np.nanmax(self.error_m) * 1e3) if len(self.error_m) else math.nan
-
-
-def solve_loop(residual: Callable, x0, tol: float = 1e-10, max_iter: int = 20):
-    """Newton on residual(x) = 0 with a finite-difference Jacobian; returns (x, iterations).
-
-    The AFC loop is affine in the current at a communication point, so one Newton step
-    solves it up to round-off; the iteration guards the general case."""
-    x = np.asarray(x0, dtype=float)
-    r = residual(x)
-    scale = 1.0 + np.abs(x).max()
-    for it in range(1, max_iter + 1):
-        if np.abs(r).max() <= tol * scale:
-            return x, it - 1
-        eps = 1e-6 * scale
-        jac = np.column_stack([(residual(x + eps * e) - r) / eps for e in np.eye(len(x))])
-        x = x - np.linalg.solve(jac, r)
-        r = residual(x)
-    if np.abs(r).max() <= tol * scale:
-        return x, max_iter
-    raise RuntimeError(f"loop did not converge: residual {np.abs(r).max():.3e}")
 
 
 def run_direct(config: ControllerConfig, estimator, disturbance=NoDisturbance(),
@@ -84,8 +66,9 @@ def run_direct(config: ControllerConfig, estimator, disturbance=NoDisturbance(),
     state = ControllerState()
     n = int(round(t_end_s / h_s))
     times, errors, diag, currents = [], [], [], []
-    diverged_at, reason, iterations = None, "", 0
+    diverged_at, reason = None, ""
     held = None  # the disturbance load held over the previous step
+    solver = LoopSolver()
     for k in range(n + 1):
         clock = Clock(k, h_s)
         t = clock.t
@@ -109,10 +92,9 @@ def run_direct(config: ControllerConfig, estimator, disturbance=NoDisturbance(),
         else:
             out = control(config, estimator, state, t, measure(current, load), ref)
             inertia = out.inertia
-            sol, its = solve_loop(lambda i: np.array(control(
+            sol = solver.solve(lambda i: np.array(control(
                 config, estimator, state, t, measure(i, load), ref, inertia).current) - i,
-                out.current)
-            iterations += its
+                out.current, f"at t = {t:.6g} s")
             out = control(config, estimator, state, t, measure(tuple(sol), load), ref, inertia)
         current, held = out.current, load
         diag.append((out.inertia[0], out.inertia[3], out.inertia[5]))
@@ -127,4 +109,4 @@ def run_direct(config: ControllerConfig, estimator, disturbance=NoDisturbance(),
             diverged_at, reason = t + h_s, f"integration failed: {e}"
             break
     return DirectRun(np.array(times), np.array(errors), np.array(diag), np.array(currents),
-                     diverged_at is not None, diverged_at, reason, iterations)
+                     diverged_at is not None, diverged_at, reason, solver.iterations)

@@ -105,6 +105,55 @@ class RunResult:
     wall_s: float = 0.0
 
 
+class LoopSolver:
+    """Quasi-Newton on residual(u) = 0 for a loop solved at every communication point.
+
+    The inverse Jacobian comes from finite differences the first time (or after a failure)
+    and is then kept across calls with Broyden's "good" update (Sherman-Morrison): a loop's
+    coefficients drift slowly from one point to the next, so one or two updates per call
+    suffice. Converged when |r| <= tolerance * (1 + |u|); ``residual(u)`` is evaluated last
+    at the returned u (the FMUs' inputs are left at the solution)."""
+
+    def __init__(self, tolerance: float = 1e-10, max_iterations: int = 20):
+        self.tolerance, self.max_iterations = tolerance, max_iterations
+        self.jinv: Optional[np.ndarray] = None
+        self.iterations = 0
+
+    def solve(self, residual: Callable, u0, where: str = "") -> np.ndarray:
+        tol, n = self.tolerance, len(u0)
+        u = np.array(u0, dtype=float)
+        r = residual(u)
+        for it in range(self.max_iterations + 1):
+            err = float(np.abs(r).max())
+            if err <= tol * (1.0 + float(np.abs(u).max())):  # False for NaN
+                self.iterations += it
+                return u
+            if it == self.max_iterations or not np.isfinite(err):
+                break
+            if self.jinv is None:
+                eps = 1e-7 * (1.0 + float(np.abs(u).max()))
+                jac = np.column_stack([(residual(u + eps * e) - r) / eps for e in np.eye(n)])
+                try:
+                    self.jinv = np.linalg.inv(jac)
+                except np.linalg.LinAlgError:
+                    break
+            du = -(self.jinv @ r)
+            u_new = u + du
+            r_new = residual(u_new)
+            jdr = self.jinv @ (r_new - r)
+            denom = du @ jdr
+            if denom != 0.0 and np.isfinite(denom):
+                self.jinv += np.outer(du - jdr, du @ self.jinv) / denom
+            else:
+                self.jinv = None
+            u, r = u_new, r_new
+        self.jinv = None
+        raise LoopNotConverged(
+            f"algebraic loop not solved{' ' + where if where else ''} after "
+            f"{self.max_iterations} iterations: residual {float(np.abs(r).max()):.3e} "
+            f"(tolerance {tol:g})")
+
+
 class Master:
     """Couples FMU instances; see the module docstring for the semantics."""
 
@@ -123,9 +172,8 @@ class Master:
             self.instances[c.name] = (pool.acquire(c.fmu, c.name, logging_on, echo) if pool
                                       else Instance(load(c.fmu), c.name, logging_on, echo))
         self._check_connections()
-        self.loop_iterations = 0
         self.residual_evaluations = 0
-        self._jinv: Optional[np.ndarray] = None  # the loop's inverse Jacobian
+        self._solver = LoopSolver(coupling.tolerance, coupling.max_iterations)
         self._tear_history: List[np.ndarray] = []
         self._plan()
 
@@ -312,48 +360,9 @@ class Master:
         # start from the solutions of the last two points, extrapolated linearly
         last = self._tear_history
         guess = self._read_tears() if len(last) < 2 else 2.0 * last[-1] - last[-2]
-        last.append(self._solve(residual, guess, clock))
+        where = f"at t = {clock.t:.6g} s on {[c.target for c in self.tears]}"
+        last.append(self._solver.solve(residual, guess, where))
         del last[:-2]
-
-    def _solve(self, residual: Callable, u0: np.ndarray, clock: Clock) -> np.ndarray:
-        """Quasi-Newton on residual(u) = 0 (the inputs are left at the solution).
-
-        The inverse Jacobian comes from finite differences the first time (or after a
-        failure) and is then kept across communication points with Broyden's update: the
-        loop's coefficients drift slowly, so one or two updates per point suffice."""
-        tol, n = self.coupling.tolerance, len(u0)
-        u = np.array(u0, dtype=float)
-        r = residual(u)
-        for it in range(self.coupling.max_iterations + 1):
-            err = float(np.abs(r).max())
-            if err <= tol * (1.0 + float(np.abs(u).max())):  # False for NaN
-                self.loop_iterations += it
-                return u
-            if it == self.coupling.max_iterations or not np.isfinite(err):
-                break
-            if self._jinv is None:
-                eps = 1e-7 * (1.0 + float(np.abs(u).max()))
-                jac = np.column_stack([(residual(u + eps * e) - r) / eps for e in np.eye(n)])
-                try:
-                    self._jinv = np.linalg.inv(jac)
-                except np.linalg.LinAlgError:
-                    break
-            du = -(self._jinv @ r)
-            u_new = u + du
-            r_new = residual(u_new)
-            # Broyden's "good" update of the inverse (Sherman-Morrison)
-            jdr = self._jinv @ (r_new - r)
-            denom = du @ jdr
-            if denom != 0.0 and np.isfinite(denom):
-                self._jinv += np.outer(du - jdr, du @ self._jinv) / denom
-            else:
-                self._jinv = None
-            u, r = u_new, r_new
-        self._jinv = None
-        raise LoopNotConverged(
-            f"algebraic loop not solved at t = {clock.t:.6g} s after "
-            f"{self.coupling.max_iterations} iterations: residual {float(np.abs(r).max()):.3e} "
-            f"(tolerance {tol:g}) on {[c.target for c in self.tears]}")
 
     def _couple(self, clock: Clock, initial: bool = False):
         if self.coupling.kind == "strong":
@@ -394,6 +403,7 @@ class Master:
         if record_every < 1:
             raise ValueError(f"record_every must be >= 1, got {record_every}")
         n = int(round(t_end_s / h_s))
+        self._solver = LoopSolver(self.coupling.tolerance, self.coupling.max_iterations)
         record = list(record)
         reader = self._reader(record) if record else (lambda: np.zeros(0))
         watch = self._reader(list(monitor.reads)) if monitor is not None else None
@@ -432,7 +442,7 @@ class Master:
             diverged, reason, at = True, str(e), k * h_s
         dtype = [("time", np.float64)] + [(r, np.float64) for r in record]
         data = np.array(rows, dtype=dtype) if rows else np.zeros(0, dtype=dtype)
-        return RunResult(data, diverged, at, reason, k, self.loop_iterations,
+        return RunResult(data, diverged, at, reason, k, self._solver.iterations,
                          self.residual_evaluations, _time.perf_counter() - t0)
 
     def free(self):

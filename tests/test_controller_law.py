@@ -7,7 +7,7 @@ import pytest
 from controller.law import ControllerConfig, ControllerState, Measurement, Mode, advance, control
 from controller.rmac import PDGains
 from controller.trajectory import Circle, Sample
-from harness.direct import solve_loop
+from harness.master import LoopSolver
 from plant import PAPER_ARM, augmented_jacobian, augmented_jacobian_dot_qd, forward_dynamics
 from plant import mass_matrix, tip_position, tip_velocity
 
@@ -73,7 +73,7 @@ def test_solved_loop_gives_qdd_equal_to_qdd_ref_for_any_inertia():
             m = Measurement(meas.q, meas.qd, tuple(qdd), tuple(KT * i))
             return np.array(control(config, est, ControllerState(), 0.0, m, ref).current) - i
 
-        current, _ = solve_loop(closed, np.zeros(3))
+        current = LoopSolver().solve(closed, np.zeros(3))
         qdd = forward_dynamics(meas.q, meas.qd, current, tau_d, f)
         out = control(config, est, ControllerState(), 0.0, meas, ref)
         np.testing.assert_allclose(qdd, out.rmac.qdd_ref, rtol=1e-8, atol=1e-8)
