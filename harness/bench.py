@@ -169,6 +169,23 @@ def sweep_throughput(runs: int = 16, t_end_s: float = 0.2, fmu_dir: Path = FMU_D
             "sweep_runs_per_s_2": out[2], "sweep_speedup_2_over_1": out[2] / out[1]}
 
 
+def profile(coupling: str = "loose", t_end_s: float = 0.3, fmu_dir: Path = FMU_DIR) -> str:
+    """pyinstrument's text profile of the benchmark run through the FMUs (where time goes)."""
+    try:
+        from pyinstrument import Profiler
+    except ImportError:
+        raise RuntimeError("profiling needs pyinstrument: .venv/bin/pip install pyinstrument")
+    from .runner import run_scenario
+    from .scenario import Scenario
+    scenario = Scenario(**BENCH_SCENARIO, coupling=coupling, t_end_s=t_end_s)
+    run_scenario(scenario, fmu_dir)  # warm: FMUs extracted and imported before profiling
+    profiler = Profiler(interval=0.0005)
+    profiler.start()
+    run_scenario(scenario, fmu_dir)
+    profiler.stop()
+    return profiler.output_text(unicode=True, color=False, show_all=False)
+
+
 def write_json(figures: Dict[str, object], path: Path = BENCH_JSON) -> Path:
     """Merge figures into bench.json (medians as plain numbers)."""
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -87,6 +87,9 @@ def cmd_analyze(args) -> int:
 def cmd_bench(args) -> int:
     from . import bench
     figures = {}
+    if args.profile:
+        print(bench.profile(args.profile, fmu_dir=args.fmu_dir))
+        return 0
     everything = not (args.plant or args.fuzzy or args.loop or args.campaign or args.sweep)
     if args.loop or everything:
         r = bench.closed_loop(repeats=args.repeats, fmu_dir=args.fmu_dir)
@@ -218,6 +221,8 @@ def parser() -> argparse.ArgumentParser:
     k.add_argument("--sweep", action="store_true",
                    help="runs per second of a dask study with 1 and 2 local workers")
     k.add_argument("--repeats", type=int, default=5, help="repeats of each loop measurement")
+    k.add_argument("--profile", choices=("strong", "loose"), default=None,
+                   help="print a pyinstrument profile of the benchmark run instead")
     k.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
     k.set_defaults(func=cmd_bench)
 
