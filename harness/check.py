@@ -288,7 +288,8 @@ def native_host(path: Path, work: Path, runs: int = 10) -> List[Check]:
     out.append(Check(model, "native C host: wrong calls get fmi2Error and a logged message",
                      ok, f"statuses {wrong}, {logged} error messages"))
     p, v = _host(exe, folder, model, guid, vr, "state")
-    ok = p.returncode == 0 and v.get("replay_identical") == "1" and v.get("reset") == "0"
+    ok = p.returncode == 0 and v.get("replay_identical") == "1" and v.get("reset") == "0" \
+        and v.get("set_input") == "0"
     out.append(Check(model, "native C host: serialize/deserialize state, reset", ok,
                      f"replay identical {v.get('replay_identical')}, reset {v.get('reset')}"))
     return out

@@ -128,8 +128,7 @@ def plot_spectral_radius(out_dir: Path, ests: dict) -> Path:
     return path
 
 
-def _predictions(summary: dict, scenarios: Sequence[Scenario], analysis) -> List[dict]:
-    ests = summary["_estimators"]
+def _predictions(summary: dict, scenarios: Sequence[Scenario], analysis, ests) -> List[dict]:
     by_id = {s.run_id: s for s in scenarios}
     rows = []
     for run in summary["runs"]:
@@ -275,9 +274,7 @@ def write_report(summary: dict, scenarios: Sequence[Scenario], out_dir: Path) ->
     kp = float(scenarios[0].controller_parameters.get("Kp", 800.0)) if scenarios else 800.0
     kd = float(scenarios[0].controller_parameters.get("Kd", 600.0)) if scenarios else 600.0
     analysis = analyse(ests, kp, kd)
-    summary["_estimators"] = ests
-    preds = _predictions(summary, scenarios, analysis)
-    del summary["_estimators"]
+    preds = _predictions(summary, scenarios, analysis, ests)
     summary["analysis"] = {"kp": kp, "kd": kd, "rho_path": analysis.rho_path,
                            "rho_region": analysis.rho_region,
                            "pd_gain_max": analysis.pd_gain_max,

@@ -7,7 +7,8 @@
  *   fmu_host DIR MODEL GUID VR errors   calls in the wrong state and bad arguments
  *   fmu_host DIR MODEL GUID VR state    get / set / serialize / deserialize the FMU state
  *
- * VR is the value reference of a Real output it reads.
+ * VR is the value reference of a Real output it reads; "state" also sets the Real with
+ * value reference 0 (an input of both FMUs) to 0.5 first, so that the plant moves.
  *
  * It prints one "key value" line per result and the FMU's log messages as "log ..." lines;
  * the test parses them. Exit status 0 when the scenario ran to its end.
@@ -57,6 +58,7 @@ int main(int argc, char **argv)
     LOAD(fmi2ExitInitializationMode);
     LOAD(fmi2DoStep);
     LOAD(fmi2GetReal);
+    LOAD(fmi2SetReal);
     LOAD(fmi2Terminate);
     LOAD(fmi2Reset);
     LOAD(fmi2GetFMUstate);
@@ -104,6 +106,10 @@ int main(int argc, char **argv)
         printf("enter_again %d\n", fmi2EnterInitializationMode(c));
     }
     if (strcmp(scenario, "state") == 0) {
+        /* drive the first Real input (the plant's I[1]) so that the state really moves */
+        fmi2ValueReference in0 = 0;
+        double drive = 0.5;
+        printf("set_input %d\n", fmi2SetReal(c, &in0, 1, &drive));
         fmi2FMUstate s = NULL;
         printf("get_state %d\n", fmi2GetFMUstate(c, &s));
         double before[2];
@@ -126,6 +132,7 @@ int main(int argc, char **argv)
             t = 0.1 + (k + 1) * 1e-3;
         }
         fmi2GetReal(c, &vr0, 1, &before[1]);
+        printf("replay_values %.17g %.17g\n", before[0], before[1]);
         printf("replay_identical %d\n", memcmp(&before[0], &before[1], sizeof(double)) == 0);
         printf("free_state %d\n", fmi2FreeFMUstate(c, &s));
         fmi2FreeFMUstate(c, &s2);
