@@ -18,7 +18,7 @@ from plant.params import PAPER_ARM  # noqa: E402
 
 from . import paper  # noqa: E402
 from .analysis import afc_spectral_radius, analyse, path_configurations, static_torque_error_m  # noqa: E402
-from .runner import start_configuration  # noqa: E402
+from .runner import scenario_start_q  # noqa: E402
 from .scenario import Scenario  # noqa: E402
 
 STYLE = {"afcafl-strong": ("AFCAFL diagonal IN, loop solved", "C0"),
@@ -138,7 +138,7 @@ def _predictions(summary: dict, scenarios: Sequence[Scenario], analysis, ests) -
         if run["controller"] == "pd" and hasattr(dist, "torque_nm"):
             kp = float(s.controller_parameters.get("Kp", analysis.kp))
             static = static_torque_error_m(ests["diagonal"], dist.torque_nm, kp,
-                                           start_configuration(s))
+                                           scenario_start_q(s))
         pred = analysis.predict(run["mode"], run["coupling"], run["step_s"], run["scenario"], static)
         did = "diverged" if run["diverged"] else "stable"
         agree = (pred.verdict == "stable") == (not run["diverged"])

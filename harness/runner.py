@@ -97,7 +97,7 @@ class TrackingMonitor:
         return math.sqrt(self.sum_sq / self.count) if self.count else math.nan
 
 
-def start_configuration(scenario: Scenario) -> tuple:
+def scenario_start_q(scenario: Scenario) -> tuple:
     """q0 that puts the tip on the trajectory's start with phi = phi0 (elbow up)."""
     start = scenario.make_trajectory().at(0.0)
     p = dict(scenario.plant_parameters)
@@ -109,7 +109,7 @@ def start_configuration(scenario: Scenario) -> tuple:
 def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None) -> Master:
     plant_params = dict(scenario.plant_parameters)
     if not any(k.startswith("q0[") for k in plant_params):
-        plant_params.update({f"q0[{i + 1}]": v for i, v in enumerate(start_configuration(scenario))})
+        plant_params.update({f"q0[{i + 1}]": v for i, v in enumerate(scenario_start_q(scenario))})
     controller_params = {"mode": Mode.from_label(scenario.controller).value,
                          **dict(scenario.controller_parameters)}
     components = [Component("plant", str(Path(fmu_dir) / PLANT_FMU), plant_params),

@@ -8,7 +8,6 @@ problems, the family of the paper's ode113) take ``rtol`` / ``atol``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Callable, NamedTuple, Sequence, Tuple
 
 import numpy as np
@@ -30,12 +29,6 @@ class Inputs(NamedTuple):
     current: Vec3 = (0.0, 0.0, 0.0)
     tau_d: Vec3 = (0.0, 0.0, 0.0)
     f_tip: Tuple[float, float] = (0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class ArmState:
-    q: Vec3
-    qd: Vec3
 
 
 def joint_accelerations(arm: ArmParameters, q, qd, inputs: Inputs) -> Vec3:

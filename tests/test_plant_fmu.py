@@ -1,6 +1,5 @@
 """The ThreeLinkArm FMU driven through fmpy, against the plant library."""
 import json
-import math
 import subprocess
 import sys
 import zipfile
@@ -9,8 +8,9 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
+from harness.crosscheck import plant_inputs as profile  # the cross-check's input profile
 from harness.fmu import FmuError, Instance, load
-from plant import PAPER_ARM, SOLVERS, Inputs, forward_dynamics, integrate_reference, tip_position
+from plant import PAPER_ARM, SOLVERS, forward_dynamics, integrate_reference, tip_position
 
 Q = ["q[1]", "q[2]", "q[3]"]
 QD = ["qd[1]", "qd[2]", "qd[3]"]
@@ -24,13 +24,6 @@ CONTRACT = {
                   # integrator settings
                   "solver", "max_substep", "rtol", "atol"},
 }
-
-
-def profile(t):
-    """A prescribed input profile that exercises every input, held over each step."""
-    return Inputs(current=(0.5 * math.sin(3 * t), 0.3 * math.cos(2 * t), -0.2 * math.sin(5 * t)),
-                  tau_d=(0.01 * math.cos(t), -0.02, 0.005 * math.sin(7 * t)),
-                  f_tip=(0.3 * math.sin(4 * t), -0.2 * math.cos(t)))
 
 
 def run_fmu(path, steps, parameters=None):
