@@ -99,8 +99,10 @@ class LoopAnalysis:
     pd_limit_s: float                     # sampled PD stability limit for that gain
     exact_limit_s: float                  # RMAC with exact linearisation (gain 1)
 
-    def predict(self, controller: str, coupling: str, step_s: float, disturbance: str,
+    def predict(self, controller: str, coupling: str, step_s: float,
                 static_error_m: Optional[float] = None, bound_m: float = 0.5) -> Prediction:
+        """What a run of this controller mode, coupling and step does; ``static_error_m`` is
+        the error a constant torque needs under the PD law (None: no constant torque)."""
         if controller == "pd":
             if step_s >= self.pd_limit_s:
                 return Prediction("unstable", f"sampled PD loop: step {step_s * 1e3:g} ms >= "

@@ -139,7 +139,7 @@ def _predictions(summary: dict, scenarios: Sequence[Scenario], analysis, ests) -
             kp = float(s.controller_parameters.get("Kp", analysis.kp))
             static = static_torque_error_m(ests["diagonal"], dist.torque_nm, kp,
                                            scenario_start_q(s))
-        pred = analysis.predict(run["mode"], run["coupling"], run["step_s"], run["scenario"], static)
+        pred = analysis.predict(run["mode"], run["coupling"], run["step_s"], static)
         did = "diverged" if run["diverged"] else "stable"
         agree = (pred.verdict == "stable") == (not run["diverged"])
         rows.append({"run_id": run["run_id"], "predicted": pred.verdict, "why": pred.why,
