@@ -16,7 +16,7 @@ from plant.params import ArmParameters
 
 from .afc import Sym3
 from .fuzzy import FuzzyFileError, FuzzySystem, load_system
-from .fuzzy_fast import FastEvaluator
+from .fuzzy_compiled import fastest_evaluator
 
 DATA = Path(__file__).resolve().parent / "data"
 DIAGONAL_FILE = DATA / "in_diagonal.fuzzy.json"
@@ -38,6 +38,9 @@ class ModelInertia:
         return inertia_terms(self.arm.coeffs, q[1], q[2])
 
 
+_LOADED: dict = {}   # (path, mtime, size) -> FuzzyInertia
+
+
 class FuzzyInertia:
     """IN from a fuzzy system with inputs (q1, q2, q3) and diagonal or full outputs."""
 
@@ -55,13 +58,30 @@ class FuzzyInertia:
                                  f"IN) or {FULL_OUTPUTS} (full IN), got {names_out}")
         self.system = system
         self._order = [names_out.index(n) for n in wanted]
-        self._evaluate = FastEvaluator(system).evaluate
+        self.evaluator = fastest_evaluator(system)
+        self._evaluate = self.evaluator.evaluate
+        if self._order == list(range(len(wanted))):
+            self.outputs = self._evaluate  # already in our order: no reordering per call
+
+    def __reduce__(self):  # the compiled kernel does not pickle; its system does
+        return (FuzzyInertia, (self.system,))
 
     @classmethod
     def from_file(cls, path) -> "FuzzyInertia":
-        return cls(load_system(path))
+        """The estimator of a system file; the same file unchanged gives the same object
+        (it is immutable): an FMU configures at every initialization and reset."""
+        path = Path(path)
+        try:
+            st = path.stat()
+            key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+        except OSError:
+            return cls(load_system(path))  # load_system says what is wrong with the path
+        if key not in _LOADED:
+            _LOADED[key] = cls(load_system(path))
+        return _LOADED[key]
 
     def outputs(self, q) -> Tuple[float, ...]:
+        """The system's outputs at q, in DIAGONAL_OUTPUTS or FULL_OUTPUTS order."""
         values = self._evaluate(q)
         return tuple(float(values[i]) for i in self._order)
 

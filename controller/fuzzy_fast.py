@@ -34,6 +34,8 @@ class FastEvaluator:
     and it pickles as its system (rebuilt on load, a few ms). It never raises on finite inputs.
     """
 
+    backend = "numpy"
+
     def __init__(self, system: FuzzySystem):
         validate(system)
         self.system = system
@@ -263,10 +265,7 @@ class FastEvaluator:
         keys, rows_float, rows_int = [], [], []
         for (o, t), k in self._term_index.items():
             m = curves[k]
-            n, peak = len(m), int(np.argmax(m))
-            if np.any(np.diff(m[:peak + 1]) < 0) or np.any(np.diff(m[peak:]) > 0):
-                raise FuzzyFileError(f"output {outputs[o].name!r} term {t!r}: sampled membership "
-                                     f"function is not unimodal")
+            n, peak = len(m), unimodal_peak(m, outputs[o].name, t)
             positive = np.flatnonzero(m > 0)
             first, last = int(positive[0]), int(positive[-1])
             # cuts are > 0, so only the positive samples need searching. Rising: position r
@@ -317,6 +316,16 @@ class _Cells:
         floats = np.concatenate([[0.0, 1.0, 1.0, 1.0, 0.0, 1.0], np.zeros(3 * self.width)])
         ints = np.concatenate([[cell, cell + 1, self.n_out], np.full(self.width, self.pad_term)])
         return floats, ints
+
+
+def unimodal_peak(m: np.ndarray, output: str, term: str) -> int:
+    """Index of the peak of a sampled output term, which must rise then fall (the crossing
+    search relies on it: one crossing per edge)."""
+    peak = int(np.argmax(m))
+    if np.any(np.diff(m[:peak + 1]) < 0) or np.any(np.diff(m[peak:]) > 0):
+        raise FuzzyFileError(f"output {output!r} term {term!r}: sampled membership "
+                             f"function is not unimodal")
+    return peak
 
 
 def _trapezoid_weights(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,7 +1,7 @@
 """The reference engine: a FuzzySystem evaluated by scikit-fuzzy's control API (slow).
 
-The tests hold ``fuzzy_fast.FastEvaluator`` against ``SkfuzzyEvaluator``; ``benchmark``
-times both in one call. skfuzzy (and networkx, which it imports) are imported on first use.
+The tests hold ``fuzzy_fast.FastEvaluator`` and ``fuzzy_compiled.CompiledEvaluator`` against
+``SkfuzzyEvaluator``; ``benchmark`` times them all in one call. skfuzzy (and networkx, which it imports) are imported on first use.
 """
 from __future__ import annotations
 
@@ -122,27 +122,36 @@ class SkfuzzyEvaluator:
 
 def benchmark(system: FuzzySystem, n: int = 200, repeats: int = 5, n_skfuzzy: int = 50,
               stock_calls: int = 0, seed: int = 0) -> dict:
-    """Microseconds per call of FastEvaluator and SkfuzzyEvaluator, measured in this call.
+    """Microseconds per call of our evaluators and of SkfuzzyEvaluator, measured in this call.
 
-    ``n`` random inputs uniform over the input ranges; each of ``repeats`` rounds times the
-    fast evaluator on all of them and skfuzzy on the first ``n_skfuzzy`` (its cache is off, so
-    each call computes), the two interleaved; the medians of the rounds are reported.
+    ``n`` random inputs uniform over the input ranges; each of ``repeats`` rounds times our
+    evaluators' ``evaluate`` on all of them and skfuzzy on the first ``n_skfuzzy`` (its cache
+    is off, so each call computes), interleaved; the medians of the rounds are reported.
     ``stock_calls`` > 0 also times stock skfuzzy (``fast_rule_order=False``: slow to build
-    and to run) on that many inputs, once. Returns fast_us, fast_tuple_us (``evaluate``),
-    skfuzzy_us, ratio (skfuzzy_us / fast_us), build times in ms, the largest absolute and
-    relative differences between the two, and stock_us, ratio_stock when asked for.
+    and to run) on that many inputs, once. Returns numpy_us (FastEvaluator), compiled_us
+    (CompiledEvaluator, when built), fast_us (the one the estimators use), skfuzzy_us, ratio
+    (skfuzzy_us / fast_us), build times in ms, the largest absolute and relative differences
+    of each from skfuzzy, and stock_us, ratio_stock when asked for.
     """
+    from .fuzzy_compiled import AVAILABLE, CompiledEvaluator
+
     rng = np.random.default_rng(seed)
     lo = np.array([v.lo for v in system.inputs], dtype=float)
     hi = np.array([v.hi for v in system.inputs], dtype=float)
     inputs = rng.uniform(lo, hi, size=(n, len(lo))).tolist()
     n_skfuzzy = max(1, min(n_skfuzzy, n))
 
+    makers = {"numpy": FastEvaluator}
+    if AVAILABLE:
+        makers["compiled"] = CompiledEvaluator
+    ours, result = {}, {"n": n, "repeats": repeats, "n_skfuzzy": n_skfuzzy}
+    for name, make in makers.items():
+        start = time.perf_counter()
+        ours[name] = make(system)
+        result[f"build_{name}_ms"] = (time.perf_counter() - start) * 1e3
     start = time.perf_counter()
-    fast = FastEvaluator(system)
-    built = time.perf_counter()
     reference = SkfuzzyEvaluator(system)
-    built_reference = time.perf_counter()
+    result["build_skfuzzy_ms"] = (time.perf_counter() - start) * 1e3
 
     def per_call(function, xs) -> float:
         begin = time.perf_counter()
@@ -150,23 +159,23 @@ def benchmark(system: FuzzySystem, n: int = 200, repeats: int = 5, n_skfuzzy: in
             function(x)
         return (time.perf_counter() - begin) / len(xs) * 1e6
 
-    fast_us, tuple_us, skfuzzy_us = [], [], []
+    times = {name: [] for name in (*ours, "skfuzzy")}
     for _ in range(repeats):
-        fast_us.append(per_call(fast, inputs))
-        tuple_us.append(per_call(fast.evaluate, inputs))
-        skfuzzy_us.append(per_call(reference, inputs[:n_skfuzzy]))
-    ours = np.array([fast(x) for x in inputs[:n_skfuzzy]])
+        for name, evaluator in ours.items():
+            times[name].append(per_call(evaluator.evaluate, inputs))
+        times["skfuzzy"].append(per_call(reference, inputs[:n_skfuzzy]))
     theirs = np.array([reference(x) for x in inputs[:n_skfuzzy]])
-    diff = np.abs(ours - theirs)
-    result = {
-        "n": n, "repeats": repeats, "n_skfuzzy": n_skfuzzy,
-        "fast_us": statistics.median(fast_us), "fast_tuple_us": statistics.median(tuple_us),
-        "skfuzzy_us": statistics.median(skfuzzy_us),
-        "build_fast_ms": (built - start) * 1e3,
-        "build_skfuzzy_ms": (built_reference - built) * 1e3,
-        "max_abs_diff": float(diff.max()),
-        "max_rel_diff": float((diff / np.maximum(np.abs(theirs), 1e-300)).max()),
-    }
+    for name, evaluator in ours.items():
+        result[f"{name}_us"] = statistics.median(times[name])
+        diff = np.abs(np.array([evaluator(x) for x in inputs[:n_skfuzzy]]) - theirs)
+        result[f"{name}_max_abs_diff"] = float(diff.max())
+        result[f"{name}_max_rel_diff"] = float((diff / np.maximum(np.abs(theirs), 1e-300)).max())
+    result["skfuzzy_us"] = statistics.median(times["skfuzzy"])
+    best = "compiled" if AVAILABLE else "numpy"
+    result["fast"] = best
+    result["fast_us"] = result[f"{best}_us"]
+    result["max_abs_diff"] = max(result[f"{k}_max_abs_diff"] for k in ours)
+    result["max_rel_diff"] = max(result[f"{k}_max_rel_diff"] for k in ours)
     result["ratio"] = result["skfuzzy_us"] / result["fast_us"]
     if stock_calls > 0:
         stock = SkfuzzyEvaluator(system, fast_rule_order=False)

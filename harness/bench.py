@@ -71,7 +71,12 @@ BENCH_SCENARIO = dict(disturbance="pulse", controller="afcafl_full", step_s=1e-4
 
 
 def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR) -> Dict:
-    """(a) FMUs + master, strong; (b) the same, loose; (c) the libraries in one loop."""
+    """(a) FMUs + master, strong; (b) the same, loose; (c) the libraries in one loop.
+
+    Per step is the stepping loop (every communication point, recording and monitoring
+    included); what a run costs before its first step (instantiating the FMUs, parameters,
+    initialization) is reported apart, per run, as ``setup_ms``, and with it spread over the
+    run's steps as ``us_per_step_with_setup``. The direct loop has no setup to speak of."""
     from controller.estimators import FULL_FILE, FuzzyInertia
     from controller.law import ControllerConfig, Mode
 
@@ -83,27 +88,44 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR)
     estimator = FuzzyInertia.from_file(FULL_FILE)
     config = ControllerConfig(mode=Mode.AFCAFL_FULL)
     steps = int(round(t_end_s / BENCH_SCENARIO["step_s"]))
-    cases = {
-        "strong": lambda: run_scenario(Scenario(**BENCH_SCENARIO, coupling="strong",
-                                                t_end_s=t_end_s), fmu_dir)[1].steps,
-        "loose": lambda: run_scenario(Scenario(**BENCH_SCENARIO, coupling="loose",
-                                               t_end_s=t_end_s), fmu_dir)[1].steps,
-        "direct": lambda: len(run_direct(config, estimator, TipPulse(), h_s=1e-4,
-                                         t_end_s=t_end_s, coupling="loose").t) - 1,
-        "direct_strong": lambda: len(run_direct(config, estimator, TipPulse(), h_s=1e-4,
-                                                t_end_s=t_end_s, coupling="strong").t) - 1,
-    }
+
+    def through_fmus(coupling):
+        scenario = Scenario(**BENCH_SCENARIO, coupling=coupling, t_end_s=t_end_s)
+
+        def run():
+            t0 = time.perf_counter()
+            result = run_scenario(scenario, fmu_dir)[0]
+            total = time.perf_counter() - t0
+            loop = result.wall_s - result.init_s
+            return result.steps, loop, total - loop
+        return run
+
+    def direct(coupling):
+        def run():
+            t0 = time.perf_counter()
+            n = len(run_direct(config, estimator, TipPulse(), h_s=1e-4, t_end_s=t_end_s,
+                               coupling=coupling).t) - 1
+            return n, time.perf_counter() - t0, 0.0
+        return run
+
+    cases = {"strong": through_fmus("strong"), "loose": through_fmus("loose"),
+             "direct": direct("loose"), "direct_strong": direct("strong")}
     samples = {name: [] for name in cases}
+    setups = {name: [] for name in cases}
     for _ in range(repeats):  # interleaved, so that a noisy moment hits every case alike
         for name, fn in cases.items():
-            t0 = time.perf_counter()
-            n = fn()
+            n, loop_s, setup_s = fn()
             if n != steps:
                 raise RuntimeError(f"benchmark run {name} stopped after {n} of {steps} steps")
-            samples[name].append((time.perf_counter() - t0) / steps)
+            samples[name].append(loop_s / steps)
+            setups[name].append(setup_s)
     med = {k: statistics.median(v) for k, v in samples.items()}
+    setup = {k: statistics.median(v) for k, v in setups.items()}
     return {"steps": steps, "step_s": BENCH_SCENARIO["step_s"],
             "us_per_step": {k: _stats(v) for k, v in samples.items()},
+            "setup_ms": {k: _stats(v, 1e3) for k, v in setups.items() if k in ("strong", "loose")},
+            "us_per_step_with_setup": {k: (med[k] + setup[k] / steps) * 1e6
+                                       for k in ("strong", "loose")},
             "rtf": {k: BENCH_SCENARIO["step_s"] / v for k, v in med.items()},
             "strong_over_direct_strong": med["strong"] / med["direct_strong"],
             "strong_over_direct": med["strong"] / med["direct"],

@@ -104,6 +104,15 @@ def cmd_bench(args) -> int:
                   f"{u[key]['max']:.1f}]  real-time factor {r['rtf'][key]:.2f}")
         print(f"  ratios: (a)/(c) {r['strong_over_direct']:.2f} (against the strong direct loop "
               f"{r['strong_over_direct_strong']:.2f}), (b)/(c) {r['loose_over_direct']:.2f}")
+        su, w = r["setup_ms"], r["us_per_step_with_setup"]
+        print(f"  before the first step, per run: strong {su['strong']['median']:.0f} ms, loose "
+              f"{su['loose']['median']:.0f} ms (FMUs instantiated, initialized); spread over "
+              f"these {r['steps']}-step runs: strong {w['strong']:.1f}, loose {w['loose']:.1f} "
+              f"us/step")
+        figures.update(setup_ms_strong=su["strong"]["median"],
+                       setup_ms_loose=su["loose"]["median"],
+                       us_per_step_with_setup_strong=w["strong"],
+                       us_per_step_with_setup_loose=w["loose"])
         figures.update(us_per_step_strong=u["strong"]["median"],
                        us_per_step_loose=u["loose"]["median"],
                        us_per_step_direct=u["direct"]["median"],
@@ -113,14 +122,18 @@ def cmd_bench(args) -> int:
                        ratio_loose_direct=r["loose_over_direct"])
     if args.fuzzy or everything:
         for name, b in bench.fuzzy_evaluation().items():
-            print(f"(d) fuzzy {name} ({b['n']} inputs, median of {b['repeats']} rounds): fast "
-                  f"{b['fast_us']:.1f} us per call; skfuzzy as shipped {b['stock_us']:.0f} us "
-                  f"({b['ratio_stock']:.0f}x); skfuzzy with its rule order cached "
-                  f"{b['skfuzzy_us']:.0f} us ({b['ratio']:.0f}x); max difference "
-                  f"{b['max_abs_diff']:.1e} abs, {b['max_rel_diff']:.1e} rel")
+            compiled = (f"compiled {b['compiled_us']:.2f} us per call, "
+                        if "compiled_us" in b else "compiled: not built, ")
+            print(f"(d) fuzzy {name} ({b['n']} inputs, median of {b['repeats']} rounds): "
+                  f"{compiled}numpy {b['numpy_us']:.1f} us; skfuzzy as shipped "
+                  f"{b['stock_us']:.0f} us ({b['ratio_stock']:.0f}x the {b['fast']}); "
+                  f"skfuzzy with its rule order cached {b['skfuzzy_us']:.0f} us "
+                  f"({b['ratio']:.0f}x); max difference from skfuzzy {b['max_abs_diff']:.1e} "
+                  f"abs, {b['max_rel_diff']:.1e} rel")
             figures[f"fuzzy_{name}"] = b
         b = figures["fuzzy_in_diagonal"]
-        figures.update(fuzzy_us_fast=b["fast_us"], fuzzy_us_skfuzzy=b["stock_us"])
+        figures.update(fuzzy_us_fast=b["fast_us"], fuzzy_us_numpy=b["numpy_us"],
+                       fuzzy_us_skfuzzy=b["stock_us"], fuzzy_us_skfuzzy_cached=b["skfuzzy_us"])
     if args.plant or everything:
         p = bench.plant_step(fmu_dir=args.fmu_dir)
         fmu, lib = p["plant_fmu_step_us"], p["plant_library_step_us"]

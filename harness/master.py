@@ -102,7 +102,8 @@ class RunResult:
     steps: int = 0
     loop_iterations: int = 0
     residual_evaluations: int = 0
-    wall_s: float = 0.0
+    wall_s: float = 0.0                  # initialization and stepping
+    init_s: float = 0.0                  # initialization alone (up to the first step)
 
 
 class LoopSolver:
@@ -412,6 +413,7 @@ class Master:
         diverged, reason, at = False, "", None
         k = 0
         self.initialize(h_s, n * h_s)  # a failure here is a configuration error: it raises
+        init_s = _time.perf_counter() - t0
         try:
             steppers = [inst.stepper() for inst in self.instances.values()]
             for k in range(n + 1):
@@ -443,7 +445,7 @@ class Master:
         dtype = [("time", np.float64)] + [(r, np.float64) for r in record]
         data = np.array(rows, dtype=dtype) if rows else np.zeros(0, dtype=dtype)
         return RunResult(data, diverged, at, reason, k, self._solver.iterations,
-                         self.residual_evaluations, _time.perf_counter() - t0)
+                         self.residual_evaluations, _time.perf_counter() - t0, init_s)
 
     def free(self):
         """Free the instances, or give them back to the pool they came from."""

@@ -176,3 +176,18 @@ def test_fuzzy_file_problems_are_fmi2Error_naming_them(controller_fmu, tmp_path)
             assert e.value.status == 3
             assert text in _errors(c), _errors(c)
             assert "Traceback" not in _errors(c)
+
+
+def test_the_fmu_evaluates_its_fuzzy_system_compiled(controller_fmu):
+    # the FMU carries the kernel built with the package; its isolated copy of controller/
+    # must find it (a silent fallback to the numpy evaluator would cost 40 us a step)
+    import sys
+    with Instance(controller_fmu, "kernel") as inst:
+        inst.initialize({"mode": Mode.AFCAFL_FULL.value})
+        inst.get(["IN[1]"])
+        copies = [m for name, m in sys.modules.items()
+                  if name.startswith("_afcafl_fmu_AfcaflController")
+                  and name.endswith(".controller.fuzzy_compiled")]
+    assert copies and all(m.AVAILABLE for m in copies)
+    unzipped = str(load(controller_fmu).unzipdir)
+    assert any(m._fuzzy_kernel.__file__.startswith(unzipped) for m in copies)

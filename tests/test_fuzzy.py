@@ -1,4 +1,5 @@
-"""controller.fuzzy (data model, validation, JSON files) and fuzzy_fast held to fuzzy_reference.
+"""controller.fuzzy (data model, validation, JSON files); fuzzy_fast and fuzzy_compiled (two
+algorithms) held to fuzzy_reference (skfuzzy) and to each other.
 
 The agreement tests run skfuzzy (the reference, slow) on 1000 random inputs for systems (a)
 and (c) and on 300 for the big system (b), about 15 s in all.
@@ -14,10 +15,14 @@ import pytest
 from controller.fuzzy import (FORMAT, FuzzyFileError, FuzzySystem, MembershipFunction, Rule,
                               Variable, load_system, save_system, system_from_dict,
                               system_to_dict, validate)
+from controller import fuzzy_compiled
+from controller.fuzzy_compiled import CompiledEvaluator, fastest_evaluator
 from controller.fuzzy_fast import FastEvaluator
 from controller.fuzzy_reference import SkfuzzyEvaluator, benchmark, skfuzzy_system
 
 TOLERANCE = 1e-9
+EVALUATORS = (FastEvaluator, CompiledEvaluator)
+each_evaluator = pytest.mark.parametrize("make", EVALUATORS, ids=("numpy", "compiled"))
 
 
 # --- test systems -----------------------------------------------------------------------------
@@ -121,28 +126,31 @@ def random_inputs(system, n, seed, outside=0.05):
 
 
 def assert_agree(system, n, seed):
-    fast, reference = FastEvaluator(system), SkfuzzyEvaluator(system)
+    """Both evaluators against skfuzzy on n random inputs (skfuzzy run once)."""
+    reference = SkfuzzyEvaluator(system)
     xs = random_inputs(system, n, seed)
-    ours = np.array([fast(x) for x in xs])
     theirs = np.array([reference(x) for x in xs])
-    np.testing.assert_allclose(ours, theirs, rtol=TOLERANCE, atol=TOLERANCE)
-    relative = np.abs(ours - theirs) / np.maximum(np.abs(theirs), 1e-300)
-    assert relative.max() <= TOLERANCE
-    return ours
+    for make in EVALUATORS:
+        evaluator = make(system)
+        ours = np.array([evaluator(x) for x in xs])
+        np.testing.assert_allclose(ours, theirs, rtol=TOLERANCE, atol=TOLERANCE,
+                                   err_msg=make.__name__)
+        relative = np.abs(ours - theirs) / np.maximum(np.abs(theirs), 1e-300)
+        assert relative.max() <= TOLERANCE, make.__name__
 
 
 # --- agreement with skfuzzy -------------------------------------------------------------------
 
-def test_fast_agrees_with_skfuzzy_on_system_a():
+def test_evaluators_agree_with_skfuzzy_on_system_a():
     assert_agree(system_a(), 1000, seed=1)
 
 
-def test_fast_agrees_with_skfuzzy_on_system_b():
+def test_evaluators_agree_with_skfuzzy_on_system_b():
     # 300 inputs, not 1000: skfuzzy takes ~17 ms a call on this system
     assert_agree(system_b(), 300, seed=2)
 
 
-def test_fast_agrees_with_skfuzzy_on_system_c():
+def test_evaluators_agree_with_skfuzzy_on_system_c():
     assert_agree(system_c(), 1000, seed=3)
 
 
@@ -197,31 +205,34 @@ def test_outputs_no_rule_activates_are_the_midpoint_in_both():
     simulation.input["x"] = 8.0
     simulation.compute()
     assert "y" not in simulation.output
+    compiled = CompiledEvaluator(system)
     for x in (4.0, 5.0, 8.0, 10.0, 12.0):
-        assert fast([x])[0] == reference([x])[0] == 0.5
+        assert fast([x])[0] == compiled([x])[0] == reference([x])[0] == 0.5
         assert fast.inactive_outputs([x]) == ("y",)
     assert fast.inactive_outputs([1.0]) == ()
     assert fast([1.0])[0] == pytest.approx(reference([1.0])[0], abs=1e-15)
 
 
-def test_tiny_activations_keep_skfuzzys_epsilon_floor():
+@each_evaluator
+def test_tiny_activations_keep_skfuzzys_epsilon_floor(make):
     # skfuzzy's centroid is moment / max(area, eps): an area below 2.2e-16 pulls it to 0
     x = Variable("x", 0.0, 10.0, 101, (MembershipFunction("low", "trimf", (0, 0, 4)),))
     y = Variable("y", 0.0, 1e-3, 101, (MembershipFunction("a", "trimf", (0, 3e-4, 6e-4)),))
     system = FuzzySystem("tiny", (x,), (y,), (Rule(("low",), ("a",)),))
-    fast, reference = FastEvaluator(system), SkfuzzyEvaluator(system)
+    fast, reference = make(system), SkfuzzyEvaluator(system)
     tiny, fair = fast([4.0 - 1e-13])[0], fast([2.0])[0]
     assert fair == pytest.approx(3e-4, rel=1e-9)
     assert 0 < tiny < 1e-4                          # the true centroid is 3e-4
     assert tiny == pytest.approx(reference([4.0 - 1e-13])[0], rel=1e-9)
 
 
-def test_an_input_no_rule_uses_is_ignored():
+@each_evaluator
+def test_an_input_no_rule_uses_is_ignored(make):
     system = sparse_system()
     z = Variable("z", 0.0, 1.0, 11, (MembershipFunction("any", "trimf", (0, 0.5, 1)),))
     system = FuzzySystem("unused", system.inputs + (z,), system.outputs,
                          (Rule(("low", None), ("a",)),))
-    fast, reference = FastEvaluator(system), SkfuzzyEvaluator(system)
+    fast, reference = make(system), SkfuzzyEvaluator(system)
     assert np.array_equal(fast([1.0, 0.2]), fast([1.0, 0.9]))
     assert fast([1.0, 0.2])[0] == pytest.approx(reference([1.0, 0.2])[0], rel=1e-12)
 
@@ -274,28 +285,71 @@ def test_random_systems_agree_with_skfuzzy():
     rng = np.random.default_rng(7)
     for _ in range(40):
         system = random_system(rng)
-        fast, reference = FastEvaluator(system), SkfuzzyEvaluator(system)
+        evaluators, reference = [make(system) for make in EVALUATORS], SkfuzzyEvaluator(system)
         for x in random_inputs(system, 25, seed=int(rng.integers(1 << 30)), outside=0.2):
-            ours, theirs = fast(x), reference(x)
-            np.testing.assert_allclose(ours, theirs, rtol=TOLERANCE, atol=TOLERANCE,
-                                       err_msg=f"{system} at {x}")
+            theirs = reference(x)
+            for evaluator in evaluators:
+                np.testing.assert_allclose(evaluator(x), theirs, rtol=TOLERANCE,
+                                           atol=TOLERANCE,
+                                           err_msg=f"{type(evaluator).__name__}: {system} at {x}")
 
 
-def test_weight_zero_rule_gives_no_activation():
+def test_the_two_algorithms_agree_to_round_off():
+    # no skfuzzy here, so many more systems and inputs than above
+    from controller.estimators import DIAGONAL_FILE, FULL_FILE
+    rng = np.random.default_rng(11)
+    systems = [load_system(DIAGONAL_FILE), load_system(FULL_FILE), system_a(), system_b()]
+    systems += [random_system(rng) for _ in range(300)]
+    for system in systems:
+        fast, compiled = FastEvaluator(system), CompiledEvaluator(system)
+        for x in random_inputs(system, 200, seed=int(rng.integers(1 << 30)), outside=0.2):
+            a, b = fast.evaluate(x), compiled.evaluate(x)
+            scale = [max(abs(v.lo), abs(v.hi)) for v in system.outputs]
+            assert all(abs(p - q) <= 1e-12 * s for p, q, s in zip(a, b, scale)), \
+                f"{system} at {x}: {a} vs {b}"
+
+
+def test_compiled_kernel_is_built_and_used():
+    # pip install builds it; without it everything falls back to the slower numpy evaluator
+    assert fuzzy_compiled.AVAILABLE
+    assert isinstance(fastest_evaluator(system_c()), CompiledEvaluator)
+
+
+def test_compiled_kernel_rejects_inconsistent_tables():
+    ints, reals = fuzzy_compiled._tables(system_c())
+    names = system_c().input_names
+    Kernel = fuzzy_compiled._fuzzy_kernel.Kernel
+    Kernel(ints, reals, names).evaluate([1.0, 0.0])            # the tables as built work
+    for bad_ints, bad_reals, message in (
+            (ints[:-1], reals, "integer table too short"),
+            (np.append(ints, 0), reals, "integer table too long"),
+            (ints, reals[:-1], "real table too short"),
+            (ints, np.append(reals, 0.0), "real table too long"),
+            (np.concatenate([[0], ints[1:]]), reals, "bad table header")):
+        with pytest.raises(ValueError, match=message):
+            Kernel(bad_ints, bad_reals, names)
+    with pytest.raises(TypeError, match="int64"):
+        Kernel(ints.astype(np.int32), reals, names)
+    with pytest.raises(ValueError, match="one name per input"):
+        Kernel(ints, reals, names[:1])
+
+
+@each_evaluator
+def test_weight_zero_rule_gives_no_activation(make):
     system = sparse_system()
     silent = FuzzySystem("silent", system.inputs, system.outputs, (Rule(("low",), ("a",), 0.0),))
-    assert FastEvaluator(silent)([1.0])[0] == SkfuzzyEvaluator(silent)([1.0])[0] == 0.5
+    assert make(silent)([1.0])[0] == SkfuzzyEvaluator(silent)([1.0])[0] == 0.5
 
 
-def test_inputs_outside_the_universe_are_clipped():
-    fast = FastEvaluator(system_c())
+@each_evaluator
+def test_inputs_outside_the_universe_are_clipped(make):
+    fast = make(system_c())
     assert np.array_equal(fast([-3.0, 5.0]), fast([0.0, 1.0]))
     assert np.array_equal(fast([1e300, -1e300]), fast([10.0, -1.0]))
 
 
 def test_bad_inputs_raise_value_error():
-    fast, reference = FastEvaluator(system_c()), SkfuzzyEvaluator(system_c())
-    for evaluator in (fast, reference):
+    for evaluator in [make(system_c()) for make in EVALUATORS] + [SkfuzzyEvaluator(system_c())]:
         with pytest.raises(ValueError, match="input 2 .*not finite: nan"):
             evaluator([1.0, math.nan])
         with pytest.raises(ValueError, match="not finite: inf"):
@@ -304,8 +358,9 @@ def test_bad_inputs_raise_value_error():
             evaluator([1.0, 2.0, 3.0])
 
 
-def test_fast_evaluator_accepts_sequences_and_returns_floats():
-    fast = FastEvaluator(system_a())
+@each_evaluator
+def test_evaluators_accept_sequences_and_return_floats(make):
+    fast = make(system_a())
     x = (0.1, -0.3, 0.7)
     y = fast(x)
     assert isinstance(y, np.ndarray) and y.shape == (3,)
@@ -315,8 +370,9 @@ def test_fast_evaluator_accepts_sequences_and_returns_floats():
     assert values == tuple(y.tolist())
 
 
-def test_fast_evaluator_copies_and_pickles():
-    fast = FastEvaluator(system_c())
+@each_evaluator
+def test_evaluators_copy_and_pickle(make):
+    fast = make(system_c())
     assert copy.deepcopy(fast) is fast and copy.copy(fast) is fast
     assert copy.deepcopy({"state": fast})["state"] is fast
     clone = pickle.loads(pickle.dumps(fast))
@@ -325,10 +381,12 @@ def test_fast_evaluator_copies_and_pickles():
         assert np.array_equal(clone(x), fast(x))
 
 
-def test_benchmark_reports_both_evaluators():
+def test_benchmark_reports_every_evaluator():
     result = benchmark(system_c(), n=20, repeats=2, n_skfuzzy=5)
-    for key in ("fast_us", "fast_tuple_us", "skfuzzy_us", "ratio", "max_abs_diff"):
+    for key in ("numpy_us", "compiled_us", "fast_us", "skfuzzy_us", "ratio", "max_abs_diff",
+                "numpy_max_abs_diff", "compiled_max_rel_diff"):
         assert result[key] >= 0
+    assert result["fast"] == "compiled" and result["fast_us"] == result["compiled_us"]
     assert result["ratio"] == pytest.approx(result["skfuzzy_us"] / result["fast_us"])
     assert result["max_abs_diff"] <= TOLERANCE
 
@@ -426,7 +484,7 @@ def test_evaluators_validate():
     # bypass the constructor's validation to check the evaluators' own
     broken = object.__new__(FuzzySystem)
     object.__setattr__(broken, "__dict__", {**system.__dict__, "rules": ()})
-    for make in (validate, FastEvaluator, SkfuzzyEvaluator):
+    for make in (validate, FastEvaluator, CompiledEvaluator, SkfuzzyEvaluator):
         with pytest.raises(FuzzyFileError, match="the system has no rules"):
             make(broken)
 
