@@ -14,7 +14,7 @@ Modes (SPEC section 7, the FMU parameter ``mode``):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import NamedTuple, Optional, Sequence, Tuple
 
@@ -172,12 +172,12 @@ def control(config: ControllerConfig, estimator, state: ControllerState, t: floa
 def advance(config: ControllerConfig, state: ControllerState,
             out: ControlOutput, t: float, h: float) -> ControllerState:
     """The state after a step from t (s) of length h (s), given the outputs at t."""
-    new = replace(state, td_filtered=out.td_estimate, last_step_s=h)
+    in_held, next_sample_s = state.in_held, state.next_sample_s
     if config.in_sample_s > 0 and _sample_due(config, state, t):
         period = config.in_sample_s
-        new = replace(new, in_held=out.inertia,
-                      next_sample_s=(math.floor(t / period + 1e-9) + 1) * period)
-    return new
+        in_held = out.inertia
+        next_sample_s = (math.floor(t / period + 1e-9) + 1) * period
+    return ControllerState(out.td_estimate, h, in_held, next_sample_s)
 
 
 def measurement(values: Sequence[float]) -> Measurement:

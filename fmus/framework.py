@@ -39,6 +39,9 @@ LOG_CATEGORIES = {
 
 # Settable masks (bits shared with the native layer): instantiated, initialization, stepping.
 SET_INSTANTIATED, SET_INIT, SET_STEP = 1, 2, 4
+# two more bits of the access mask (native/pyfmi2.c): an input, and a value that does not
+# depend on the inputs while stepping (so reading it needs no refresh after an input change)
+IS_INPUT, NO_FEEDTHROUGH = 8, 16
 
 #: Units as exponents of the SI base units (FMI 2.0 BaseUnit attributes).
 UNITS: Dict[str, Dict[str, int]] = {
@@ -167,11 +170,14 @@ class Var:
         return {"Real": "real", "Integer": "int"}.get(self.type, "py")
 
     def set_mask(self) -> int:
+        """When the variable may be set, plus the IS_INPUT / NO_FEEDTHROUGH facts."""
         if self.causality == "input":
-            return SET_INSTANTIATED | SET_INIT | SET_STEP
+            return SET_INSTANTIATED | SET_INIT | SET_STEP | IS_INPUT | NO_FEEDTHROUGH
         if self.causality == "parameter":
-            mask = SET_INSTANTIATED | SET_INIT
+            mask = SET_INSTANTIATED | SET_INIT | NO_FEEDTHROUGH
             return mask | SET_STEP if self.resolved_variability == "tunable" else mask
+        if self.causality == "output" and not self.depends_on:
+            return NO_FEEDTHROUGH  # the ModelStructure says: no input reaches it directly
         return 0
 
 

@@ -91,11 +91,13 @@ def run_direct(config: ControllerConfig, estimator, disturbance=NoDisturbance(),
             out = control(config, estimator, state, t, measure(current, held), ref)
         else:
             out = control(config, estimator, state, t, measure(current, load), ref)
-            inertia = out.inertia
-            sol = solver.solve(lambda i: np.array(control(
-                config, estimator, state, t, measure(i, load), ref, inertia).current) - i,
+            # IN (q) and the outer loop (q, qd, reference) stay while the currents move
+            inertia, outer = out.inertia, out.rmac
+            sol = solver.solve(lambda i: [a - b for a, b in zip(control(
+                config, estimator, state, t, measure(i, load), ref, inertia, outer).current, i)],
                 out.current, f"at t = {t:.6g} s")
-            out = control(config, estimator, state, t, measure(tuple(sol), load), ref, inertia)
+            out = control(config, estimator, state, t, measure(tuple(sol), load), ref, inertia,
+                          outer)
         current, held = out.current, load
         diag.append((out.inertia[0], out.inertia[3], out.inertia[5]))
         currents.append(current)

@@ -8,6 +8,7 @@ see ``SinusoidalTorque``.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, fields
 from typing import NamedTuple, Tuple
@@ -50,6 +51,13 @@ def steps_of(duration_s: float, h_s: float, what: str) -> int:
     return k
 
 
+@functools.lru_cache(maxsize=64)
+def _pulse_steps(first_s: float, width_s: float, period_s: float, h_s: float):
+    """A pulse train's start, width and period in steps (asked at every step: cached)."""
+    return (steps_of(first_s, h_s, "pulse start"), steps_of(width_s, h_s, "pulse width"),
+            steps_of(period_s, h_s, "pulse period"))
+
+
 @dataclass(frozen=True)
 class NoDisturbance:
     name: str = "none"
@@ -84,9 +92,8 @@ class TipPulse:
     description: str = "100 N along +x at the tip for 10 ms every 0.5 s from 0.40 s"
 
     def active(self, clock: Clock) -> bool:
-        first = steps_of(self.first_s, clock.h_s, "pulse start")
-        width = steps_of(self.width_s, clock.h_s, "pulse width")
-        period = steps_of(self.period_s, clock.h_s, "pulse period")
+        first, width, period = _pulse_steps(self.first_s, self.width_s, self.period_s,
+                                            clock.h_s)
         k = clock.step - first
         return k >= 0 and k % period < width
 

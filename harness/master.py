@@ -113,46 +113,72 @@ class LoopSolver:
     and is then kept across calls with Broyden's "good" update (Sherman-Morrison): a loop's
     coefficients drift slowly from one point to the next, so one or two updates per call
     suffice. Converged when |r| <= tolerance * (1 + |u|); ``residual(u)`` is evaluated last
-    at the returned u (the FMUs' inputs are left at the solution)."""
+    at the returned u (the FMUs' inputs are left at the solution).
+
+    ``residual`` takes u as a list of floats and returns a sequence of floats. The loops
+    here are small (three currents), so the arithmetic is plain Python: numpy's per-call
+    cost would be most of a solve."""
 
     def __init__(self, tolerance: float = 1e-10, max_iterations: int = 20):
         self.tolerance, self.max_iterations = tolerance, max_iterations
-        self.jinv: Optional[np.ndarray] = None
+        self.jinv: Optional[List[List[float]]] = None
         self.iterations = 0
 
-    def solve(self, residual: Callable, u0, where: str = "") -> np.ndarray:
-        tol, n = self.tolerance, len(u0)
-        u = np.array(u0, dtype=float)
-        r = residual(u)
+    def solve(self, residual: Callable, u0, where: str = "") -> List[float]:
+        tol = self.tolerance
+        u = [float(x) for x in u0]
+        r = _floats(residual(u))
+        n = len(u)
         for it in range(self.max_iterations + 1):
-            err = float(np.abs(r).max())
-            if err <= tol * (1.0 + float(np.abs(u).max())):  # False for NaN
+            size = max(map(abs, r), default=0.0)
+            finite = math.isfinite(math.fsum(r))
+            if finite and size <= tol * (1.0 + max(map(abs, u), default=0.0)):
                 self.iterations += it
                 return u
-            if it == self.max_iterations or not np.isfinite(err):
+            if it == self.max_iterations or not finite:
                 break
-            if self.jinv is None:
-                eps = 1e-7 * (1.0 + float(np.abs(u).max()))
-                jac = np.column_stack([(residual(u + eps * e) - r) / eps for e in np.eye(n)])
-                try:
-                    self.jinv = np.linalg.inv(jac)
-                except np.linalg.LinAlgError:
-                    break
-            du = -(self.jinv @ r)
-            u_new = u + du
-            r_new = residual(u_new)
-            jdr = self.jinv @ (r_new - r)
-            denom = du @ jdr
-            if denom != 0.0 and np.isfinite(denom):
-                self.jinv += np.outer(du - jdr, du @ self.jinv) / denom
+            if self.jinv is None and not self._start(residual, u, r):
+                break
+            jinv = self.jinv
+            du = [-sum(a * b for a, b in zip(row, r)) for row in jinv]
+            u_new = [a + b for a, b in zip(u, du)]
+            r_new = _floats(residual(u_new))
+            dr = [a - b for a, b in zip(r_new, r)]
+            jdr = [sum(a * b for a, b in zip(row, dr)) for row in jinv]
+            denom = sum(a * b for a, b in zip(du, jdr))
+            if denom != 0.0 and math.isfinite(denom):
+                du_j = [sum(du[i] * jinv[i][j] for i in range(n)) for j in range(n)]
+                for i in range(n):
+                    c = (du[i] - jdr[i]) / denom
+                    row = jinv[i]
+                    for j in range(n):
+                        row[j] += c * du_j[j]
             else:
                 self.jinv = None
             u, r = u_new, r_new
         self.jinv = None
+        size = max(map(abs, r), default=0.0)
         raise LoopNotConverged(
             f"algebraic loop not solved{' ' + where if where else ''} after "
-            f"{self.max_iterations} iterations: residual {float(np.abs(r).max()):.3e} "
-            f"(tolerance {tol:g})")
+            f"{self.max_iterations} iterations: residual {size:.3e} (tolerance {tol:g})")
+
+    def _start(self, residual, u, r) -> bool:
+        """The inverse Jacobian by forward differences; False if it is singular."""
+        eps = 1e-7 * (1.0 + max(map(abs, u), default=0.0))
+        columns = []
+        for k in range(len(u)):
+            shifted = list(u)
+            shifted[k] += eps
+            columns.append([(a - b) / eps for a, b in zip(_floats(residual(shifted)), r)])
+        try:
+            self.jinv = np.linalg.inv(np.array(columns).T).tolist()
+        except np.linalg.LinAlgError:
+            return False
+        return True
+
+
+def _floats(values) -> List[float]:
+    return values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
 
 
 class Master:
@@ -175,7 +201,7 @@ class Master:
         self._check_connections()
         self.residual_evaluations = 0
         self._solver = LoopSolver(coupling.tolerance, coupling.max_iterations)
-        self._tear_history: List[np.ndarray] = []
+        self._tear_history: List[List[float]] = []
         self._plan()
 
     # --- setup -------------------------------------------------------------------------------
@@ -356,11 +382,12 @@ class Master:
             write(u)
             transfer()
             self.residual_evaluations += 1
-            return read() - u
+            return [a - b for a, b in zip(read().tolist(), u)]
 
         # start from the solutions of the last two points, extrapolated linearly
         last = self._tear_history
-        guess = self._read_tears() if len(last) < 2 else 2.0 * last[-1] - last[-2]
+        guess = (self._read_tears() if len(last) < 2
+                 else [2.0 * a - b for a, b in zip(last[-1], last[-2])])
         where = f"at t = {clock.t:.6g} s on {[c.target for c in self.tears]}"
         last.append(self._solver.solve(residual, guess, where))
         del last[:-2]

@@ -68,26 +68,29 @@ class RunSummary:
 
 class TrackingMonitor:
     """Tracking error |tip - reference| and IN ranges at every communication point; ends
-    the run when the error passes the divergence bound."""
+    the run when the error passes the divergence bound. The reference is the one the
+    controller was given (its inputs x_ref, y_ref)."""
 
-    reads = ("plant.x", "plant.y", "controller.IN[1]", "controller.IN[2]", "controller.IN[3]")
+    reads = ("plant.x", "plant.y", "controller.x_ref", "controller.y_ref",
+             "controller.IN[1]", "controller.IN[2]", "controller.IN[3]")
 
-    def __init__(self, trajectory, bound_m: float = DIVERGENCE_BOUND_M):
-        self.trajectory, self.bound_m = trajectory, bound_m
+    def __init__(self, bound_m: float = DIVERGENCE_BOUND_M):
+        self.bound_m = bound_m
         self.max_m, self.sum_sq, self.count = 0.0, 0.0, 0
-        self.in_min = np.full(3, np.inf)
-        self.in_max = np.full(3, -np.inf)
+        self.in_min = [math.inf] * 3
+        self.in_max = [-math.inf] * 3
 
-    def update(self, clock, v) -> Optional[str]:
-        ref = self.trajectory.at(clock.t)
-        err = math.hypot(v[0] - ref.x, v[1] - ref.y)
+    def update(self, clock, values) -> Optional[str]:
+        x, y, x_ref, y_ref, *inertia = values.tolist()
+        err = math.hypot(x - x_ref, y - y_ref)
         if not math.isfinite(err):
             return "non-finite tip position"
-        self.max_m = max(self.max_m, err)
+        if err > self.max_m:
+            self.max_m = err
         self.sum_sq += err * err
         self.count += 1
-        np.minimum(self.in_min, v[2:5], out=self.in_min)
-        np.maximum(self.in_max, v[2:5], out=self.in_max)
+        self.in_min = [min(a, b) for a, b in zip(self.in_min, inertia)]
+        self.in_max = [max(a, b) for a, b in zip(self.in_max, inertia)]
         if err > self.bound_m:
             return f"tracking error {err * 1e3:.4g} mm exceeds the {self.bound_m * 1e3:g} mm bound"
         return None
@@ -133,7 +136,7 @@ def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None) -> Mast
 def run_scenario(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None, pool=None):
     """Run one scenario; returns (RunResult, RunSummary). With an InstancePool the FMU
     instances are reused (fmi2Reset) instead of instantiated anew."""
-    monitor = TrackingMonitor(scenario.make_trajectory())
+    monitor = TrackingMonitor()
     with build_master(scenario, fmu_dir, pool) as master:
         result = master.run(scenario.step_s, scenario.t_end_s, RECORD, scenario.record_every,
                             monitor=monitor, progress=progress)
@@ -144,8 +147,8 @@ def run_scenario(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None, poo
         max_error_mm=monitor.max_m * 1e3 if finite else None,
         rms_error_mm=monitor.rms_m * 1e3 if finite else None,
         diverged=result.diverged, diverged_at_s=result.diverged_at_s,
-        IN_min=monitor.in_min.tolist() if finite else [None] * 3,
-        IN_max=monitor.in_max.tolist() if finite else [None] * 3,
+        IN_min=monitor.in_min if finite else [None] * 3,
+        IN_max=monitor.in_max if finite else [None] * 3,
         mode=scenario.controller, run_id=scenario.run_id, reason=result.reason,
         steps=result.steps, wall_s=result.wall_s, loop_iterations=result.loop_iterations,
         residual_evaluations=result.residual_evaluations)

@@ -69,6 +69,7 @@ def test_solved_loop_gives_qdd_equal_to_qdd_ref_for_any_inertia():
         tau_d, f = RNG.normal(size=3), RNG.normal(size=2)
 
         def closed(i):
+            i = np.asarray(i)
             qdd = forward_dynamics(meas.q, meas.qd, i, tau_d, f)
             m = Measurement(meas.q, meas.qd, tuple(qdd), tuple(KT * i))
             return np.array(control(config, est, ControllerState(), 0.0, m, ref).current) - i

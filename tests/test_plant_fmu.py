@@ -86,6 +86,26 @@ def test_feedthrough_without_stepping(plant_fmu):
         np.testing.assert_allclose(xy, tip_position(q), atol=1e-15)
 
 
+def test_state_outputs_read_between_input_changes_leave_feedthrough_current(plant_fmu):
+    # a get of outputs no input reaches (q, x) skips the refresh after an input change; the
+    # next get of a feedthrough output (qdd) must still see every input set before it
+    rng = np.random.default_rng(3)
+    with Instance(plant_fmu, "arm") as arm:
+        arm.initialize({"qd0[2]": 0.3})
+        for k in range(4):
+            arm.do_step(k * 1e-3, 1e-3)
+            q, qd = arm.get_real(Q), arm.get_real(QD)
+            for _ in range(3):
+                u = rng.normal(size=8)
+                arm.set_real(INPUTS[:3], u[:3])
+                np.testing.assert_array_equal(arm.get_real(Q), q)
+                arm.set_real(INPUTS[3:], u[3:])
+                np.testing.assert_allclose(arm.get_real(["x", "y"]), tip_position(q),
+                                           atol=1e-15)
+                want = forward_dynamics(q, qd, u[:3], u[3:6], u[6:], PAPER_ARM)
+                np.testing.assert_allclose(arm.get_real(QDD), want, rtol=1e-13, atol=1e-12)
+
+
 def test_variables_are_exactly_the_contract(plant_fmu):
     fmu = load(plant_fmu)
     got = {c: set(fmu.names(c)) for c in CONTRACT}

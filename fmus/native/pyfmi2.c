@@ -40,10 +40,14 @@ typedef enum {
 #define ST_GET (ST_INIT | ST_STEP | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
 #define ST_SET (ST_INSTANTIATED | ST_INIT | ST_STEP)
 
-/* Bits of the per-variable access masks the slave publishes: settable in which state. */
+/* Bits of the per-variable access masks the slave publishes: settable in which state, and
+ * two facts from the ModelStructure that let a get skip refreshing the outputs. */
 #define SET_INSTANTIATED 1
 #define SET_INIT 2
 #define SET_STEP 4
+#define IS_INPUT 8         /* an input: a new value makes only feedthrough outputs stale */
+#define NO_FEEDTHROUGH 16  /* its value does not depend on the inputs (state-only outputs,
+                              inputs and parameters) */
 
 typedef struct {
     char *instanceName;
@@ -52,6 +56,8 @@ typedef struct {
     State state;
     double time;
     int dirty;             /* outputs in the buffers are stale */
+    int dirtyInputs;       /* only inputs changed since the last refresh (step mode): outputs
+                              marked NO_FEEDTHROUGH are still current */
     int nCategories;
     char **categories;     /* enabled debug categories; none = all */
     PyObject *slave;
@@ -361,10 +367,23 @@ static fmi2Status call(Comp *c, const char *method, PyObject *args)
 
 static fmi2Status refresh(Comp *c)
 {
-    if (!c->dirty) return fmi2OK;
+    if (!c->dirty && !c->dirtyInputs) return fmi2OK;
     fmi2Status s = call(c, "_fmi_refresh", NULL);
-    if (s <= fmi2Warning) c->dirty = 0;
+    if (s <= fmi2Warning) c->dirty = c->dirtyInputs = 0;
     return s;
+}
+
+/* refresh unless only inputs changed and none of these Reals depends on them */
+static fmi2Status refresh_for(Comp *c, const fmi2ValueReference vr[], size_t nvr)
+{
+    if (!c->dirty) {
+        if (!c->dirtyInputs) return fmi2OK;
+        const unsigned char *access = REAL_ACCESS(c);
+        size_t i = 0;
+        while (i < nvr && (access[vr[i]] & NO_FEEDTHROUGH)) i++;
+        if (i == nvr) return fmi2OK;
+    }
+    return refresh(c);
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -703,7 +722,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (!check_get(m, "fmi2GetReal", "Real", vr, nvr, N_REAL(m))) return fmi2Error;
     fmi2Status s = fmi2OK;
     if (m->state != ST_ERROR) {
-        s = refresh(m);
+        s = refresh_for(m, vr, nvr);
         if (s > fmi2Warning) return fail(m, s);
     }
     const double *r = REALS(m);
@@ -741,10 +760,14 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (!check_set(m, "fmi2SetReal", "Real", vr, nvr, N_REAL(m), REAL_ACCESS(m)))
         return fmi2Error;
     double *r = REALS(m);
+    const unsigned char *access = REAL_ACCESS(m);
     for (size_t i = 0; i < nvr; i++) {
         if (r[vr[i]] != value[i] || isnan(value[i])) {
             r[vr[i]] = value[i];
-            m->dirty = 1;
+            /* in step mode an input stales the feedthrough outputs alone; anything else
+             * (and anything in initialization) stales everything */
+            if (m->state == ST_STEP && (access[vr[i]] & IS_INPUT)) m->dirtyInputs = 1;
+            else m->dirty = 1;
         }
     }
     return fmi2OK;
