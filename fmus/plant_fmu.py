@@ -3,8 +3,7 @@ import math
 
 from fmus.framework import Choices, FmuModel, ParameterError, StepRejected, Var
 from plant import PAPER_ARM, ArmParameters, Inputs
-from plant.dynamics import bias_terms, generalized_forces, inertia_terms, solve_sym3
-from plant.integrate import SOLVERS, advance
+from plant.integrate import SOLVERS, advance, joint_accelerations
 from plant.kinematics import start_configuration, tip_terms
 from plant.params import ParameterError as ArmParameterError
 
@@ -116,13 +115,9 @@ class ThreeLinkArm(FmuModel):
             kin = tip_terms(arm.lengths_m, q, qd)
             r[_Q_QD] = q + qd
             r[_TIP] = (kin.x, kin.y, kin.xd, kin.yd)
-            self._h_matrix = inertia_terms(arm.coeffs, q[1], q[2])
-            self._h_bias = bias_terms(arm.coeffs, q, qd)
             self._shown, self._shown_qd = q, qd
-        tau, h = generalized_forces(arm, q, u.current, u.tau_d, u.f_tip), self._h_bias
-        kt = arm.kt_nm_per_a
-        r[_QDD_TAU] = solve_sym3(self._h_matrix, (tau[0] - h[0], tau[1] - h[1], tau[2] - h[2])) \
-            + (kt * u.current[0], kt * u.current[1], kt * u.current[2])
+        kt, i = arm.kt_nm_per_a, u.current
+        r[_QDD_TAU] = joint_accelerations(arm, q, qd, u) + (kt * i[0], kt * i[1], kt * i[2])
 
     def step(self, t, h):
         inputs = self._inputs()

@@ -379,7 +379,17 @@ class RealPort:
 
     def set(self, values=None):
         if values is not None:
-            self.values[:] = values
+            self._buf[:] = values
         status = self._set(self._component, self._vr, self.n, self._buf)
+        if status > 1:
+            self.instance._fail("fmi2SetReal", status)
+
+    def transfer_from(self, source: "RealPort"):
+        """Get ``source``'s values and set them here, straight from its buffer (the same
+        count, in order): one connection group, two FMI calls, no copies."""
+        status = source._get(source._component, source._vr, source.n, source._buf)
+        if status > 1:
+            source.instance._fail("fmi2GetReal", status)
+        status = self._set(self._component, self._vr, self.n, source._buf)
         if status > 1:
             self.instance._fail("fmi2SetReal", status)

@@ -345,6 +345,11 @@ class Master:
         (it takes the clock, unused, like the source appliers of the same pass)."""
         if not conns:
             return lambda clock=None: None
+        sources = self._ports_by_instance([c.source for c in conns])
+        targets = self._ports_by_instance([c.target for c in conns])
+        if len(sources) == 1 and len(targets) == 1:  # one FMU to one: buffer to buffer
+            source, target = sources[0][0], targets[0][0]
+            return lambda clock=None: target.transfer_from(source)
         read = self._reader([c.source for c in conns])
         write = self._writer([c.target for c in conns])
         return lambda clock=None: write(read())

@@ -28,7 +28,7 @@ class ReferenceSource(Source):
         self.reads = ()
 
     def values(self, clock: Clock, read):
-        return tuple(self.trajectory.at(clock.t))
+        return self.trajectory.at(clock.t)  # a Sample: a tuple in the order of the targets
 
 
 class DisturbanceSource(Source):

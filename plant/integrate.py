@@ -4,6 +4,11 @@ The default is classical RK4 on floats with internal sub-steps no longer than
 ``max_substep_s``: a communication step of 0.1-1 ms costs one to ten RK4 steps. The
 adaptive solvers (scipy's DOP853 and LSODA; LSODA switches to Adams methods on non-stiff
 problems, the family of the paper's ode113) take ``rtol`` / ``atol``.
+
+``step_rk4`` and ``joint_accelerations_py`` are the definition in Python. When the package
+is installed, ``advance`` and ``joint_accelerations`` run the same operations compiled
+(plant/_dynamics_kernel.c, ``COMPILED``), which give the same doubles, bit for bit
+(tests/test_dynamics_kernel.py), at about a tenth of the cost.
 """
 from __future__ import annotations
 
@@ -15,6 +20,13 @@ from scipy.integrate import solve_ivp
 
 from .dynamics import accelerations, generalized_forces
 from .params import ArmParameters
+
+try:
+    from . import _dynamics_kernel as _kernel
+except ImportError:  # not built: the Python definition serves
+    _kernel = None
+
+COMPILED = _kernel is not None
 
 Vec3 = Tuple[float, float, float]
 
@@ -31,17 +43,25 @@ class Inputs(NamedTuple):
     f_tip: Tuple[float, float] = (0.0, 0.0)
 
 
-def joint_accelerations(arm: ArmParameters, q, qd, inputs: Inputs) -> Vec3:
-    """qdd (rad/s2) for the state and the held inputs."""
+def joint_accelerations_py(arm: ArmParameters, q, qd, inputs: Inputs) -> Vec3:
+    """qdd (rad/s2) for the state and the held inputs (the Python definition)."""
     tau = generalized_forces(arm, q, inputs.current, inputs.tau_d, inputs.f_tip)
     return accelerations(arm, q, qd, tau)
+
+
+def joint_accelerations(arm: ArmParameters, q, qd, inputs: Inputs) -> Vec3:
+    """qdd (rad/s2) for the state and the held inputs."""
+    if _kernel is None:
+        return joint_accelerations_py(arm, q, qd, inputs)
+    return _kernel.accelerations(arm.coeffs, arm.kt_nm_per_a, q, qd, *inputs)
 
 
 def step_rk4(arm: ArmParameters, q, qd, inputs: Inputs, h: float):
     """One classical Runge-Kutta step of length h (s); returns (q, qd) as float tuples.
 
-    Written out per joint: this is the inner loop of every plant step."""
-    f = joint_accelerations
+    Written out per joint: this is the inner loop of every plant step (the definition; the
+    compiled kernel repeats it operation for operation)."""
+    f = joint_accelerations_py
     q0, q1, q2 = q
     v0, v1, v2 = qd
     a = f(arm, q, qd, inputs)
@@ -82,6 +102,8 @@ def advance(arm: ArmParameters, q, qd, inputs: Inputs, dt: float, solver: str = 
     if solver == "rk4":
         n = substeps(dt, max_substep_s)
         h = dt / n
+        if _kernel is not None:
+            return _kernel.advance_rk4(arm.coeffs, arm.kt_nm_per_a, q, qd, *inputs, h, n)
         for _ in range(n):
             q, qd = step_rk4(arm, q, qd, inputs, h)
         return q, qd
