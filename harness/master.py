@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import time as _time
 from dataclasses import dataclass, field
+from operator import add, mul, sub
 from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import networkx as nx
@@ -128,10 +129,9 @@ class LoopSolver:
         tol = self.tolerance
         u = [float(x) for x in u0]
         r = _floats(residual(u))
-        n = len(u)
         for it in range(self.max_iterations + 1):
             size = max(map(abs, r), default=0.0)
-            finite = math.isfinite(math.fsum(r))
+            finite = math.isfinite(sum(r))
             if finite and size <= tol * (1.0 + max(map(abs, u), default=0.0)):
                 self.iterations += it
                 return u
@@ -140,19 +140,17 @@ class LoopSolver:
             if self.jinv is None and not self._start(residual, u, r):
                 break
             jinv = self.jinv
-            du = [-sum(a * b for a, b in zip(row, r)) for row in jinv]
-            u_new = [a + b for a, b in zip(u, du)]
+            du = [-sum(map(mul, row, r)) for row in jinv]
+            u_new = list(map(add, u, du))
             r_new = _floats(residual(u_new))
-            dr = [a - b for a, b in zip(r_new, r)]
-            jdr = [sum(a * b for a, b in zip(row, dr)) for row in jinv]
-            denom = sum(a * b for a, b in zip(du, jdr))
+            dr = list(map(sub, r_new, r))
+            jdr = [sum(map(mul, row, dr)) for row in jinv]
+            denom = sum(map(mul, du, jdr))
             if denom != 0.0 and math.isfinite(denom):
-                du_j = [sum(du[i] * jinv[i][j] for i in range(n)) for j in range(n)]
-                for i in range(n):
-                    c = (du[i] - jdr[i]) / denom
-                    row = jinv[i]
-                    for j in range(n):
-                        row[j] += c * du_j[j]
+                du_j = [sum(map(mul, du, column)) for column in zip(*jinv)]
+                for i, (d, j) in enumerate(zip(du, jdr)):
+                    c = (d - j) / denom
+                    jinv[i] = [x + c * y for x, y in zip(jinv[i], du_j)]
             else:
                 self.jinv = None
             u, r = u_new, r_new
@@ -387,7 +385,7 @@ class Master:
             write(u)
             transfer()
             self.residual_evaluations += 1
-            return [a - b for a, b in zip(read().tolist(), u)]
+            return list(map(sub, read().tolist(), u))
 
         # start from the solutions of the last two points, extrapolated linearly
         last = self._tear_history
