@@ -127,7 +127,7 @@ class ThreeLinkArm(FmuModel):
         except (ArithmeticError, ValueError, RuntimeError) as e:  # overflow, nan in sqrt/cos
             raise StepRejected(f"integration failed between t = {t:.9g} s and {t + h:.9g} s: "
                                f"{type(e).__name__}: {e}") from None
-        if not all(math.isfinite(x) for x in q + qd):
+        if not math.isfinite(sum(q) + sum(qd)) and not all(math.isfinite(x) for x in q + qd):
             raise StepRejected(f"the state became non-finite between t = {t:.9g} s and "
                                f"{t + h:.9g} s (q = {q}, qd = {qd})")
         self.q, self.qd = q, qd

@@ -166,6 +166,7 @@ class Instance:
         except Exception:  # pragma: no cover - the proxy is optional
             pass
         self._vr_cache: Dict[Tuple[str, ...], Tuple[str, list]] = {}
+        self._native = None
         self._alive = False
         self._call("instantiate", lambda: self._slave.instantiate(callbacks=self._callbacks,
                                                                   loggingOn=logging_on))
@@ -228,12 +229,27 @@ class Instance:
     def do_step(self, t: float, h: float):
         return self._call("fmi2DoStep", lambda: self._slave.doStep(t, h))
 
+    def native(self, release_gil: bool = False):
+        """The FMU's shared library for the fast paths (ports, stepper), on fmpy's handle (no
+        second dlopen). Its functions get no argtypes: callers pass ready ctypes objects,
+        so ctypes converts nothing (a third of the cost of fmpy's typed functions). A call
+        keeps the GIL (this layer's FMUs take it at once anyway) unless ``release_gil``,
+        for calls that may run long in native code."""
+        if self._native is None:
+            dll = self._slave.dll
+            self._native = (ctypes.PyDLL(dll._name, handle=dll._handle),
+                            ctypes.CDLL(dll._name, handle=dll._handle))
+        return self._native[1 if release_gil else 0]
+
     def stepper(self):
-        """A fast ``step(t, h)``: one raw fmi2DoStep call (FmuError on failure)."""
-        raw, component = self._slave._functions["fmi2DoStep"], self._slave.component
+        """A fast ``step(t, h)``: one raw fmi2DoStep call (FmuError on failure). The GIL is
+        released during the step (another thread may run while a native model computes)."""
+        raw = self.native(release_gil=True).fmi2DoStep
+        raw.restype = ctypes.c_int
+        component, double, true = ctypes.c_void_p(self._slave.component), ctypes.c_double, 1
 
         def step(t: float, h: float):
-            status = raw(component, t, h, 1)
+            status = raw(component, double(t), double(h), true)
             if status > 1:
                 self._fail("fmi2DoStep", status)
         return step
@@ -367,12 +383,14 @@ class RealPort:
         self._vr = (ctypes.c_uint * self.n)(*vrs)
         self._buf = (ctypes.c_double * self.n)()
         self.values = np.ctypeslib.as_array(self._buf) if self.n else np.zeros(0)
-        functions = instance._slave._functions  # fmpy's loaded ctypes functions
-        self._get, self._set = functions["fmi2GetReal"], functions["fmi2SetReal"]
-        self._component = instance._slave.component
+        lib = instance.native()
+        self._get, self._set = lib.fmi2GetReal, lib.fmi2SetReal
+        self._get.restype = self._set.restype = ctypes.c_int
+        self._component = ctypes.c_void_p(instance._slave.component)
+        self._n = ctypes.c_size_t(self.n)
 
     def get(self) -> np.ndarray:
-        status = self._get(self._component, self._vr, self.n, self._buf)
+        status = self._get(self._component, self._vr, self._n, self._buf)
         if status > 1:
             self.instance._fail("fmi2GetReal", status)
         return self.values
@@ -380,16 +398,16 @@ class RealPort:
     def set(self, values=None):
         if values is not None:
             self._buf[:] = values
-        status = self._set(self._component, self._vr, self.n, self._buf)
+        status = self._set(self._component, self._vr, self._n, self._buf)
         if status > 1:
             self.instance._fail("fmi2SetReal", status)
 
     def transfer_from(self, source: "RealPort"):
         """Get ``source``'s values and set them here, straight from its buffer (the same
         count, in order): one connection group, two FMI calls, no copies."""
-        status = source._get(source._component, source._vr, source.n, source._buf)
+        status = source._get(source._component, source._vr, source._n, source._buf)
         if status > 1:
             source.instance._fail("fmi2GetReal", status)
-        status = self._set(self._component, self._vr, self.n, source._buf)
+        status = self._set(self._component, self._vr, self._n, source._buf)
         if status > 1:
             self.instance._fail("fmi2SetReal", status)

@@ -324,6 +324,23 @@ class Master:
             return out
         return read
 
+    def _list_reader(self, names: Sequence[str]):
+        """A function returning the current values of the named outputs as a list of floats
+        (for the monitor: per point, plain floats are cheaper than an array)."""
+        names = list(names)
+        groups = self._ports_by_instance(names)
+        if [i for _, idx in groups for i in idx] != list(range(len(names))):
+            read = self._reader(names)  # instances interleaved: through the array reader
+            return lambda: read().tolist()
+        ports = [port for port, _ in groups]
+        if len(ports) == 1:
+            port = ports[0]
+            return lambda: port.get().tolist()
+        if len(ports) == 2:
+            first, second = ports
+            return lambda: first.get().tolist() + second.get().tolist()
+        return lambda: [v for port in ports for v in port.get().tolist()]
+
     def _writer(self, names: Sequence[str]):
         names = list(names)
         if not names:
@@ -422,7 +439,8 @@ class Master:
         """Initialize and run to t_end_s with step h_s; record the named variables every
         ``record_every`` steps (and at the end).
 
-        ``monitor`` (optional) has ``reads`` (variable names) and ``update(clock, values)``,
+        ``monitor`` (optional) has ``reads`` (variable names) and ``update(clock, values)``
+        (values: a list of floats, in the order of ``reads``),
         called at every communication point; a string it returns ends the run as diverged.
         Non-finite recorded values, any FMU error and an unsolvable loop after t = 0 also end
         the run as diverged, with the time and the reason (run never raises for those); a
@@ -437,7 +455,7 @@ class Master:
         self._solver = LoopSolver(self.coupling.tolerance, self.coupling.max_iterations)
         record = list(record)
         reader = self._reader(record) if record else (lambda: np.zeros(0))
-        watch = self._reader(list(monitor.reads)) if monitor is not None else None
+        watch = self._list_reader(monitor.reads) if monitor is not None else None
         rows = []
         t0 = _time.perf_counter()
         diverged, reason, at = False, "", None

@@ -81,7 +81,7 @@ class TrackingMonitor:
         self.in_max = [-math.inf] * 3
 
     def update(self, clock, values) -> Optional[str]:
-        x, y, x_ref, y_ref, *inertia = values.tolist()
+        x, y, x_ref, y_ref, *inertia = values
         err = math.hypot(x - x_ref, y - y_ref)
         if not math.isfinite(err):
             return "non-finite tip position"
