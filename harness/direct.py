@@ -95,7 +95,7 @@ def run_direct(config: ControllerConfig, estimator, disturbance=NoDisturbance(),
             inertia, outer = out.inertia, out.rmac
             sol = solver.solve(lambda i: [a - b for a, b in zip(control(
                 config, estimator, state, t, measure(i, load), ref, inertia, outer).current, i)],
-                out.current, f"at t = {t:.6g} s")
+                out.current, lambda: f"at t = {t:.6g} s")
             out = control(config, estimator, state, t, measure(tuple(sol), load), ref, inertia,
                           outer)
         current, held = out.current, load

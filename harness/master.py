@@ -125,7 +125,9 @@ class LoopSolver:
         self.jinv: Optional[List[List[float]]] = None
         self.iterations = 0
 
-    def solve(self, residual: Callable, u0, where: str = "") -> List[float]:
+    def solve(self, residual: Callable, u0, where="") -> List[float]:
+        """The solution near u0; ``where`` (a string, or a function giving one: it is only
+        needed for the error) says where the loop is."""
         tol = self.tolerance
         u = [float(x) for x in u0]
         r = _floats(residual(u))
@@ -156,6 +158,7 @@ class LoopSolver:
             u, r = u_new, r_new
         self.jinv = None
         size = max(map(abs, r), default=0.0)
+        where = where() if callable(where) else where
         raise LoopNotConverged(
             f"algebraic loop not solved{' ' + where if where else ''} after "
             f"{self.max_iterations} iterations: residual {size:.3e} (tolerance {tol:g})")
@@ -408,8 +411,8 @@ class Master:
         last = self._tear_history
         guess = (self._read_tears() if len(last) < 2
                  else [2.0 * a - b for a, b in zip(last[-1], last[-2])])
-        where = f"at t = {clock.t:.6g} s on {[c.target for c in self.tears]}"
-        last.append(self._solver.solve(residual, guess, where))
+        last.append(self._solver.solve(
+            residual, guess, lambda: f"at t = {clock.t:.6g} s on {[c.target for c in self.tears]}"))
         del last[:-2]
 
     def _couple(self, clock: Clock, initial: bool = False):
