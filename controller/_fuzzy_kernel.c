@@ -281,10 +281,23 @@ static void segment(double x1, double y1, double x2, double y2, double *area2, d
 static double centroid(Kernel *k, const OutputVar *v, const double *cut) {
     Py_ssize_t n = v->points, n_cross = 0;
     double *agg = k->agg;
+    /* the aggregate is zero outside the supports of the cut terms, and segments that are
+     * zero at both ends add exactly nothing: only [lo, hi] is computed */
     int any = 0;
-    for (Py_ssize_t t = 0; t < v->terms; t++) any |= cut[t] > 0;
+    Py_ssize_t lo = n, hi = -1;
+    for (Py_ssize_t t = 0; t < v->terms; t++) {
+        if (!(cut[t] > 0)) continue;
+        any = 1;
+        const int64_t *e = v->edges + 3 * t;
+        if (e[0] < 0) continue;
+        if (e[0] - 1 < lo) lo = e[0] - 1;
+        if (e[2] + 1 > hi) hi = e[2] + 1;
+    }
     if (!any) return v->midpoint;
-    for (Py_ssize_t p = 0; p < n; p++) agg[p] = 0.0;
+    if (hi < 0) return v->midpoint;         /* no cut term is positive anywhere: no area */
+    if (lo < 0) lo = 0;
+    if (hi > n - 1) hi = n - 1;
+    for (Py_ssize_t p = lo; p <= hi; p++) agg[p] = 0.0;
     for (Py_ssize_t t = 0; t < v->terms; t++) {
         double c = cut[t];
         if (!(c > 0)) continue;
@@ -331,9 +344,9 @@ static double centroid(Kernel *k, const OutputVar *v, const double *cut) {
     for (Py_ssize_t a = 0; a < n_cross; a++)
         k->cross_f[a] = aggregate_at(v, cut, k->cross_cell[a], k->cross_u[a]);
     /* trapezoids over the upsampled universe, kept as 2 x area and 6 x moment */
-    double area2 = 0.0, moment6 = 0.0, x = v->grid[0], y = agg[0];
+    double area2 = 0.0, moment6 = 0.0, x = v->grid[lo], y = agg[lo];
     Py_ssize_t a = 0;
-    for (Py_ssize_t p = 0; p + 1 < n; p++) {
+    for (Py_ssize_t p = lo; p < hi; p++) {
         for (; a < n_cross && k->cross_cell[a] == p; a++) {
             segment(x, y, k->cross_u[a], k->cross_f[a], &area2, &moment6);
             x = k->cross_u[a];

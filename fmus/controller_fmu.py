@@ -153,7 +153,7 @@ class AfcaflController(FmuModel):
             raise ParameterError(f"input {names[bad]} = {v[bad]!r} is not finite")
         meas = Measurement((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]),
                            (v[9], v[10], v[11]))
-        ref = Sample(v[12], v[13], v[14], v[15], v[16], v[17])
+        ref = Sample._make(v[12:])
         outer_key = v[:6] + v[12:]
         if self._outer is None or self._outer[0] != outer_key:
             self._outer = (outer_key, rmac(self.config, meas, ref))

@@ -110,14 +110,14 @@ class ThreeLinkArm(FmuModel):
     def compute_outputs(self):
         u = self._inputs()
         arm, q, qd, r = self.arm, self.q, self.qd, self._real
-        if self._shown is not self.q or self._shown_qd is not self.qd:
-            # what depends on the state alone is computed once per state, not per input
-            kin = tip_terms(arm.lengths_m, q, qd)
-            r[_Q_QD] = q + qd
-            r[_TIP] = (kin.x, kin.y, kin.xd, kin.yd)
-            self._shown, self._shown_qd = q, qd
         kt, i = arm.kt_nm_per_a, u.current
-        r[_QDD_TAU] = joint_accelerations(arm, q, qd, u) + (kt * i[0], kt * i[1], kt * i[2])
+        qdd_tau = joint_accelerations(arm, q, qd, u) + (kt * i[0], kt * i[1], kt * i[2])
+        if self._shown is q and self._shown_qd is qd:
+            r[_QDD_TAU] = qdd_tau  # the state's outputs are already there
+            return
+        kin = tip_terms(arm.lengths_m, q, qd)
+        r[_OUTPUTS] = q + qd + qdd_tau + (kin.x, kin.y, kin.xd, kin.yd)
+        self._shown, self._shown_qd = q, qd
 
     def step(self, t, h):
         inputs = self._inputs()
@@ -142,5 +142,5 @@ class ThreeLinkArm(FmuModel):
 
 
 
-_INPUTS, _Q_QD, _QDD_TAU, _TIP = ThreeLinkArm.span("I", "F_tip"), ThreeLinkArm.span("q", "qd"), ThreeLinkArm.span("qdd", "tau"), \
-    ThreeLinkArm.span("x", "yd")
+_INPUTS, _QDD_TAU = ThreeLinkArm.span("I", "F_tip"), ThreeLinkArm.span("qdd", "tau")
+_OUTPUTS = ThreeLinkArm.span("q", "yd")  # q, qd, qdd, tau, x, y, xd, yd: one block
