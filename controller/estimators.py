@@ -17,6 +17,7 @@ from plant.params import ArmParameters
 from .afc import Sym3
 from .fuzzy import FuzzyFileError, FuzzySystem, load_system
 from .fuzzy_compiled import fastest_evaluator
+from .fuzzy_fast import FastEvaluator
 
 DATA = Path(__file__).resolve().parent / "data"
 DIAGONAL_FILE = DATA / "in_diagonal.fuzzy.json"
@@ -44,7 +45,8 @@ _LOADED: dict = {}   # (path, mtime, size) -> FuzzyInertia
 class FuzzyInertia:
     """IN from a fuzzy system with inputs (q1, q2, q3) and diagonal or full outputs."""
 
-    def __init__(self, system: FuzzySystem):
+    def __init__(self, system: FuzzySystem, compiled: bool = True):
+        """``compiled=False`` uses the numpy FastEvaluator even when the kernel is built."""
         names_in = tuple(v.name for v in system.inputs)
         names_out = tuple(v.name for v in system.outputs)
         if names_in != INPUT_NAMES:
@@ -58,13 +60,13 @@ class FuzzyInertia:
                                  f"IN) or {FULL_OUTPUTS} (full IN), got {names_out}")
         self.system = system
         self._order = [names_out.index(n) for n in wanted]
-        self.evaluator = fastest_evaluator(system)
+        self.evaluator = fastest_evaluator(system) if compiled else FastEvaluator(system)
         self._evaluate = self.evaluator.evaluate
         if self._order == list(range(len(wanted))):
             self.outputs = self._evaluate  # already in our order: no reordering per call
 
     def __reduce__(self):  # the compiled kernel does not pickle; its system does
-        return (FuzzyInertia, (self.system,))
+        return (FuzzyInertia, (self.system, self.evaluator.backend == "compiled"))
 
     @classmethod
     def from_file(cls, path) -> "FuzzyInertia":

@@ -6,6 +6,7 @@ Medians and spreads over repeats; the medians also go to results/bench.json.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import statistics
 import time
@@ -71,7 +72,9 @@ BENCH_SCENARIO = dict(disturbance="pulse", controller="afcafl_full", step_s=1e-4
 
 
 def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR) -> Dict:
-    """(a) FMUs + master, strong; (b) the same, loose; (c) the libraries in one loop.
+    """(a) FMUs + master, strong; (b) the same, loose; (c) the libraries in one loop, with
+    the compiled kernels as the FMUs use them (and, for what the kernels buy, once more with
+    the Python definitions).
 
     Per step is the stepping loop (every communication point, recording and monitoring
     included); what a run costs before its first step (instantiating the FMUs, parameters,
@@ -79,6 +82,8 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR)
     run's steps as ``us_per_step_with_setup``. The direct loop has no setup to speak of."""
     from controller.estimators import FULL_FILE, FuzzyInertia
     from controller.law import ControllerConfig, Mode
+
+    from plant.integrate import python_definition
 
     from .direct import run_direct
     from .disturbances import TipPulse
@@ -100,16 +105,20 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR)
             return result.steps, loop, total - loop
         return run
 
-    def direct(coupling):
+    def direct(coupling, compiled=True):
+        est = estimator if compiled else FuzzyInertia(estimator.system, compiled=False)
+
         def run():
-            t0 = time.perf_counter()
-            n = len(run_direct(config, estimator, TipPulse(), h_s=1e-4, t_end_s=t_end_s,
-                               coupling=coupling).t) - 1
-            return n, time.perf_counter() - t0, 0.0
+            with contextlib.nullcontext() if compiled else python_definition():
+                t0 = time.perf_counter()
+                n = len(run_direct(config, est, TipPulse(), h_s=1e-4, t_end_s=t_end_s,
+                                   coupling=coupling).t) - 1
+                return n, time.perf_counter() - t0, 0.0
         return run
 
     cases = {"strong": through_fmus("strong"), "loose": through_fmus("loose"),
-             "direct": direct("loose"), "direct_strong": direct("strong")}
+             "direct": direct("loose"), "direct_strong": direct("strong"),
+             "direct_python": direct("loose", compiled=False)}
     samples = {name: [] for name in cases}
     setups = {name: [] for name in cases}
     for _ in range(repeats):  # interleaved, so that a noisy moment hits every case alike
@@ -127,6 +136,9 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR)
             "us_per_step_with_setup": {k: (med[k] + setup[k] / steps) * 1e6
                                        for k in ("strong", "loose")},
             "rtf": {k: BENCH_SCENARIO["step_s"] / v for k, v in med.items()},
+            "overhead_us": {"loose": (med["loose"] - med["direct"]) * 1e6,
+                            "strong": (med["strong"] - med["direct_strong"]) * 1e6},
+            "kernels_speedup": med["direct_python"] / med["direct"],
             "strong_over_direct_strong": med["strong"] / med["direct_strong"],
             "strong_over_direct": med["strong"] / med["direct"],
             "loose_over_direct": med["loose"] / med["direct"]}

@@ -99,11 +99,16 @@ def cmd_bench(args) -> int:
         for key, label in (("strong", "(a) FMUs + master, strong coupling"),
                            ("loose", "(b) FMUs + master, loose coupling "),
                            ("direct", "(c) libraries in one loop, loose  "),
-                           ("direct_strong", "    libraries in one loop, strong ")):
+                           ("direct_strong", "    libraries in one loop, strong "),
+                           ("direct_python", "    (c) with the Python definitions")):
             print(f"  {label} {u[key]['median']:7.1f} us/step [{u[key]['min']:.1f}-"
                   f"{u[key]['max']:.1f}]  real-time factor {r['rtf'][key]:.2f}")
         print(f"  ratios: (a)/(c) {r['strong_over_direct']:.2f} (against the strong direct loop "
               f"{r['strong_over_direct_strong']:.2f}), (b)/(c) {r['loose_over_direct']:.2f}")
+        o = r["overhead_us"]
+        print(f"  FMI + master overhead per step: loose {o['loose']:.1f} us over (c), strong "
+              f"{o['strong']:.1f} us over the strong direct loop; the compiled kernels make (c) "
+              f"{r['kernels_speedup']:.2f}x faster than the Python definitions")
         su, w = r["setup_ms"], r["us_per_step_with_setup"]
         print(f"  before the first step, per run: strong {su['strong']['median']:.0f} ms, loose "
               f"{su['loose']['median']:.0f} ms (FMUs instantiated, initialized); spread over "
@@ -119,7 +124,11 @@ def cmd_bench(args) -> int:
                        us_per_step_direct_strong=u["direct_strong"]["median"],
                        rtf_strong=r["rtf"]["strong"], rtf_loose=r["rtf"]["loose"],
                        ratio_strong_direct=r["strong_over_direct"],
-                       ratio_loose_direct=r["loose_over_direct"])
+                       ratio_loose_direct=r["loose_over_direct"],
+                       ratio_strong_direct_strong=r["strong_over_direct_strong"],
+                       us_per_step_direct_python=u["direct_python"]["median"],
+                       overhead_us_loose=o["loose"], overhead_us_strong=o["strong"],
+                       kernels_speedup_direct=r["kernels_speedup"])
     if args.fuzzy or everything:
         for name, b in bench.fuzzy_evaluation().items():
             compiled = (f"compiled {b['compiled_us']:.2f} us per call, "

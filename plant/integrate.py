@@ -12,6 +12,7 @@ is installed, ``advance`` and ``joint_accelerations`` run the same operations co
 """
 from __future__ import annotations
 
+import contextlib
 import math
 from typing import Callable, NamedTuple, Sequence, Tuple
 
@@ -27,6 +28,18 @@ except ImportError:  # not built: the Python definition serves
     _kernel = None
 
 COMPILED = _kernel is not None
+
+
+@contextlib.contextmanager
+def python_definition():
+    """Inside the block, ``advance`` and ``joint_accelerations`` run the Python definition
+    even when the kernel is built (the benchmarks' measure of what the kernel buys)."""
+    global _kernel
+    saved, _kernel = _kernel, None
+    try:
+        yield
+    finally:
+        _kernel = saved
 
 Vec3 = Tuple[float, float, float]
 
