@@ -274,8 +274,8 @@ class Master:
                 reach |= nx.descendants(g, c.target) | {c.target}
             self._inside = [c for c in plain if c.source in reach]   # depend on the tears
             self._outside = [c for c in plain if c.source not in reach]
-        self._read_tear_sources = self._reader([c.source for c in self.tears])
-        self._read_tears = self._reader([c.target for c in self.tears])
+        self._read_tear_sources = self._list_reader([c.source for c in self.tears])
+        self._read_tears = self._list_reader([c.target for c in self.tears])
         self._write_tears = self._writer([c.target for c in self.tears])
         # loose: connections grouped by target instance, sources by name
         self._by_target: Dict[str, List[Connection]] = {}
@@ -329,8 +329,10 @@ class Master:
 
     def _list_reader(self, names: Sequence[str]):
         """A function returning the current values of the named outputs as a list of floats
-        (for the monitor: per point, plain floats are cheaper than an array)."""
+        (for the monitor and the loop solver: plain floats are cheaper than an array)."""
         names = list(names)
+        if not names:
+            return lambda: []
         groups = self._ports_by_instance(names)
         if [i for _, idx in groups for i in idx] != list(range(len(names))):
             read = self._reader(names)  # instances interleaved: through the array reader
@@ -405,7 +407,7 @@ class Master:
             write(u)
             transfer()
             self.residual_evaluations += 1
-            return list(map(sub, read().tolist(), u))
+            return list(map(sub, read(), u))
 
         # start from the solutions of the last two points, extrapolated linearly
         last = self._tear_history
