@@ -65,6 +65,8 @@ typedef struct {
     Py_buffer views[4];    /* reals, integers, real access, integer access */
     int nViews;
     PyObject *strings;     /* keeps the strings of the last fmi2GetString alive */
+    PyObject *refreshFn;   /* the slave's _fmi_refresh and _fmi_do_step, looked up once: */
+    PyObject *doStepFn;    /* they run at every communication point */
 } Comp;
 
 typedef struct {
@@ -365,10 +367,32 @@ static fmi2Status call(Comp *c, const char *method, PyObject *args)
     return s;
 }
 
+/* The same for a hot method, bound once into *slot (released with the instance), called
+ * with (t, h) or, when with_times is 0, without arguments. */
+static fmi2Status call_cached(Comp *c, PyObject **slot, const char *method, int with_times,
+                              double t, double h)
+{
+    PyGILState_STATE g = PyGILState_Ensure();
+    PyObject *r = NULL;
+    if (!*slot) *slot = PyObject_GetAttrString(c->slave, method);
+    if (*slot) {
+        if (!with_times) {
+            r = PyObject_CallNoArgs(*slot);
+        } else {
+            PyObject *args = Py_BuildValue("(dd)", t, h);
+            if (args) r = PyObject_CallObject(*slot, args);
+            Py_XDECREF(args);
+        }
+    }
+    fmi2Status s = to_status(c, r, method);
+    PyGILState_Release(g);
+    return s;
+}
+
 static fmi2Status refresh(Comp *c)
 {
     if (!c->dirty && !c->dirtyInputs) return fmi2OK;
-    fmi2Status s = call(c, "_fmi_refresh", NULL);
+    fmi2Status s = call_cached(c, &c->refreshFn, "_fmi_refresh", 0, 0.0, 0.0);
     if (s <= fmi2Warning) c->dirty = c->dirtyInputs = 0;
     return s;
 }
@@ -499,11 +523,13 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 static void free_comp(Comp *c)
 {
     if (!c) return;
-    if (c->slave || c->nViews || c->logQueue || c->strings) {
+    if (c->slave || c->nViews || c->logQueue || c->strings || c->refreshFn || c->doStepFn) {
         PyGILState_STATE g = PyGILState_Ensure();
         for (int i = 0; i < c->nViews; i++) PyBuffer_Release(&c->views[i]);
         Py_XDECREF(c->strings);
         Py_XDECREF(c->logQueue);
+        Py_XDECREF(c->refreshFn);
+        Py_XDECREF(c->doStepFn);
         Py_XDECREF(c->slave);
         PyGILState_Release(g);
     }
@@ -914,10 +940,8 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                      "time %.17g", currentCommunicationPoint, m->time);
         return fmi2Error;
     }
-    PyGILState_STATE g = PyGILState_Ensure();
-    PyObject *args = Py_BuildValue("(dd)", currentCommunicationPoint, communicationStepSize);
-    PyGILState_Release(g);
-    fmi2Status s = call(m, "_fmi_do_step", args);
+    fmi2Status s = call_cached(m, &m->doStepFn, "_fmi_do_step", 1, currentCommunicationPoint,
+                               communicationStepSize);
     m->dirty = 1;
     if (s <= fmi2Warning) {
         m->time = currentCommunicationPoint + communicationStepSize;
