@@ -231,6 +231,10 @@ class FmuModel(Fmi2Slave):
     VARIABLES: Tuple[Var, ...] = ()
     DEFAULT_EXPERIMENT = (0.0, math.pi, 1e-4)  # start (s), stop (s), step (s)
     log_categories = LOG_CATEGORIES
+    #: Compute the outputs at the end of every doStep (the native layer then knows they are
+    #: current): for models whose outputs are read after every step anyway, one crossing
+    #: into Python fewer per step. Off for models whose inputs always change first.
+    EAGER_OUTPUTS = False
     #: Exceptions that are the user's mistake: logged as a message, without a traceback.
     USER_ERRORS: Tuple[type, ...] = (ParameterError,)
 
@@ -394,6 +398,8 @@ class FmuModel(Fmi2Slave):
     def _fmi_do_step(self, t, h):
         self.step(t, h)
         self.time = t + h
+        if self.EAGER_OUTPUTS:
+            return self.compute_outputs()
 
     @_status_guard
     def _fmi_terminate(self):

@@ -25,6 +25,7 @@ class ThreeLinkArm(FmuModel):
     DESCRIPTION = ("Rigid three-link horizontal planar arm, point masses at the distal link "
                    "ends, current-driven motors; inputs held constant over a step.")
     USER_ERRORS = FmuModel.USER_ERRORS + (ArmParameterError,)
+    EAGER_OUTPUTS = True  # a master reads q, qd and the tip after every step
     VARIABLES = (
         Var("I", "input", "armature current of the joint motor", declared_type="Current",
             start=0.0, size=3),

@@ -67,6 +67,7 @@ typedef struct {
     PyObject *strings;     /* keeps the strings of the last fmi2GetString alive */
     PyObject *refreshFn;   /* the slave's _fmi_refresh and _fmi_do_step, looked up once: */
     PyObject *doStepFn;    /* they run at every communication point */
+    int eagerOutputs;      /* the slave computes its outputs at the end of every doStep */
 } Comp;
 
 typedef struct {
@@ -609,7 +610,13 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (slave && slave != Py_None) {
         c->slave = slave;
         slave = NULL;
-        if (get_views(c) == 0) ok = 1;
+        if (get_views(c) == 0) {
+            ok = 1;
+            PyObject *eager = PyObject_GetAttrString(c->slave, "EAGER_OUTPUTS");
+            c->eagerOutputs = eager && PyObject_IsTrue(eager) == 1;
+            Py_XDECREF(eager);
+            PyErr_Clear();  /* no such attribute: not eager */
+        }
     }
     if (!ok) {
         if (PyErr_Occurred()) log_exception(c, "fmi2Instantiate");
@@ -942,7 +949,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     }
     fmi2Status s = call_cached(m, &m->doStepFn, "_fmi_do_step", 1, currentCommunicationPoint,
                                communicationStepSize);
-    m->dirty = 1;
+    /* an eager slave's outputs are those of the new state and the inputs held */
+    m->dirty = !(m->eagerOutputs && s <= fmi2Warning);
+    m->dirtyInputs = 0;
     if (s <= fmi2Warning) {
         m->time = currentCommunicationPoint + communicationStepSize;
     } else if (s == fmi2Discard) {
