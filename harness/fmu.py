@@ -23,7 +23,17 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
+try:  # the per-step FMI calls made from C (harness/_fmi_calls.c); ctypes when not built
+    from . import _fmi_calls
+except ImportError:
+    _fmi_calls = None
+
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+def _address(fn) -> int:
+    """The address of a ctypes function (for _fmi_calls)."""
+    return ctypes.cast(fn, ctypes.c_void_p).value
 
 
 @dataclass(frozen=True)
@@ -246,6 +256,14 @@ class Instance:
         released during the step (another thread may run while a native model computes)."""
         raw = self.native(release_gil=True).fmi2DoStep
         raw.restype = ctypes.c_int
+        if _fmi_calls is not None:
+            do_step, fn, address = _fmi_calls.do_step, _address(raw), self._slave.component
+
+            def step(t: float, h: float):
+                status = do_step(fn, address, t, h)
+                if status > 1:
+                    self._fail("fmi2DoStep", status)
+            return step
         component, double, true = ctypes.c_void_p(self._slave.component), ctypes.c_double, 1
 
         def step(t: float, h: float):
@@ -372,8 +390,9 @@ class InstancePool:
 
 class RealPort:
     """Fast access to a fixed list of Real variables of one instance: value references and
-    buffers are built once, each get/set is one raw FMI call. ``values`` is a numpy view of
-    the buffer (copy it to keep it)."""
+    buffers are built once, each get/set is one raw FMI call (made from C by _fmi_calls
+    when it is built, else through ctypes). ``values`` is a numpy view of the buffer (copy
+    it to keep it)."""
 
     def __init__(self, instance: "Instance", names: Sequence[str]):
         kind, vrs = instance.resolve(list(names))
@@ -388,6 +407,34 @@ class RealPort:
         self._get.restype = self._set.restype = ctypes.c_int
         self._component = ctypes.c_void_p(instance._slave.component)
         self._n = ctypes.c_size_t(self.n)
+        if _fmi_calls is not None:  # the same calls from C: (function, arguments) as integers
+            self._raw = (_fmi_calls.real, _fmi_calls.transfer)
+            self._args = (instance._slave.component, ctypes.addressof(self._vr), self.n,
+                          ctypes.addressof(self._buf))
+            self._fns = (_address(self._get), _address(self._set))
+            self.get, self.set, self.transfer_from = self._c_get, self._c_set, self._c_transfer
+
+    def _c_get(self) -> np.ndarray:
+        status = self._raw[0](self._fns[0], *self._args)
+        if status > 1:
+            self.instance._fail("fmi2GetReal", status)
+        return self.values
+
+    def _c_set(self, values=None):
+        if values is not None:
+            self._buf[:] = values
+        status = self._raw[0](self._fns[1], *self._args)
+        if status > 1:
+            self.instance._fail("fmi2SetReal", status)
+
+    def _c_transfer(self, source: "RealPort"):
+        component, vr, n, _ = self._args
+        code = self._raw[1](source._fns[0], source._args[0], source._args[1], self._fns[1],
+                            component, vr, n, source._args[3])
+        if code:
+            if code < 32:
+                source.instance._fail("fmi2GetReal", code - 16)
+            self.instance._fail("fmi2SetReal", code - 32)
 
     def get(self) -> np.ndarray:
         status = self._get(self._component, self._vr, self._n, self._buf)

@@ -62,3 +62,43 @@ def test_wrong_guid_is_refused(faulty_fmu):
     with pytest.raises(Exception, match="instantiate"):
         slave.instantiate()
     assert read_model_description(str(faulty_fmu)).guid == fmu.model_description.guid
+
+
+@pytest.mark.parametrize("from_c", [True, False], ids=["from C", "through ctypes"])
+def test_fast_paths_give_the_values_and_the_errors_of_the_fmi_calls(faulty_fmu, from_c,
+                                                                     monkeypatch):
+    """The master's per-step calls (ports, transfers, the stepper) are made from C by
+    harness/_fmi_calls when it is built (it is, with the package), else through ctypes:
+    both give the FMU's values and turn its error statuses into FmuError."""
+    import harness.fmu as fmu_module
+    assert fmu_module._fmi_calls is not None  # built with the package
+    if not from_c:
+        monkeypatch.setattr(fmu_module, "_fmi_calls", None)
+    with Instance(faulty_fmu, "faulty") as f:
+        f.initialize()
+        u, y, p = f.port(["u"]), f.port(["y"]), f.port(["p"])
+        assert (y.get.__func__ is fmu_module.RealPort._c_get) is from_c
+        u.set([0.5])
+        assert y.get().tolist() == [2.0] == f.get(["y"])
+        step = f.stepper()
+        step(0.0, 1e-3)
+        u.transfer_from(y)  # u = y = 2: y = 1 / (1 - 2)
+        assert f.get(["u"]) == [2.0] and y.get().tolist() == [-1.0]
+        with pytest.raises(FmuError) as e:  # a parameter is not settable after initialization
+            p.transfer_from(y)
+        assert (e.value.function, e.value.status) == ("fmi2SetReal", 3)
+        f.reset()
+        f.initialize()
+        u.set([1.0])
+        with pytest.raises(FmuError) as e:  # 1 / (1 - 1)
+            u.transfer_from(y)
+        assert (e.value.function, e.value.status) == ("fmi2GetReal", 3)
+        assert any("ZeroDivisionError" in m.text for m in e.value.messages)
+        f.reset()
+        f.initialize()
+        step = f.stepper()
+        u.set([-1.0])
+        with pytest.raises(FmuError) as e:
+            step(0.0, 1e-3)
+        assert (e.value.function, e.value.status) == ("fmi2DoStep", 3)
+        assert any("a negative input" in m.text for m in e.value.messages)
