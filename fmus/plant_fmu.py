@@ -78,6 +78,7 @@ class ThreeLinkArm(FmuModel):
         self.arm = PAPER_ARM
         self.q, self.qd = Q0, (0.0, 0.0, 0.0)
         self._shown = self._shown_qd = None  # the (q, qd) whose outputs are in the buffer
+        self._held = (None, None)  # the last input values read and their Inputs
 
     def _configure(self):
         """Validate the parameters and build the arm and solver settings from them."""
@@ -102,11 +103,15 @@ class ThreeLinkArm(FmuModel):
 
     def _inputs(self) -> Inputs:
         v = self._real[_INPUTS].tolist()
+        if v == self._held[0]:  # unchanged (doStep reads them, then its outputs do)
+            return self._held[1]
         if not math.isfinite(sum(v)):  # one test for all; name the culprit only when needed
             names = [n for name in INPUTS for n in self.slots()[name].var.element_names()]
             bad = next(i for i, x in enumerate(v) if not math.isfinite(x))
             raise ParameterError(f"input {names[bad]} = {v[bad]!r} is not finite")
-        return Inputs((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7]))
+        u = Inputs((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7]))
+        self._held = (v, u)
+        return u
 
     def compute_outputs(self):
         u = self._inputs()
@@ -117,7 +122,7 @@ class ThreeLinkArm(FmuModel):
             r[_QDD_TAU] = qdd_tau  # the state's outputs are already there
             return
         kin = tip_terms(arm.lengths_m, q, qd)
-        r[_OUTPUTS] = q + qd + qdd_tau + (kin.x, kin.y, kin.xd, kin.yd)
+        r[_OUTPUTS] = q + qd + qdd_tau + kin[:4]  # x, y, xd, yd
         self._shown, self._shown_qd = q, qd
 
     def step(self, t, h):

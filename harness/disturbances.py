@@ -14,9 +14,9 @@ from dataclasses import dataclass, field, fields
 from typing import NamedTuple, Tuple
 
 
-@dataclass(frozen=True)
-class Clock:
-    """Communication point number ``step`` of a fixed step ``h_s`` (s)."""
+class Clock(NamedTuple):
+    """Communication point number ``step`` of a fixed step ``h_s`` (s). (A NamedTuple: one
+    is made at every communication point, and a tuple is the cheapest immutable record.)"""
 
     step: int
     h_s: float

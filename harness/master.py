@@ -63,13 +63,14 @@ class Coupling:
 class Source:
     """Writes ``targets`` ("instance.input") from the clock and the ``reads`` outputs.
 
-    Subclasses implement ``values(clock, read) -> sequence`` (one value per target)."""
+    Subclasses implement ``values(clock, read) -> sequence`` (one value per target);
+    ``read`` is a list of floats in the order of ``reads``."""
 
     name = "source"
     targets: Tuple[str, ...] = ()
     reads: Tuple[str, ...] = ()
 
-    def values(self, clock: Clock, read: np.ndarray):
+    def values(self, clock: Clock, read: List[float]):
         raise NotImplementedError
 
 
@@ -377,11 +378,10 @@ class Master:
     # --- coupling passes ---------------------------------------------------------------------
 
     def _applier(self, source: Source):
-        read, write = self._reader(source.reads), self._writer(source.targets)
-        empty = np.zeros(0)
+        read, write = self._list_reader(source.reads), self._writer(source.targets)
         if source.reads:
             return lambda clock: write(source.values(clock, read()))
-        return lambda clock: write(source.values(clock, empty))
+        return lambda clock: write(source.values(clock, []))
 
     def _loose(self, clock: Clock):
         if self.coupling.jacobi:  # every input from the outputs at the start of the point

@@ -89,8 +89,12 @@ class TrackingMonitor:
             self.max_m = err
         self.sum_sq += err * err
         self.count += 1
-        self.in_min = [min(a, b) for a, b in zip(self.in_min, inertia)]
-        self.in_max = [max(a, b) for a, b in zip(self.in_max, inertia)]
+        lo, hi = self.in_min, self.in_max
+        for j, v in enumerate(inertia):
+            if v < lo[j]:
+                lo[j] = v
+            if v > hi[j]:
+                hi[j] = v
         if err > self.bound_m:
             return f"tracking error {err * 1e3:.4g} mm exceeds the {self.bound_m * 1e3:g} mm bound"
         return None

@@ -65,4 +65,4 @@ class SensorNoise(Source):
 
     def values(self, clock: Clock, read):
         rng = np.random.default_rng((self.seed, clock.step))
-        return read + self.sigma * rng.standard_normal(len(self.sigma))
+        return np.asarray(read) + self.sigma * rng.standard_normal(len(self.sigma))
