@@ -74,7 +74,7 @@ BENCH_SCENARIO = dict(disturbance="pulse", controller="afcafl_full", step_s=1e-4
 def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR) -> Dict:
     """(a) FMUs + master, strong; (b) the same, loose; (c) the libraries in one loop, with
     the compiled kernels as the FMUs use them (and, for what the kernels buy, once more with
-    the Python definitions).
+    the Python definitions). Ratios are the medians of the per-repeat ratios.
 
     Per step is the stepping loop (every communication point, recording and monitoring
     included); what a run costs before its first step (instantiating the FMUs, parameters,
@@ -130,6 +130,15 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR)
             setups[name].append(setup_s)
     med = {k: statistics.median(v) for k, v in samples.items()}
     setup = {k: statistics.median(v) for k, v in setups.items()}
+
+    def paired(a: str, b: str) -> Dict[str, float]:
+        """a/b in each repeat (the cases of a repeat ran within seconds of each other, so
+        a slow moment of the machine mostly cancels), median and spread over the repeats."""
+        return _stats([x / y for x, y in zip(samples[a], samples[b])], 1.0)
+    ratios = {"strong_over_direct": paired("strong", "direct"),
+              "strong_over_direct_strong": paired("strong", "direct_strong"),
+              "loose_over_direct": paired("loose", "direct"),
+              "kernels_speedup": paired("direct_python", "direct")}
     return {"steps": steps, "step_s": BENCH_SCENARIO["step_s"],
             "us_per_step": {k: _stats(v) for k, v in samples.items()},
             "setup_ms": {k: _stats(v, 1e3) for k, v in setups.items() if k in ("strong", "loose")},
@@ -138,10 +147,7 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR)
             "rtf": {k: BENCH_SCENARIO["step_s"] / v for k, v in med.items()},
             "overhead_us": {"loose": (med["loose"] - med["direct"]) * 1e6,
                             "strong": (med["strong"] - med["direct_strong"]) * 1e6},
-            "kernels_speedup": med["direct_python"] / med["direct"],
-            "strong_over_direct_strong": med["strong"] / med["direct_strong"],
-            "strong_over_direct": med["strong"] / med["direct"],
-            "loose_over_direct": med["loose"] / med["direct"]}
+            "ratios": ratios, **{k: v["median"] for k, v in ratios.items()}}
 
 
 def campaign_wall(fmu_dir: Path = FMU_DIR) -> Dict:

@@ -103,8 +103,11 @@ def cmd_bench(args) -> int:
                            ("direct_python", "    (c) with the Python definitions")):
             print(f"  {label} {u[key]['median']:7.1f} us/step [{u[key]['min']:.1f}-"
                   f"{u[key]['max']:.1f}]  real-time factor {r['rtf'][key]:.2f}")
-        print(f"  ratios: (a)/(c) {r['strong_over_direct']:.2f} (against the strong direct loop "
-              f"{r['strong_over_direct_strong']:.2f}), (b)/(c) {r['loose_over_direct']:.2f}")
+        q = {k: f"{v['median']:.2f} [{v['min']:.2f}-{v['max']:.2f}]"
+             for k, v in r["ratios"].items()}
+        print(f"  ratios in each repeat, median [min-max]: (a)/(c) {q['strong_over_direct']} "
+              f"(against the strong direct loop {q['strong_over_direct_strong']}), "
+              f"(b)/(c) {q['loose_over_direct']}")
         o = r["overhead_us"]
         print(f"  FMI + master overhead per step: loose {o['loose']:.1f} us over (c), strong "
               f"{o['strong']:.1f} us over the strong direct loop; the compiled kernels make (c) "

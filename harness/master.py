@@ -288,6 +288,7 @@ class Master:
         if unknown:
             raise ValueError(f"coupling order names unknown {sorted(unknown)}; have {names}")
         self.order = order + [n for n in names if n not in order]
+        self._written: Dict[int, tuple] = {}  # what each source wrote last (this run)
         appliers = {s.name: self._applier(s) for s in self.sources}
         self._apply_sources = list(appliers.values())
         # the coupling passes, planned once: lists of functions to call at every point
@@ -378,10 +379,17 @@ class Master:
     # --- coupling passes ---------------------------------------------------------------------
 
     def _applier(self, source: Source):
+        """A function that writes the source's values at a point, unless they are the values
+        it wrote last (a disturbance is zero most of the time: no FMI call then)."""
         read, write = self._list_reader(source.reads), self._writer(source.targets)
-        if source.reads:
-            return lambda clock: write(source.values(clock, read()))
-        return lambda clock: write(source.values(clock, []))
+        written, key = self._written, id(source)
+
+        def apply(clock):
+            values = tuple(source.values(clock, read() if source.reads else []))
+            if values != written.get(key):  # nan != nan: a non-finite value always goes
+                write(values)
+                written[key] = values
+        return apply
 
     def _loose(self, clock: Clock):
         if self.coupling.jacobi:  # every input from the outputs at the start of the point
@@ -429,6 +437,7 @@ class Master:
     # --- running -----------------------------------------------------------------------------
 
     def initialize(self, h_s: float, stop_s: Optional[float] = None):
+        self._written.clear()
         for name, inst in self.instances.items():
             inst.setup(0.0, stop_s)
             params = dict(self.components[name].parameters)
@@ -467,6 +476,7 @@ class Master:
         k = 0
         self.initialize(h_s, n * h_s)  # a failure here is a configuration error: it raises
         init_s = _time.perf_counter() - t0
+        couple = self._strong if self.coupling.kind == "strong" else self._loose
         try:
             steppers = [inst.stepper() for inst in self.instances.values()]
             for k in range(n + 1):
@@ -475,7 +485,7 @@ class Master:
                     t = (k - 1) * h_s
                     for step in steppers:
                         step(t, h_s)
-                    self._couple(clock)
+                    couple(clock)
                 last = k == n
                 if k % record_every == 0 or last:
                     values = reader()

@@ -81,7 +81,7 @@ class TrackingMonitor:
         self.in_max = [-math.inf] * 3
 
     def update(self, clock, values) -> Optional[str]:
-        x, y, x_ref, y_ref, *inertia = values
+        x, y, x_ref, y_ref, in1, in2, in3 = values
         err = math.hypot(x - x_ref, y - y_ref)
         if not math.isfinite(err):
             return "non-finite tip position"
@@ -89,12 +89,19 @@ class TrackingMonitor:
             self.max_m = err
         self.sum_sq += err * err
         self.count += 1
-        lo, hi = self.in_min, self.in_max
-        for j, v in enumerate(inertia):
-            if v < lo[j]:
-                lo[j] = v
-            if v > hi[j]:
-                hi[j] = v
+        lo, hi = self.in_min, self.in_max  # written out: this runs at every point
+        if in1 < lo[0]:
+            lo[0] = in1
+        if in1 > hi[0]:
+            hi[0] = in1
+        if in2 < lo[1]:
+            lo[1] = in2
+        if in2 > hi[1]:
+            hi[1] = in2
+        if in3 < lo[2]:
+            lo[2] = in3
+        if in3 > hi[2]:
+            hi[2] = in3
         if err > self.bound_m:
             return f"tracking error {err * 1e3:.4g} mm exceeds the {self.bound_m * 1e3:g} mm bound"
         return None

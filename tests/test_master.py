@@ -95,3 +95,28 @@ def test_results_are_structured_arrays_with_time_first():
                                       t_end_s=0.1, record_every=10))
     assert result.data.dtype.names[0] == "time"
     assert len(result.data) == 11 and math.isclose(result.data["time"][-1], 0.1)
+
+
+def test_a_source_writes_only_when_its_values_change(monkeypatch):
+    """The pulse is zero most of the time: its zeros are set once, then each edge; the
+    reference changes at every point and is set at every point."""
+    import harness.fmu as fmu_module
+    counts = {}
+
+    def counting(method):
+        def set_(self, values=None):
+            counts[self.names[0]] = counts.get(self.names[0], 0) + 1
+            return method(self, values)
+        return set_
+    for name in ("set", "_c_set"):  # whichever path the ports take
+        monkeypatch.setattr(fmu_module.RealPort, name, counting(getattr(fmu_module.RealPort,
+                                                                        name)))
+    s = Scenario(disturbance="pulse", controller="afc_model", coupling="loose", step_s=1e-3,
+                 t_end_s=0.45, record_every=1)
+    result, summary = run_scenario(s)
+    assert not summary.diverged and summary.steps == 450
+    assert counts["tau_d[1]"] == 3  # zeros at t = 0, the pulse at 0.40 s, zeros at 0.41 s
+    assert counts["x_ref"] == 451
+    t, fx = result.data["time"], result.data["plant.F_tip[1]"]  # and the plant got them
+    assert set(fx[(t >= 0.4 - 1e-9) & (t < 0.41 - 1e-9)]) == {100.0}
+    assert not fx[t < 0.4 - 1e-9].any() and not fx[t >= 0.41 - 1e-9].any()
