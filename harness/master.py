@@ -331,15 +331,21 @@ class Master:
 
     def _list_reader(self, names: Sequence[str]):
         """A function returning the current values of the named outputs as a list of floats
-        (for the monitor and the loop solver: plain floats are cheaper than an array)."""
+        (for the recorder, the monitor and the loop solver: plain floats are cheaper than
+        an array)."""
         names = list(names)
         if not names:
             return lambda: []
         groups = self._ports_by_instance(names)
-        if [i for _, idx in groups for i in idx] != list(range(len(names))):
-            read = self._reader(names)  # instances interleaved: through the array reader
-            return lambda: read().tolist()
         ports = [port for port, _ in groups]
+        where = [i for _, idx in groups for i in idx]  # of each value read, in names
+        if where != list(range(len(names))):  # instances interleaved: read, then reorder
+            order = [where.index(i) for i in range(len(names))]
+
+            def read_reordered():
+                values = [v for port in ports for v in port.get().tolist()]
+                return [values[i] for i in order]
+            return read_reordered
         if len(ports) == 1:
             port = ports[0]
             return lambda: port.get().tolist()
@@ -468,7 +474,7 @@ class Master:
         n = int(round(t_end_s / h_s))
         self._solver = LoopSolver(self.coupling.tolerance, self.coupling.max_iterations)
         record = list(record)
-        reader = self._reader(record) if record else (lambda: np.zeros(0))
+        reader = self._list_reader(record)
         watch = self._list_reader(monitor.reads) if monitor is not None else None
         rows = []
         t0 = _time.perf_counter()
@@ -490,7 +496,8 @@ class Master:
                 if k % record_every == 0 or last:
                     values = reader()
                     rows.append((clock.t, *values))
-                    if not np.all(np.isfinite(values)):
+                    # one sum for all (it overflows only if a value is huge: then look at each)
+                    if not math.isfinite(sum(values)) and not all(map(math.isfinite, values)):
                         raise Diverged(clock.t, "non-finite " + ", ".join(
                             r for r, v in zip(record, values) if not math.isfinite(v)))
                 if watch is not None:

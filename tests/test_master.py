@@ -97,6 +97,20 @@ def test_results_are_structured_arrays_with_time_first():
     assert len(result.data) == 11 and math.isclose(result.data["time"][-1], 0.1)
 
 
+def test_recorded_columns_are_the_named_variables_in_any_order():
+    """Names of the two instances interleaved: each column holds its own variable."""
+    s = Scenario(controller="afc_model", coupling="loose", step_s=1e-3, t_end_s=0.02)
+    names = ["controller.I[2]", "plant.q[3]", "controller.x_ref", "plant.x", "plant.q[1]",
+             "controller.IN[1]"]
+    with build_master(s) as master:
+        result = master.run(s.step_s, s.t_end_s, names)
+        last = {n: master.instances[n.split(".")[0]].get([n.split(".", 1)[1]])[0]
+                for n in names}
+    assert list(result.data.dtype.names) == ["time"] + names
+    assert [result.data[n][-1] for n in names] == [last[n] for n in names]
+    assert len(set(last.values())) == len(names)  # distinct values: a swap would show
+
+
 def test_a_source_writes_only_when_its_values_change(monkeypatch):
     """The pulse is zero most of the time: its zeros are set once, then each edge; the
     reference changes at every point and is set at every point."""
