@@ -407,34 +407,62 @@ class RealPort:
         self._get.restype = self._set.restype = ctypes.c_int
         self._component = ctypes.c_void_p(instance._slave.component)
         self._n = ctypes.c_size_t(self.n)
-        if _fmi_calls is not None:  # the same calls from C: (function, arguments) as integers
-            self._raw = (_fmi_calls.real, _fmi_calls.transfer)
-            self._args = (instance._slave.component, ctypes.addressof(self._vr), self.n,
-                          ctypes.addressof(self._buf))
-            self._fns = (_address(self._get), _address(self._set))
-            self.get, self.set, self.transfer_from = self._c_get, self._c_set, self._c_transfer
+        if _fmi_calls is not None:  # the same calls from C, as closures over plain integers
+            self._c = (instance._slave.component, ctypes.addressof(self._vr), self.n,
+                       ctypes.addressof(self._buf), _address(self._get), _address(self._set))
+            self.get, self.set, self.get_list = self._c_calls()
 
-    def _c_get(self) -> np.ndarray:
-        status = self._raw[0](self._fns[0], *self._args)
-        if status > 1:
-            self.instance._fail("fmi2GetReal", status)
-        return self.values
+    def _c_calls(self):
+        # The closures hold the port (``port``, in their failure branches): the buffers
+        # whose addresses they pass live as long as the closures do.
+        port, real, values, buf = self, _fmi_calls.real, self.values, self._buf
+        component, vr, n, address, get_fn, set_fn = self._c
 
-    def _c_set(self, values=None):
-        if values is not None:
-            self._buf[:] = values
-        status = self._raw[0](self._fns[1], *self._args)
-        if status > 1:
-            self.instance._fail("fmi2SetReal", status)
+        def get() -> np.ndarray:
+            status = real(get_fn, component, vr, n, address)
+            if status > 1:
+                port.instance._fail("fmi2GetReal", status)
+            return values
 
-    def _c_transfer(self, source: "RealPort"):
-        component, vr, n, _ = self._args
-        code = self._raw[1](source._fns[0], source._args[0], source._args[1], self._fns[1],
-                            component, vr, n, source._args[3])
-        if code:
-            if code < 32:
-                source.instance._fail("fmi2GetReal", code - 16)
-            self.instance._fail("fmi2SetReal", code - 32)
+        def set_(new=None):
+            if new is not None:
+                buf[:] = new
+            status = real(set_fn, component, vr, n, address)
+            if status > 1:
+                port.instance._fail("fmi2SetReal", status)
+
+        def get_list() -> list:
+            status = real(get_fn, component, vr, n, address)
+            if status > 1:
+                port.instance._fail("fmi2GetReal", status)
+            return values.tolist()
+        return get, set_, get_list
+
+    def get_list(self) -> list:
+        """The values as a list of floats (what the master's loops work on)."""
+        return self.get().tolist()
+
+    def transferer(self, source: "RealPort"):
+        """A function that gets ``source``'s values and sets them here, straight from its
+        buffer (the same count, in order): one connection group, two FMI calls, no copies;
+        one call from C when _fmi_calls is built. (It ignores an argument if given one: the
+        master's coupling passes call each of their steps with the clock.)"""
+        if source.n != self.n:
+            raise ValueError(f"transfer of {source.n} values to {self.n}: {source.names} -> "
+                             f"{self.names}")
+        if not (hasattr(source, "_c") and hasattr(self, "_c")):
+            return lambda _clock=None: self._ctypes_transfer(source)
+        transfer, target = _fmi_calls.transfer, self  # both ports held (see _c_calls)
+        s_component, s_vr, _, s_address, get_fn, _ = source._c
+        component, vr, n, _, _, set_fn = self._c
+
+        def transfer_values(_clock=None):
+            code = transfer(get_fn, s_component, s_vr, set_fn, component, vr, n, s_address)
+            if code:
+                if code < 32:
+                    source.instance._fail("fmi2GetReal", code - 16)
+                target.instance._fail("fmi2SetReal", code - 32)
+        return transfer_values
 
     def get(self) -> np.ndarray:
         status = self._get(self._component, self._vr, self._n, self._buf)
@@ -450,8 +478,10 @@ class RealPort:
             self.instance._fail("fmi2SetReal", status)
 
     def transfer_from(self, source: "RealPort"):
-        """Get ``source``'s values and set them here, straight from its buffer (the same
-        count, in order): one connection group, two FMI calls, no copies."""
+        """Get ``source``'s values and set them here (see ``transferer``, for loops)."""
+        self.transferer(source)()
+
+    def _ctypes_transfer(self, source: "RealPort"):
         status = source._get(source._component, source._vr, source._n, source._buf)
         if status > 1:
             source.instance._fail("fmi2GetReal", status)

@@ -343,16 +343,15 @@ class Master:
             order = [where.index(i) for i in range(len(names))]
 
             def read_reordered():
-                values = [v for port in ports for v in port.get().tolist()]
+                values = [v for port in ports for v in port.get_list()]
                 return [values[i] for i in order]
             return read_reordered
         if len(ports) == 1:
-            port = ports[0]
-            return lambda: port.get().tolist()
+            return ports[0].get_list
         if len(ports) == 2:
-            first, second = ports
-            return lambda: first.get().tolist() + second.get().tolist()
-        return lambda: [v for port in ports for v in port.get().tolist()]
+            first, second = ports[0].get_list, ports[1].get_list
+            return lambda: first() + second()
+        return lambda: [v for port in ports for v in port.get_list()]
 
     def _writer(self, names: Sequence[str]):
         names = list(names)
@@ -376,8 +375,7 @@ class Master:
         sources = self._ports_by_instance([c.source for c in conns])
         targets = self._ports_by_instance([c.target for c in conns])
         if len(sources) == 1 and len(targets) == 1:  # one FMU to one: buffer to buffer
-            source, target = sources[0][0], targets[0][0]
-            return lambda clock=None: target.transfer_from(source)
+            return targets[0][0].transferer(sources[0][0])
         read = self._reader([c.source for c in conns])
         write = self._writer([c.target for c in conns])
         return lambda clock=None: write(read())

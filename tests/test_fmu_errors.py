@@ -77,21 +77,21 @@ def test_fast_paths_give_the_values_and_the_errors_of_the_fmi_calls(faulty_fmu, 
     with Instance(faulty_fmu, "faulty") as f:
         f.initialize()
         u, y, p = f.port(["u"]), f.port(["y"]), f.port(["p"])
-        assert (y.get.__func__ is fmu_module.RealPort._c_get) is from_c
+        assert hasattr(y, "_c") is from_c
         u.set([0.5])
-        assert y.get().tolist() == [2.0] == f.get(["y"])
+        assert y.get().tolist() == [2.0] == f.get(["y"]) == y.get_list()
         step = f.stepper()
         step(0.0, 1e-3)
-        u.transfer_from(y)  # u = y = 2: y = 1 / (1 - 2)
+        u.transferer(y)()  # u = y = 2: y = 1 / (1 - 2)
         assert f.get(["u"]) == [2.0] and y.get().tolist() == [-1.0]
         with pytest.raises(FmuError) as e:  # a parameter is not settable after initialization
-            p.transfer_from(y)
+            p.transferer(y)()
         assert (e.value.function, e.value.status) == ("fmi2SetReal", 3)
         f.reset()
         f.initialize()
         u.set([1.0])
         with pytest.raises(FmuError) as e:  # 1 / (1 - 1)
-            u.transfer_from(y)
+            u.transfer_from(y)  # (the one-off form of the same call)
         assert (e.value.function, e.value.status) == ("fmi2GetReal", 3)
         assert any("ZeroDivisionError" in m.text for m in e.value.messages)
         f.reset()
@@ -102,3 +102,26 @@ def test_fast_paths_give_the_values_and_the_errors_of_the_fmi_calls(faulty_fmu, 
             step(0.0, 1e-3)
         assert (e.value.function, e.value.status) == ("fmi2DoStep", 3)
         assert any("a negative input" in m.text for m in e.value.messages)
+
+
+def test_fast_path_functions_keep_their_buffers_alive(faulty_fmu):
+    """The C calls get the addresses of the port's buffers: a function taken from a port
+    must keep the port (and so the buffers) alive after the port itself is dropped."""
+    import gc
+    import weakref
+    with Instance(faulty_fmu, "faulty") as f:
+        f.initialize()
+        f.set({"u": 0.5})
+        for take in ("get", "set", "get_list", "transferer"):
+            port = f.port(["y"])
+            ref = weakref.ref(port)
+            function = (f.port(["u"]).transferer(port) if take == "transferer"
+                        else getattr(port, take))
+            del port
+            gc.collect()
+            assert ref() is not None, take
+            if take == "get_list":
+                assert function() == [2.0]
+            del function
+            gc.collect()
+            assert ref() is None, take  # and nothing else holds it

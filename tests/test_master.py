@@ -122,9 +122,8 @@ def test_a_source_writes_only_when_its_values_change(monkeypatch):
             counts[self.names[0]] = counts.get(self.names[0], 0) + 1
             return method(self, values)
         return set_
-    for name in ("set", "_c_set"):  # whichever path the ports take
-        monkeypatch.setattr(fmu_module.RealPort, name, counting(getattr(fmu_module.RealPort,
-                                                                        name)))
+    monkeypatch.setattr(fmu_module, "_fmi_calls", None)  # the ports' methods: countable
+    monkeypatch.setattr(fmu_module.RealPort, "set", counting(fmu_module.RealPort.set))
     s = Scenario(disturbance="pulse", controller="afc_model", coupling="loose", step_s=1e-3,
                  t_end_s=0.45, record_every=1)
     result, summary = run_scenario(s)
