@@ -7,7 +7,8 @@
  * ctypes buffers the caller keeps alive (value references, values). They return the FMI
  * status; the caller turns an error status into its exception, as with ctypes.
  *
- *   real(fn, component, vr, n, values) -> status        fmi2GetReal or fmi2SetReal
+ *   real(fn, component, vr, n, values[, new]) -> status fmi2GetReal or fmi2SetReal; with
+ *       ``new`` (a sequence of n floats) the values are first written from it
  *   transfer(get, source, source_vr, set, target, target_vr, n, values) -> code
  *       fmi2GetReal of the source into values, then fmi2SetReal of them on the target;
  *       code 0: both returned fmi2OK or fmi2Warning; 16 + status: the get failed (the set
@@ -47,9 +48,41 @@ static PyObject *py_real(PyObject *self, PyObject *const *args, Py_ssize_t nargs
 {
     (void)self;
     void *p[5];
-    if (pointers(args, nargs, 5, "real(fn, component, vr, n, values)", p) < 0) return NULL;
+    if (pointers(args, nargs < 5 ? nargs : 5, 5, "real(fn, component, vr, n, values[, new])",
+                 p) < 0) return NULL;
+    if (nargs > 6) {
+        PyErr_SetString(PyExc_TypeError, "real(fn, component, vr, n, values[, new]) takes 5 "
+                                         "or 6 arguments");
+        return NULL;
+    }
+    size_t n = (size_t)p[3];
+    double *values = (double *)p[4];
+    if (nargs == 6) {  /* write the new values first, all or none */
+        PyObject *seq = PySequence_Fast(args[5], "real: new values must be a sequence");
+        if (!seq) return NULL;
+        if ((size_t)PySequence_Fast_GET_SIZE(seq) != n) {
+            PyErr_Format(PyExc_ValueError, "real: %zu values expected, got %zd", n,
+                         PySequence_Fast_GET_SIZE(seq));
+            Py_DECREF(seq);
+            return NULL;
+        }
+        PyObject **items = PySequence_Fast_ITEMS(seq);
+        double staged[64], *to = n <= 64 ? staged : PyMem_Malloc(n * sizeof(double));
+        if (!to) { Py_DECREF(seq); return PyErr_NoMemory(); }
+        for (size_t i = 0; i < n; i++) {
+            to[i] = PyFloat_AsDouble(items[i]);
+            if (to[i] == -1.0 && PyErr_Occurred()) {
+                if (to != staged) PyMem_Free(to);
+                Py_DECREF(seq);
+                return NULL;
+            }
+        }
+        for (size_t i = 0; i < n; i++) values[i] = to[i];
+        if (to != staged) PyMem_Free(to);
+        Py_DECREF(seq);
+    }
     RealFn fn = (RealFn)p[0];
-    return PyLong_FromLong(fn(p[1], (const unsigned int *)p[2], (size_t)p[3], (double *)p[4]));
+    return PyLong_FromLong(fn(p[1], (const unsigned int *)p[2], n, values));
 }
 
 static PyObject *py_transfer(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
@@ -89,7 +122,7 @@ static PyObject *py_do_step(PyObject *self, PyObject *const *args, Py_ssize_t na
 
 static PyMethodDef methods[] = {
     {"real", (PyCFunction)(void (*)(void))py_real, METH_FASTCALL,
-     "real(fn, component, vr, n, values) -> status: fmi2GetReal or fmi2SetReal"},
+     "real(fn, component, vr, n, values[, new]) -> status: fmi2GetReal or fmi2SetReal"},
     {"transfer", (PyCFunction)(void (*)(void))py_transfer, METH_FASTCALL,
      "transfer(get, source, source_vr, set, target, target_vr, n, values) -> code"},
     {"do_step", (PyCFunction)(void (*)(void))py_do_step, METH_FASTCALL,

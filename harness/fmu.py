@@ -415,7 +415,7 @@ class RealPort:
     def _c_calls(self):
         # The closures hold the port (``port``, in their failure branches): the buffers
         # whose addresses they pass live as long as the closures do.
-        port, real, values, buf = self, _fmi_calls.real, self.values, self._buf
+        port, real, values = self, _fmi_calls.real, self.values
         component, vr, n, address, get_fn, set_fn = self._c
 
         def get() -> np.ndarray:
@@ -425,9 +425,8 @@ class RealPort:
             return values
 
         def set_(new=None):
-            if new is not None:
-                buf[:] = new
-            status = real(set_fn, component, vr, n, address)
+            status = (real(set_fn, component, vr, n, address) if new is None
+                      else real(set_fn, component, vr, n, address, new))
             if status > 1:
                 port.instance._fail("fmi2SetReal", status)
 

@@ -389,7 +389,9 @@ class Master:
         written, key = self._written, id(source)
 
         def apply(clock):
-            values = tuple(source.values(clock, read() if source.reads else []))
+            values = source.values(clock, read() if source.reads else [])
+            if not isinstance(values, tuple):  # (an array, a list) for the comparison
+                values = tuple(values)
             if values != written.get(key):  # nan != nan: a non-finite value always goes
                 write(values)
                 written[key] = values

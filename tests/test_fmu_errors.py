@@ -1,6 +1,7 @@
 """What a Python exception inside an FMU becomes (the shared native layer and framework)."""
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from fmus.build import FmuSpec, build_fmu, compile_native
@@ -78,7 +79,11 @@ def test_fast_paths_give_the_values_and_the_errors_of_the_fmi_calls(faulty_fmu, 
         f.initialize()
         u, y, p = f.port(["u"]), f.port(["y"]), f.port(["p"])
         assert hasattr(y, "_c") is from_c
-        u.set([0.5])
+        with pytest.raises(ValueError):  # one value per variable, nothing written
+            u.set([0.5, 0.5])
+        with pytest.raises(TypeError):
+            u.set(["a"])
+        u.set(np.array([0.5]))
         assert y.get().tolist() == [2.0] == f.get(["y"]) == y.get_list()
         step = f.stepper()
         step(0.0, 1e-3)
