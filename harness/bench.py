@@ -40,7 +40,8 @@ def _stats(samples: List[float], scale: float = 1e6) -> Dict[str, float]:
 
 def plant_step(h_s: float = 1e-3, steps: int = 300, repeats: int = 7,
                fmu_dir: Path = FMU_DIR) -> Dict[str, dict]:
-    """Cost of one plant step of h_s: through the FMU (fmpy) and the library directly."""
+    """Cost of one plant step of h_s: through the FMU with fmpy's doStep (what any fmpy
+    host pays), with the master's stepper, and the library called directly."""
     u = Inputs(current=(0.3, -0.2, 0.1))
     q0 = tuple(start_configuration().tolist())
 
@@ -59,10 +60,22 @@ def plant_step(h_s: float = 1e-3, steps: int = 300, repeats: int = 7,
                 arm.do_step(t[0], h_s)
                 t[0] += h_s
             return steps
-        fmu_s = _repeat(fmu, repeats)
-    lib_s = _repeat(library, repeats)
-    return {"plant_fmu_step_us": _stats(fmu_s), "plant_library_step_us": _stats(lib_s),
+        stepper = arm.stepper()
+
+        def fast():
+            for _ in range(steps):
+                stepper(t[0], h_s)
+                t[0] += h_s
+            return steps
+        fmu_s, fast_s, lib_s = [], [], []
+        for _ in range(repeats):  # interleaved
+            fmu_s += _repeat(fmu, 1)
+            fast_s += _repeat(fast, 1)
+            lib_s += _repeat(library, 1)
+    return {"plant_fmu_step_us": _stats(fmu_s), "plant_stepper_step_us": _stats(fast_s),
+            "plant_library_step_us": _stats(lib_s),
             "plant_fmu_over_library": statistics.median(fmu_s) / statistics.median(lib_s),
+            "plant_stepper_over_library": statistics.median(fast_s) / statistics.median(lib_s),
             "h_s": h_s}
 
 

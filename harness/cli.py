@@ -148,12 +148,17 @@ def cmd_bench(args) -> int:
                        fuzzy_us_skfuzzy=b["stock_us"], fuzzy_us_skfuzzy_cached=b["skfuzzy_us"])
     if args.plant or everything:
         p = bench.plant_step(fmu_dir=args.fmu_dir)
-        fmu, lib = p["plant_fmu_step_us"], p["plant_library_step_us"]
+        fmu, fast, lib = (p["plant_fmu_step_us"], p["plant_stepper_step_us"],
+                          p["plant_library_step_us"])
         print(f"plant, one {p['h_s'] * 1e3:g} ms step (RK4, 0.1 ms sub-steps): through the FMU "
-              f"{fmu['median']:.1f} us [{fmu['min']:.1f}-{fmu['max']:.1f}], library call "
-              f"{lib['median']:.1f} us [{lib['min']:.1f}-{lib['max']:.1f}], ratio "
-              f"{p['plant_fmu_over_library']:.2f}")
-        figures.update(plant_fmu_step_1ms_us=fmu["median"], plant_library_step_1ms_us=lib["median"])
+              f"with fmpy's doStep {fmu['median']:.1f} us [{fmu['min']:.1f}-{fmu['max']:.1f}], "
+              f"with the master's stepper {fast['median']:.1f} us [{fast['min']:.1f}-"
+              f"{fast['max']:.1f}], library call {lib['median']:.1f} us [{lib['min']:.1f}-"
+              f"{lib['max']:.1f}]; ratios to the library {p['plant_fmu_over_library']:.2f} and "
+              f"{p['plant_stepper_over_library']:.2f}")
+        figures.update(plant_fmu_step_1ms_us=fmu["median"],
+                       plant_stepper_step_1ms_us=fast["median"],
+                       plant_library_step_1ms_us=lib["median"])
     if args.campaign or everything:
         c = bench.campaign_wall(args.fmu_dir)
         print(f"(e) the full paper campaign: {c['runs']} runs in {c['campaign_wall_s']:.1f} s wall "

@@ -1,0 +1,26 @@
+"""The benchmark functions run and report every figure (no timed assertions: speed is
+measured by `afcafl bench`, not by the tests)."""
+import math
+
+from harness import bench
+
+
+def test_closed_loop_reports_every_case_and_paired_ratios():
+    r = bench.closed_loop(t_end_s=0.005, repeats=2)
+    assert r["steps"] == 50
+    for case in ("strong", "loose", "direct", "direct_strong", "direct_python"):
+        s = r["us_per_step"][case]
+        assert 0 < s["min"] <= s["median"] <= s["max"] and math.isfinite(s["max"])
+        assert r["rtf"][case] > 0
+    for key in ("strong_over_direct", "strong_over_direct_strong", "loose_over_direct",
+                "kernels_speedup"):
+        q = r["ratios"][key]
+        assert q["min"] <= q["median"] == r[key] <= q["max"] and q["min"] > 0
+    assert set(r["setup_ms"]) == {"strong", "loose"}
+
+
+def test_plant_step_reports_the_three_ways_to_step():
+    p = bench.plant_step(steps=5, repeats=2)
+    for key in ("plant_fmu_step_us", "plant_stepper_step_us", "plant_library_step_us"):
+        assert 0 < p[key]["median"] < math.inf
+    assert p["plant_fmu_over_library"] > 0 and p["plant_stepper_over_library"] > 0
