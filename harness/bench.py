@@ -222,6 +222,60 @@ def sweep_throughput(runs: int = 16, t_end_s: float = 0.2, fmu_dir: Path = FMU_D
             "sweep_runs_per_s_2": out[2], "sweep_speedup_2_over_1": out[2] / out[1]}
 
 
+def loop_sections(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR) -> Dict:
+    """Where a loose-coupling step of the benchmark run goes, measured inside the loop: the
+    same calls as ``Master.run`` makes per communication point (the steppers, the coupling
+    pass in its order, the monitor), each timed, with the direct loop (c) run beside it.
+    Median us per step of each part over the repeats (a timer costs about 0.05 us)."""
+    from controller.estimators import FULL_FILE, FuzzyInertia
+    from controller.law import ControllerConfig, Mode
+
+    from .direct import run_direct
+    from .disturbances import Clock, TipPulse
+    from .runner import TrackingMonitor, build_master
+    from .scenario import Scenario
+
+    scenario = Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s)
+    h, n = scenario.step_s, int(round(t_end_s / scenario.step_s))
+    estimator = FuzzyInertia.from_file(FULL_FILE)
+    config = ControllerConfig(mode=Mode.AFCAFL_FULL)
+    clock = time.perf_counter
+    rounds: List[Dict[str, float]] = []
+    for _ in range(repeats):
+        with build_master(scenario, fmu_dir) as master:
+            master.initialize(h, n * h)
+            steppers = [(f"doStep {name}", inst.stepper())
+                        for name, inst in master.instances.items()]
+            passes = [(f"pass: {name}'s inputs set from what feeds them"
+                       if name in master.instances else f"pass: the {name} source", step)
+                      for name, step in zip(master.order, master._loose_pass)]
+            monitor = TrackingMonitor()
+            watch = master._list_reader(monitor.reads)
+            parts = {name: 0.0 for name, _ in steppers + passes}
+            parts.update({"monitor (read and update)": 0.0, "the rest of the loop": 0.0})
+            t_start = clock()
+            for k in range(1, n + 1):
+                point = Clock(k, h)
+                for name, step in steppers:
+                    t0 = clock()
+                    step((k - 1) * h, h)
+                    parts[name] += clock() - t0
+                for name, apply in passes:
+                    t0 = clock()
+                    apply(point)
+                    parts[name] += clock() - t0
+                t0 = clock()
+                monitor.update(point, watch())
+                parts["monitor (read and update)"] += clock() - t0
+            total = clock() - t_start
+        parts["the rest of the loop"] = total - sum(parts.values())
+        t0 = clock()
+        run_direct(config, estimator, TipPulse(), h_s=h, t_end_s=t_end_s)
+        parts["(c) the direct loop, whole step"] = clock() - t0
+        rounds.append({k: v / n * 1e6 for k, v in parts.items()})
+    return {k: statistics.median(r[k] for r in rounds) for k in rounds[0]}
+
+
 def profile(coupling: str = "loose", t_end_s: float = 0.3, fmu_dir: Path = FMU_DIR) -> str:
     """pyinstrument's text profile of the benchmark run through the FMUs (where time goes)."""
     try:

@@ -90,6 +90,16 @@ def cmd_bench(args) -> int:
     if args.profile:
         print(bench.profile(args.profile, fmu_dir=args.fmu_dir))
         return 0
+    if args.sections:
+        parts = bench.loop_sections(repeats=args.repeats, fmu_dir=args.fmu_dir)
+        print(f"one loose-coupling step of the benchmark run, by part (median of "
+              f"{args.repeats} repeats, us per step):")
+        direct = parts.pop("(c) the direct loop, whole step")
+        for name, us in parts.items():
+            print(f"  {name:55s} {us:6.2f}")
+        print(f"  {'total':55s} {sum(parts.values()):6.2f}\n  {'(c) the direct loop, whole step':55s} "
+              f"{direct:6.2f}")
+        return 0
     everything = not (args.plant or args.fuzzy or args.loop or args.campaign or args.sweep)
     if args.loop or everything:
         r = bench.closed_loop(repeats=args.repeats, fmu_dir=args.fmu_dir)
@@ -253,6 +263,8 @@ def parser() -> argparse.ArgumentParser:
     k.add_argument("--repeats", type=int, default=5, help="repeats of each loop measurement")
     k.add_argument("--profile", choices=("strong", "loose"), default=None,
                    help="print a pyinstrument profile of the benchmark run instead")
+    k.add_argument("--sections", action="store_true",
+                   help="print what each part of a loose-coupling step costs instead")
     k.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
     k.set_defaults(func=cmd_bench)
 

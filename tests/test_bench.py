@@ -24,3 +24,11 @@ def test_plant_step_reports_the_three_ways_to_step():
     for key in ("plant_fmu_step_us", "plant_stepper_step_us", "plant_library_step_us"):
         assert 0 < p[key]["median"] < math.inf
     assert p["plant_fmu_over_library"] > 0 and p["plant_stepper_over_library"] > 0
+
+
+def test_loop_sections_cover_every_part_of_a_step():
+    parts = bench.loop_sections(t_end_s=0.005, repeats=1)
+    assert {"doStep plant", "doStep controller", "pass: the reference source",
+            "pass: plant's inputs set from what feeds them", "monitor (read and update)",
+            "(c) the direct loop, whole step"} <= set(parts)
+    assert all(v > 0 for k, v in parts.items() if k != "the rest of the loop")
