@@ -93,6 +93,12 @@ class AfcaflController(FmuModel):
             declared_type="Gain", start=1e-2, min=0.0),
     )
 
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        # the per-step read of the inputs and write of the outputs, one struct call each
+        self._read_inputs = self.real_reader("q", "ydd_ref")
+        self._write_outputs = self.real_writer("I", "Td_est")
+
     # --- hooks -------------------------------------------------------------------------------
 
     def clear_state(self):
@@ -143,7 +149,7 @@ class AfcaflController(FmuModel):
         """(measurement, ControlOutput) for the current inputs and state, remembered: the
         master reads the outputs, then steps; strong coupling sets qdd and tau repeatedly
         at one point, so the outer loop (q, qd, reference) and IN (q) are kept too."""
-        v = self._real[_INPUTS].tolist()
+        v = self._read_inputs()
         last = self._last
         if last is not None and last[0] == v and last[1] is self.state and last[2] == self.time:
             return last[3]
@@ -151,8 +157,7 @@ class AfcaflController(FmuModel):
             names = [n for name in ALL_INPUTS for n in self.slots()[name].var.element_names()]
             bad = next(i for i, x in enumerate(v) if not math.isfinite(x))
             raise ParameterError(f"input {names[bad]} = {v[bad]!r} is not finite")
-        meas = Measurement((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]),
-                           (v[9], v[10], v[11]))
+        meas = Measurement(v[0:3], v[3:6], v[6:9], v[9:12])
         ref = Sample._make(v[12:])
         outer_key = v[:6] + v[12:]
         if self._outer is None or self._outer[0] != outer_key:
@@ -170,8 +175,8 @@ class AfcaflController(FmuModel):
 
     def compute_outputs(self):
         meas, out = self._output()
-        self._real[_OUTPUTS] = out.current + (out.inertia[0], out.inertia[3], out.inertia[5]) \
-            + out.td_estimate
+        inertia = out.inertia
+        self._write_outputs(*out.current, inertia[0], inertia[3], inertia[5], *out.td_estimate)
         if out.rmac.damped != self._singular:
             self._singular = out.rmac.damped
             if out.rmac.damped:
@@ -198,4 +203,3 @@ class AfcaflController(FmuModel):
 
 
 
-_INPUTS, _OUTPUTS = AfcaflController.span("q", "ydd_ref"), AfcaflController.span("I", "Td_est")

@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import copy
 import datetime
+import functools
 import json
 import math
+import struct
 import traceback
 import uuid
 from dataclasses import dataclass
@@ -308,6 +310,25 @@ class FmuModel(Fmi2Slave):
         if a.kind != b.kind or any(slots[n].kind != a.kind for n in between):
             raise ValueError(f"{first}..{last} are not contiguous in one buffer")
         return slice(a.indices.start, b.indices.stop)
+
+    def real_reader(self, first: str, last: str):
+        """A function of no argument returning the Reals ``first``..``last`` (a ``span``) as
+        a tuple of floats: one struct unpack from the buffer (a per-step read: cheaper than
+        a numpy slice and ``tolist``)."""
+        start, n = self._real_span(first, last)
+        return functools.partial(struct.Struct(f"={n}d").unpack_from, self._real, 8 * start)
+
+    def real_writer(self, first: str, last: str):
+        """A function writing the Reals ``first``..``last`` from its arguments, one float
+        each: ``write(*values)`` (one struct pack into the buffer)."""
+        start, n = self._real_span(first, last)
+        return functools.partial(struct.Struct(f"={n}d").pack_into, self._real, 8 * start)
+
+    def _real_span(self, first: str, last: str) -> Tuple[int, int]:
+        if self.slots()[first].kind != "real":
+            raise ValueError(f"{first}..{last} are not Reals")
+        span = self.span(first, last)
+        return span.start, span.stop - span.start
 
     def value(self, name: str):
         """Current value: a float / int / str, or a tuple of them for a vector variable."""

@@ -72,6 +72,13 @@ class ThreeLinkArm(FmuModel):
             declared_type="Gain", start=1e-10, min=0.0),
     )
 
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        # the per-step reads and writes of the buffer, one struct call each
+        self._read_inputs = self.real_reader("I", "F_tip")
+        self._write_qdd_tau = self.real_writer("qdd", "tau")
+        self._write_outputs = self.real_writer("q", "yd")  # q, qd, qdd, tau, x, y, xd, yd
+
     # --- hooks -------------------------------------------------------------------------------
 
     def clear_state(self):
@@ -102,27 +109,27 @@ class ThreeLinkArm(FmuModel):
         self.q, self.qd = self.value("q0"), self.value("qd0")
 
     def _inputs(self) -> Inputs:
-        v = self._real[_INPUTS].tolist()
+        v = self._read_inputs()
         if v == self._held[0]:  # unchanged (doStep reads them, then its outputs do)
             return self._held[1]
         if not math.isfinite(sum(v)):  # one test for all; name the culprit only when needed
             names = [n for name in INPUTS for n in self.slots()[name].var.element_names()]
             bad = next(i for i, x in enumerate(v) if not math.isfinite(x))
             raise ParameterError(f"input {names[bad]} = {v[bad]!r} is not finite")
-        u = Inputs((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7]))
+        u = Inputs(v[0:3], v[3:6], v[6:8])
         self._held = (v, u)
         return u
 
     def compute_outputs(self):
         u = self._inputs()
-        arm, q, qd, r = self.arm, self.q, self.qd, self._real
+        arm, q, qd = self.arm, self.q, self.qd
         kt, i = arm.kt_nm_per_a, u.current
         qdd_tau = joint_accelerations(arm, q, qd, u) + (kt * i[0], kt * i[1], kt * i[2])
         if self._shown is q and self._shown_qd is qd:
-            r[_QDD_TAU] = qdd_tau  # the state's outputs are already there
+            self._write_qdd_tau(*qdd_tau)  # the state's outputs are already there
             return
         kin = tip_terms(arm.lengths_m, q, qd)
-        r[_OUTPUTS] = q + qd + qdd_tau + kin[:4]  # x, y, xd, yd
+        self._write_outputs(*q, *qd, *qdd_tau, kin.x, kin.y, kin.xd, kin.yd)
         self._shown, self._shown_qd = q, qd
 
     def step(self, t, h):
@@ -148,5 +155,3 @@ class ThreeLinkArm(FmuModel):
 
 
 
-_INPUTS, _QDD_TAU = ThreeLinkArm.span("I", "F_tip"), ThreeLinkArm.span("qdd", "tau")
-_OUTPUTS = ThreeLinkArm.span("q", "yd")  # q, qd, qdd, tau, x, y, xd, yd: one block

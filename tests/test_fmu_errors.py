@@ -1,4 +1,5 @@
 """What a Python exception inside an FMU becomes (the shared native layer and framework)."""
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -130,3 +131,18 @@ def test_fast_path_functions_keep_their_buffers_alive(faulty_fmu):
             del function
             gc.collect()
             assert ref() is None, take  # and nothing else holds it
+
+
+def test_real_readers_and_writers_address_the_span_of_the_buffer():
+    """The models' per-step struct reads and writes touch exactly their variables."""
+    import sys
+    sys.path.insert(0, str(Path(__file__).parent))
+    from faulty_model import FaultyModel
+    m = FaultyModel(instance_name="t", resources=str(Path(__file__).parent))
+    m.real_writer("y", "p")(2.5, -1.0)
+    assert (m.value("u"), m.value("y"), m.value("p")) == (0.0, 2.5, -1.0)
+    assert m.real_reader("u", "y")() == (0.0, 2.5)
+    assert m.real_reader("p", "p")() == (-1.0,)
+    with pytest.raises(struct.error):
+        m.real_writer("u", "y")(1.0)  # one value per variable
+    assert m.real_reader("u", "p")() == (0.0, 2.5, -1.0)  # nothing written
