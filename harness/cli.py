@@ -97,8 +97,8 @@ def cmd_bench(args) -> int:
         direct = parts.pop("(c) the direct loop, whole step")
         for name, us in parts.items():
             print(f"  {name:55s} {us:6.2f}")
-        print(f"  {'total':55s} {sum(parts.values()):6.2f}\n  {'(c) the direct loop, whole step':55s} "
-              f"{direct:6.2f}")
+        print(f"  {'total':55s} {sum(parts.values()):6.2f}")
+        print(f"  {'(c) the direct loop, whole step':55s} {direct:6.2f}")
         return 0
     everything = not (args.plant or args.fuzzy or args.loop or args.campaign or args.sweep)
     if args.loop or everything:

@@ -294,7 +294,7 @@ class Master:
         # the coupling passes, planned once: lists of functions to call at every point
         self._loose_pass = [self._transfer(self._by_target.get(n, [])) if n in self.instances
                             else appliers[n] for n in self.order]
-        self._jacobi = (self._reader([c.source for c in self.connections]),
+        self._jacobi = (self._list_reader([c.source for c in self.connections]),
                         self._writer([c.target for c in self.connections]))
         if self.coupling.kind == "strong":
             self._transfer_outside = self._transfer(self._outside)
@@ -310,29 +310,9 @@ class Master:
         return [(self.instances[i].port(vs), [names.index(f"{i}.{v}") for v in vs])
                 for i, vs in groups.items()]
 
-    def _reader(self, names: Sequence[str]):
-        """A function returning the current values of the named outputs (a new array)."""
-        names = list(names)
-        if not names:
-            return lambda: np.zeros(0)
-        groups = self._ports_by_instance(names)
-        if len(groups) == 1:  # one instance, in order: one FMI call, one copy
-            port, idx = groups[0]
-            if idx == list(range(len(names))):
-                return lambda: port.get().copy()
-        n = len(names)
-
-        def read():
-            out = np.empty(n)
-            for port, idx in groups:
-                out[idx] = port.get()
-            return out
-        return read
-
     def _list_reader(self, names: Sequence[str]):
-        """A function returning the current values of the named outputs as a list of floats
-        (for the recorder, the monitor and the loop solver: plain floats are cheaper than
-        an array)."""
+        """A function returning the current values of the named outputs as a new list of
+        floats (plain floats are cheaper than an array in the master's per-step work)."""
         names = list(names)
         if not names:
             return lambda: []
@@ -376,7 +356,7 @@ class Master:
         targets = self._ports_by_instance([c.target for c in conns])
         if len(sources) == 1 and len(targets) == 1:  # one FMU to one: buffer to buffer
             return targets[0][0].transferer(sources[0][0])
-        read = self._reader([c.source for c in conns])
+        read = self._list_reader([c.source for c in conns])
         write = self._writer([c.target for c in conns])
         return lambda clock=None: write(read())
 
@@ -389,7 +369,7 @@ class Master:
         written, key = self._written, id(source)
 
         def apply(clock):
-            values = source.values(clock, read() if source.reads else [])
+            values = source.values(clock, read())  # [] when it reads nothing
             if not isinstance(values, tuple):  # (an array, a list) for the comparison
                 values = tuple(values)
             if values != written.get(key):  # nan != nan: a non-finite value always goes
