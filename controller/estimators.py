@@ -8,6 +8,7 @@
 """
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 from typing import Tuple
 
@@ -39,7 +40,7 @@ class ModelInertia:
         return inertia_terms(self.arm.coeffs, q[1], q[2])
 
 
-_LOADED: dict = {}   # (path, mtime, size) -> FuzzyInertia
+_LOADED: dict = {}   # (file name, sha256 of its bytes) -> FuzzyInertia
 
 
 class FuzzyInertia:
@@ -70,12 +71,12 @@ class FuzzyInertia:
 
     @classmethod
     def from_file(cls, path) -> "FuzzyInertia":
-        """The estimator of a system file; the same file unchanged gives the same object
-        (it is immutable): an FMU configures at every initialization and reset."""
+        """The estimator of a system file; the same content gives the same object (it is
+        immutable): an FMU configures at every initialization and reset, and every
+        extraction folder of an FMU holds its own copy of the same files."""
         path = Path(path)
         try:
-            st = path.stat()
-            key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+            key = (path.name, hashlib.sha256(path.read_bytes()).hexdigest())
         except OSError:
             return cls(load_system(path))  # load_system says what is wrong with the path
         if key not in _LOADED:

@@ -1,14 +1,24 @@
 """Build the project's FMUs into fmus/build/.
 
 pythonfmu packages each model (its Python sources under resources/, the modelDescription
-from ``FmuModel.to_xml``); this script then swaps pythonfmu's binary for the project's
-native layer (native/pyfmi2.c, compiled here against this Python) and adds the bootstrap
-and the descriptor the native layer reads. Usage: ``python -m fmus.build [--out DIR]``.
+from ``FmuModel.to_xml``); this script then
+  - moves the Python sources into one package, ``resources/afcafl/``, with the project's
+    absolute imports made relative: inside a host the FMU's code is imported under a name
+    of its own build (fmu_bootstrap.py), never mixed with a host's ``plant`` or with
+    another build's, and shared by every extraction folder of the same build;
+  - swaps pythonfmu's binary for the project's native code, compiled here (native/): the
+    FMU's binary is a loader with no Python in it (loader.c), beside the Python layer
+    (pyfmi2.c, for this Python's version) and the process-wide guard (guard.c);
+  - adds the bootstrap, the descriptor and the record of this Python (python.txt).
+Usage: ``python -m fmus.build [--out DIR]``.
 """
 from __future__ import annotations
 
 import argparse
+import ast
+import hashlib
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -46,33 +56,88 @@ class BuildError(RuntimeError):
     pass
 
 
-def python_library() -> Tuple[str, str]:
-    """(directory, link name) of the shared libpython this interpreter runs on."""
-    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+PACKAGE = "afcafl"                     # resources/afcafl/: the FMU's Python code
+GUARD_SONAME = "libafcafl_fmi_guard.so.1"
+NATIVE = HERE / "native"
+
+
+@dataclass(frozen=True)
+class Native:
+    """The compiled native files every FMU of this build carries in binaries/linux64/."""
+
+    loader: Path  # becomes <modelIdentifier>.so
+    layer: Path   # the Python layer, named by its soname
+    guard: Path
+
+
+def python_library() -> Path:
+    """The shared libpython this interpreter runs on (what a native host loads)."""
+    libdir, name = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME")
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED") or not (Path(libdir) / name).exists():
         raise BuildError(f"{sys.executable} has no shared libpython (built without "
                          "--enable-shared); the FMUs need one to be loadable by native hosts")
-    return sysconfig.get_config_var("LIBDIR"), f"python{sysconfig.get_config_var('LDVERSION')}"
+    return Path(libdir) / name
 
 
-def compile_native(out: Path) -> Path:
-    """Compile the native FMI layer for this interpreter; returns the shared library."""
-    libdir, lib = python_library()
+def python_version() -> str:
+    return f"{sys.version_info.major}.{sys.version_info.minor}"
+
+
+def _cc(args: list, what: str) -> None:
     headers = Path(fmpy.__file__).parent / "c-code"  # the FMI 2.0 headers shipped by fmpy
-    cmd = [
-        "cc", "-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-Werror=implicit-function-declaration",
-        "-fvisibility=hidden", f"-I{headers}", f"-I{sysconfig.get_paths()['include']}",
-        str(HERE / "native" / "pyfmi2.c"), "-o", str(out),
-        f"-L{libdir}", f"-l{lib}", f"-Wl,-rpath,{libdir}", "-Wl,-z,nodelete",
-        "-Wl,--no-undefined", "-ldl", "-lpthread", "-lm",
-    ]
-    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = ["cc", "-shared", "-fPIC", "-O2", "-Wall", "-Wextra",
+           "-Werror=implicit-function-declaration", "-fvisibility=hidden", f"-I{headers}",
+           f"-I{NATIVE}", *args]
     try:
         subprocess.run(cmd, check=True, capture_output=True, text=True)
     except FileNotFoundError:
-        raise BuildError("no C compiler 'cc' on PATH: the native FMI layer cannot be built")
+        raise BuildError(f"no C compiler 'cc' on PATH: {what} cannot be built") from None
     except subprocess.CalledProcessError as e:
-        raise BuildError(f"compiling the native FMI layer failed:\n{' '.join(cmd)}\n{e.stderr}")
-    return out
+        raise BuildError(f"compiling {what} failed:\n{' '.join(cmd)}\n{e.stderr}") from None
+
+
+def compile_native(out_dir: Path) -> Native:
+    """Compile the loader, the Python layer (for this interpreter) and the guard."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    python_library()  # a native host needs one: fail the build, not the host
+    tag = hashlib.sha256(b"".join((NATIVE / f).read_bytes() for f in
+                                  ("pyfmi2.c", "common.h", "guard.c"))).hexdigest()[:12]
+    abi = f"cp{sys.version_info.major}{sys.version_info.minor}"
+    native = Native(out_dir / "loader.so", out_dir / f"libafcafl_pyfmi2-{abi}-{tag}.so",
+                    out_dir / GUARD_SONAME)
+    _cc([str(NATIVE / "guard.c"), f"-Wl,-soname,{GUARD_SONAME}", "-o", str(native.guard),
+         "-lpthread"], "the process-wide guard")
+    # no libpython here: the loader has put the right one in the process before this loads
+    _cc([f"-I{sysconfig.get_paths()['include']}", str(NATIVE / "pyfmi2.c"),
+         f"-Wl,-soname,{native.layer.name}", "-Wl,-Bsymbolic", "-o", str(native.layer),
+         "-Wl,-rpath,$ORIGIN", str(native.guard), "-ldl", "-lpthread", "-lm"],
+        "the native FMI layer")
+    _cc([str(NATIVE / "loader.c"), "-Wl,--no-undefined", "-Wl,-rpath,$ORIGIN", "-o",
+         str(native.loader), "-ldl"], "the FMU loader")
+    return native
+
+
+_ABSOLUTE_FROM = re.compile(r"(\s*from\s+)([\w.]+)")
+
+
+def relative_imports(source: str, depth: int, own: set, where: str) -> str:
+    """``source`` with its absolute imports of the packages in ``own`` made relative, for a
+    module ``depth`` folders below the FMU's package (0: at its top)."""
+    lines = source.splitlines(keepends=True)
+    for node in ast.walk(ast.parse(source, where)):
+        if isinstance(node, ast.Import) and any(a.name.split(".")[0] in own for a in node.names):
+            raise BuildError(f"{where}:{node.lineno}: write 'from ... import' for the "
+                             "project's own modules (a plain import cannot be made relative)")
+        if not (isinstance(node, ast.ImportFrom) and node.level == 0 and node.module
+                and node.module.split(".")[0] in own):
+            continue
+        i, col = node.lineno - 1, node.col_offset
+        m = _ABSOLUTE_FROM.match(lines[i], col)
+        if not m or m.group(2) != node.module:
+            raise BuildError(f"{where}:{node.lineno}: cannot make this import relative")
+        dots = "." * (depth + 1)
+        lines[i] = lines[i][:m.start(2)] + dots + node.module + lines[i][m.end(2):]
+    return "".join(lines)
 
 
 def _stage(spec: FmuSpec, staging: Path) -> list:
@@ -90,25 +155,65 @@ def _stage(spec: FmuSpec, staging: Path) -> list:
     return files
 
 
-def _post_process(fmu: Path, spec: FmuSpec, native: Path) -> None:
-    """Replace pythonfmu's binaries with the native layer; add bootstrap and descriptor."""
+def _python_files(src: zipfile.ZipFile) -> dict:
+    """pythonfmu's resources/ (the model script and the packages), as package-relative
+    name -> bytes, the Python sources with their imports made relative."""
+    items = {i.filename[len("resources/"):]: src.read(i) for i in src.infolist()
+             if i.filename.startswith("resources/") and not i.is_dir()
+             and i.filename != "resources/slavemodule.txt"}
+    own = {name.split("/")[0] for name in items if "/" in name}
+    own |= {name[:-3] for name in items if "/" not in name and name.endswith(".py")}
+    for name, data in items.items():
+        if name.endswith(".py"):
+            items[name] = relative_imports(data.decode("utf-8"), name.count("/"), own,
+                                           name).encode("utf-8")
+    items["__init__.py"] = b'"""The Python code of one FMU build (see fmu_bootstrap.py)."""\n'
+    return items
+
+
+def _modules(files: dict) -> list:
+    """Every module of the package, dotted, for the bootstrap to import at once (later
+    imports then never need the extraction folder, which a host may delete)."""
+    out = []
+    for name in sorted(files):
+        path = Path(name)
+        if path.suffix == ".py" and path.name not in ("__init__.py", "__main__.py"):
+            out.append(".".join(path.with_suffix("").parts))
+        elif path.suffix == ".so":  # an extension module: plant/_dynamics_kernel.cpython-...so
+            out.append(".".join(path.parent.parts + (path.name.split(".")[0],)))
+    return out
+
+
+def _post_process(fmu: Path, spec: FmuSpec, native: Native) -> None:
+    """Package the Python code as resources/afcafl/, put in the native code, add the
+    bootstrap, the descriptor and the record of this Python."""
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
         guid = ET.fromstring(src.read("modelDescription.xml")).get("guid")
+        files = _python_files(src)
+        digest = hashlib.sha256()
+        for name in sorted(files):
+            digest.update(name.encode() + b"\0" + files[name] + b"\0")
         for item in src.infolist():
-            if item.filename.startswith("binaries/") or item.filename == "resources/slavemodule.txt":
-                continue
-            dst.writestr(item, src.read(item))
-        dst.write(native, f"binaries/{PLATFORM}/{spec.model}.so")
+            if not item.filename.startswith(("binaries/", "resources/")):
+                dst.writestr(item, src.read(item))
+        for name, data in sorted(files.items()):
+            dst.writestr(f"resources/{PACKAGE}/{name}", data)
+        dst.write(native.loader, f"binaries/{PLATFORM}/{spec.model}.so")
+        dst.write(native.layer, f"binaries/{PLATFORM}/{native.layer.name}")
+        dst.write(native.guard, f"binaries/{PLATFORM}/{native.guard.name}")
         dst.write(HERE / "bootstrap.py", "resources/fmu_bootstrap.py")
-        dst.writestr("resources/python.txt", sys.executable + "\n")
+        dst.writestr("resources/python.txt", "".join(f"{k}={v}\n" for k, v in (
+            ("executable", sys.executable), ("version", python_version()),
+            ("library", python_library()), ("layer", native.layer.name))))
         dst.writestr("resources/afcafl_fmu.json", json.dumps(
-            {"model": spec.model, "module": spec.script.stem, "class": spec.model, "guid": guid,
-             "python_version": sys.version.split()[0]}, indent=2))
+            {"model": spec.model, "package": PACKAGE, "module": spec.script.stem,
+             "class": spec.model, "guid": guid, "digest": digest.hexdigest(),
+             "modules": _modules(files), "python_version": sys.version.split()[0]}, indent=2))
     tmp.replace(fmu)
 
 
-def build_fmu(spec: FmuSpec, out_dir: Path, native: Path) -> Path:
+def build_fmu(spec: FmuSpec, out_dir: Path, native: Native) -> Path:
     """One FMU: pythonfmu packages it, then the native layer goes in."""
     with tempfile.TemporaryDirectory(prefix="afcafl_stage_") as staging:
         files = _stage(spec, Path(staging))
@@ -121,7 +226,7 @@ def build_fmu(spec: FmuSpec, out_dir: Path, native: Path) -> Path:
 def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = (), cross_check: bool = True) -> list:
     """Build every FMU (or those named in ``only``) and their cross-check material."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    native = compile_native(out_dir / "native" / "pyfmi2.so")
+    native = compile_native(out_dir / "native")
     built = [build_fmu(spec, out_dir, native) for spec in FMUS if not only or spec.model in only]
     if cross_check:
         from harness.crosscheck import write_material  # the reference runs use the libraries

@@ -23,6 +23,12 @@ MODE = Choices("ControllerMode", tuple((m.label, MODE_DESCRIPTIONS[m]) for m in 
                    "Control law")
 ESTIMATOR_OF_MODE = {Mode.PD: "diagonal", Mode.AFCAFL: "diagonal",
                      Mode.AFCAFL_FULL: "full", Mode.AFC_MODEL: "model"}
+#: the shipped systems, read when this module is imported: an FMU's modules are shared by
+#: all its extraction folders, and the folder they were imported from may be gone later
+BUILT_IN = {"diagonal": FuzzyInertia.from_file(DIAGONAL_FILE),
+            "full": FuzzyInertia.from_file(FULL_FILE)}
+FILE_HELP = ("fuzzy system file (.fuzzy.json or .fis) of the {} IN; a relative path is "
+             "taken from the FMU's resources folder; empty: built in")
 
 
 class AfcaflController(FmuModel):
@@ -73,12 +79,9 @@ class AfcaflController(FmuModel):
             declared_type="Mass", size=3, start=PAPER_ARM.masses_kg, min=0.0),
         Var("m_payload", "parameter", "payload mass, used by mode afc_model only",
             declared_type="Mass", start=PAPER_ARM.payload_kg, min=0.0),
-        Var("fuzzy_diagonal", "parameter",
-            "fuzzy system file (.fuzzy.json or .fis) of the diagonal IN; empty: built in",
-            type="String", start=""),
-        Var("fuzzy_full", "parameter",
-            "fuzzy system file (.fuzzy.json or .fis) of the full IN; empty: built in",
-            type="String", start=""),
+        Var("fuzzy_diagonal", "parameter", FILE_HELP.format("diagonal"), type="String",
+            start=""),
+        Var("fuzzy_full", "parameter", FILE_HELP.format("full"), type="String", start=""),
         Var("Td_filter", "parameter", "time constant of a low-pass filter on Td*; 0: none",
             declared_type="Time", start=0.0, min=0.0),
         Var("IN_scale", "parameter", "factor on the estimated IN (1: as estimated)",
@@ -119,8 +122,12 @@ class AfcaflController(FmuModel):
             return ModelInertia(ArmParameters(lengths_m=v("l"), masses_kg=v("m"),
                                               payload_kg=v("m_payload"), kt_nm_per_a=v("Kt")))
         name = "fuzzy_diagonal" if kind == "diagonal" else "fuzzy_full"
-        path = self.value(name) or (DIAGONAL_FILE if kind == "diagonal" else FULL_FILE)
-        estimator = FuzzyInertia.from_file(Path(path))
+        if not self.value(name):
+            return BUILT_IN[kind]
+        path = Path(self.value(name))
+        if not path.is_absolute():  # not the host's working directory: the FMU's resources
+            path = Path(self.resources or ".") / path
+        estimator = FuzzyInertia.from_file(path)
         if estimator.structure != kind:
             raise ParameterError(f"{name} = {str(path)!r} is a {estimator.structure} IN system; "
                                  f"mode {mode.label} needs a {kind} one")

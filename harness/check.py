@@ -295,6 +295,14 @@ def native_host(path: Path, work: Path, runs: int = 10) -> List[Check]:
     return out
 
 
+def point_python_at(folder: Path, python: Path) -> None:
+    """Make an extracted FMU record another interpreter (resources/python.txt)."""
+    record = folder / "resources" / "python.txt"
+    lines = [f"executable={python}" if line.startswith("executable=") else line
+             for line in record.read_text().splitlines()]
+    record.write_text("\n".join(lines) + "\n")
+
+
 def missing_module(path: Path, work: Path) -> Check:
     """The FMU pointed at an interpreter without numpy fails instantiation, saying so."""
     model = path.stem
@@ -303,7 +311,7 @@ def missing_module(path: Path, work: Path) -> Check:
                    capture_output=True)
     python = bare / "bin" / "python"
     folder = _extract(path, work / "bare")
-    (folder / "resources" / "python.txt").write_text(f"{python}\n")
+    point_python_at(folder, python)
     loaded = load(path)
     p, v = _host(build_host(work), folder, model, loaded.model_description.guid, 0, "run")
     text = "\n".join(l for l in p.stdout.splitlines() if l.startswith("log "))

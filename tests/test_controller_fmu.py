@@ -189,5 +189,5 @@ def test_the_fmu_evaluates_its_fuzzy_system_compiled(controller_fmu):
                   if name.startswith("_afcafl_fmu_AfcaflController")
                   and name.endswith(".controller.fuzzy_compiled")]
     assert copies and all(m.AVAILABLE for m in copies)
-    unzipped = str(load(controller_fmu).unzipdir)
-    assert any(m._fuzzy_kernel.__file__.startswith(unzipped) for m in copies)
+    assert all("/resources/afcafl/controller/_fuzzy_kernel." in m._fuzzy_kernel.__file__
+               for m in copies)

@@ -12,7 +12,7 @@ from harness.fmu import FmuError, Instance
 @pytest.fixture(scope="module")
 def faulty_fmu(tmp_path_factory):
     out = tmp_path_factory.mktemp("faulty")
-    native = compile_native(out / "native" / "pyfmi2.so")
+    native = compile_native(out / "native")
     return build_fmu(FmuSpec("FaultyModel", Path(__file__).with_name("faulty_model.py"), ()),
                      out, native)
 

@@ -3,6 +3,7 @@ import json
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -179,15 +180,19 @@ assert sys.modules["plant"] is broken
     out = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True,
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr
-    assert "/resources/plant/dynamics.py" in out.stdout
+    assert "/resources/afcafl/plant/dynamics.py" in out.stdout
 
 
 def test_descriptor_records_the_python_environment(plant_fmu):
     with zipfile.ZipFile(plant_fmu) as z:
         desc = json.loads(z.read("resources/afcafl_fmu.json"))
-        python = z.read("resources/python.txt").decode().strip()
+        record = dict(line.split("=", 1) for line in
+                      z.read("resources/python.txt").decode().splitlines())
         names = z.namelist()
     assert desc["model"] == "ThreeLinkArm" and desc["guid"] == load(plant_fmu).model_description.guid
-    assert python == sys.executable
+    assert record["executable"] == sys.executable
+    assert record["version"] == f"{sys.version_info.major}.{sys.version_info.minor}"
+    assert Path(record["library"]).name.startswith("libpython") and Path(record["library"]).exists()
     assert "binaries/linux64/ThreeLinkArm.so" in names
+    assert f"binaries/linux64/{record['layer']}" in names
     assert not any(n.endswith(".dll") for n in names)

@@ -1,11 +1,14 @@
 /*
  * FMI 2.0 Co-Simulation layer for the project's Python FMUs.
  *
- * One file serves every FMU the project builds: it embeds (or joins) a CPython interpreter,
- * loads the slave object described by resources/afcafl_fmu.json through the generic
+ * One library serves every FMU the project builds and every instance in a process: the FMU's
+ * binary (native/loader.c) makes sure the right Python runtime is in the process, then loads
+ * this layer by soname and forwards the FMI calls to it. The layer joins that runtime (or
+ * starts it in a native host, once per process under the process-wide guard), loads the
+ * slave object described by resources/afcafl_fmu.json through the generic
  * resources/fmu_bootstrap.py, and maps each FMI call onto one method of fmus.framework's
  * FmuModel. It replaces pythonfmu's binary because that one
- *   - does not declare libpython as a dependency (native hosts fail to load it),
+ *   - links one libpython into any host (a host of another Python version gets two runtimes),
  *   - turns every Python exception into fmi2Fatal and frees the instance behind it,
  *   - drops error messages unless the host turned debug logging on,
  *   - finalizes the interpreter when the library unloads (hosts abort at exit with numpy).
@@ -26,6 +29,11 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "common.h"
+
+/* the process-wide guard (guard.c): one per process, whichever FMU or build loaded it */
+void afcafl_guard_lock(void);
+void afcafl_guard_unlock(void);
 
 typedef enum {
     ST_INSTANTIATED = 1 << 0,
@@ -51,6 +59,7 @@ typedef enum {
 
 typedef struct {
     char *instanceName;
+    char *guid;            /* the FMU's GUID: whose FMU states this instance accepts */
     fmi2CallbackFunctions cb;
     int loggingOn;
     State state;
@@ -70,8 +79,10 @@ typedef struct {
     int eagerOutputs;      /* the slave computes its outputs at the end of every doStep */
 } Comp;
 
-typedef struct {
+typedef struct SavedState {
     unsigned magic;
+    struct SavedState *next; /* in the list of live states (g_states) */
+    char *owner;           /* GUID of the FMU that made it */
     State state;
     double time;
     PyObject *py;          /* the slave's own state object */
@@ -100,17 +111,8 @@ static void emit(const Comp *c, fmi2Status status, const char *category, const c
 {
     if (!c || !c->cb.logger) return;
     if (status == fmi2OK && !category_enabled(c, category)) return;
-    /* the host treats the message as a printf format: escape '%' */
-    size_t n = strlen(msg), extra = 0;
-    for (size_t i = 0; i < n; i++) extra += msg[i] == '%';
-    char *buf = malloc(n + extra + 1);
+    char *buf = host_safe_text(msg);
     if (!buf) return;
-    char *p = buf;
-    for (size_t i = 0; i < n; i++) {
-        *p++ = msg[i];
-        if (msg[i] == '%') *p++ = '%';
-    }
-    *p = 0;
     c->cb.logger(c->cb.componentEnvironment, c->instanceName, status,
                  category ? category : "logAll", buf);
     free(buf);
@@ -151,8 +153,9 @@ static void drain_log(Comp *c)
     PyList_SetSlice(c->logQueue, 0, n, NULL);
 }
 
-/* Log the pending Python exception with its traceback; GIL held. */
-static void log_exception(const Comp *c, const char *where)
+/* Log the pending Python exception with its traceback (one line, its message, when brief);
+ * GIL held. */
+static void log_exception_as(const Comp *c, const char *where, int brief)
 {
     PyObject *type, *value, *tb;
     PyErr_Fetch(&type, &value, &tb);
@@ -160,7 +163,7 @@ static void log_exception(const Comp *c, const char *where)
     PyErr_NormalizeException(&type, &value, &tb);
     int interrupted = PyErr_GivenExceptionMatches(type, PyExc_KeyboardInterrupt);
     PyObject *text = NULL;
-    PyObject *mod = PyImport_ImportModule("traceback");
+    PyObject *mod = brief ? NULL : PyImport_ImportModule("traceback");
     if (mod) {
         PyObject *lines = PyObject_CallMethod(mod, "format_exception", "OOO", type,
                                               value ? value : Py_None, tb ? tb : Py_None);
@@ -176,8 +179,11 @@ static void log_exception(const Comp *c, const char *where)
     PyErr_Clear();
     const char *s = text ? PyUnicode_AsUTF8(text) : NULL;
     PyErr_Clear();
-    logf_(c, fmi2Error, "logStatusError", "%s: Python exception\n%s", where,
-          s ? s : "(no message)");
+    if (brief)
+        logf_(c, fmi2Error, "logStatusError", "%s: %s", where, s ? s : "(no message)");
+    else
+        logf_(c, fmi2Error, "logStatusError", "%s: Python exception\n%s", where,
+              s ? s : "(no message)");
     Py_XDECREF(text);
     Py_XDECREF(type);
     Py_XDECREF(value);
@@ -186,53 +192,23 @@ static void log_exception(const Comp *c, const char *where)
     if (interrupted) PyErr_SetInterrupt();
 }
 
+static void log_exception(const Comp *c, const char *where) { log_exception_as(c, where, 0); }
+
 /* ------------------------------------------------------------------------------------------ */
 /* interpreter                                                                                */
 
-static pthread_mutex_t g_init_lock = PTHREAD_MUTEX_INITIALIZER;
-
-static char *read_file(const char *path)
-{
-    FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    fseek(f, 0, SEEK_END);
-    long n = ftell(f);
-    fseek(f, 0, SEEK_SET);
-    char *buf = n >= 0 ? malloc((size_t)n + 1) : NULL;
-    if (buf) {
-        size_t got = fread(buf, 1, (size_t)n, f);
-        buf[got] = 0;
-    }
-    fclose(f);
-    return buf;
-}
-
-/* The interpreter recorded at build time: the first line of resources/python.txt. */
-static char *recorded_python(const char *resources)
-{
-    char path[4096];
-    snprintf(path, sizeof path, "%s/python.txt", resources);
-    char *text = read_file(path);
-    if (!text) return NULL;
-    text[strcspn(text, "\r\n")] = 0;
-    return text;
-}
-
-/* Start CPython when the host is not a Python process; returns 0 or fills err. */
+/* Start CPython when the host is not a Python process; returns 0 or fills err. The FMU's
+ * binary has put the recorded libpython into the global scope (or checked that the host's
+ * runtime is of the FMU's version). Under the process-wide guard: whichever FMU and thread
+ * comes first starts it, once. */
 static int ensure_python(const char *resources, char *err, size_t nerr)
 {
-    pthread_mutex_lock(&g_init_lock);
+    afcafl_guard_lock();
     if (Py_IsInitialized()) {
-        pthread_mutex_unlock(&g_init_lock);
+        afcafl_guard_unlock();
         return 0;
     }
-    /* Extension modules (numpy) expect libpython's symbols in the global scope, but a host
-       that dlopen()s this FMU with RTLD_LOCAL put them in a local one: promote them. */
-    Dl_info info;
-    if (dladdr((void *)&Py_IsInitialized, &info) && info.dli_fname)
-        dlopen(info.dli_fname, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD | RTLD_NODELETE);
-
-    char *exe = recorded_python(resources);
+    char *exe = python_record(resources, "executable");
     PyConfig config;
     PyConfig_InitPythonConfig(&config);
     config.install_signal_handlers = 0;
@@ -251,44 +227,13 @@ static int ensure_python(const char *resources, char *err, size_t nerr)
         snprintf(err, nerr, "cannot start the Python interpreter %s: %s",
                  exe ? exe : "(none recorded)", st.err_msg ? st.err_msg : "unknown error");
         free(exe);
-        pthread_mutex_unlock(&g_init_lock);
+        afcafl_guard_unlock();
         return -1;
     }
     free(exe);
     PyEval_SaveThread(); /* release the GIL; every call takes it with PyGILState_Ensure */
-    pthread_mutex_unlock(&g_init_lock);
+    afcafl_guard_unlock();
     return 0;
-}
-
-/* Decode a file URI into a path ("file:///a%20b" -> "/a b"). */
-static char *uri_to_path(const char *uri)
-{
-    const char *p = uri;
-    if (strncmp(p, "file://", 7) == 0) {
-        p += 7;
-        if (strncmp(p, "localhost/", 10) == 0) p += 9;
-    } else if (strncmp(p, "file:", 5) == 0) {
-        p += 5;
-    }
-    size_t n = strlen(p);
-    char *out = malloc(n + 1), *o = out;
-    if (!out) return NULL;
-    for (size_t i = 0; i < n; i++) {
-        if (p[i] == '%' && i + 2 < n) {
-            char hex[3] = {p[i + 1], p[i + 2], 0};
-            char *end;
-            long v = strtol(hex, &end, 16);
-            if (*end == 0) {
-                *o++ = (char)v;
-                i += 2;
-                continue;
-            }
-        }
-        *o++ = p[i];
-    }
-    *o = 0;
-    while (o > out + 1 && o[-1] == '/') *--o = 0; /* no trailing slash */
-    return out;
 }
 
 /* ------------------------------------------------------------------------------------------ */
@@ -537,6 +482,7 @@ static void free_comp(Comp *c)
     for (int i = 0; i < c->nCategories; i++) free(c->categories[i]);
     free(c->categories);
     free(c->instanceName);
+    free(c->guid);
     free(c);
 }
 
@@ -548,6 +494,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     Comp *c = calloc(1, sizeof(Comp));
     if (!c) return NULL;
     c->instanceName = strdup(instanceName ? instanceName : "");
+    c->guid = strdup(fmuGUID ? fmuGUID : "");
     if (functions) c->cb = *functions;
     c->loggingOn = loggingOn == fmi2True;
     c->state = ST_INSTANTIATED;
@@ -567,15 +514,16 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free_comp(c);
         return NULL;
     }
-    if (!fmuResourceLocation || !*fmuResourceLocation) {
-        LOG_ERROR(c, "fmi2Instantiate: fmuResourceLocation is missing");
+    if (!c->guid || !*c->guid) {
+        LOG_ERROR(c, "fmi2Instantiate: fmuGUID is empty; pass the guid of modelDescription.xml");
         free_comp(c);
         return NULL;
     }
-    char *resources = uri_to_path(fmuResourceLocation);
+    char *resources = file_uri_to_path(fmuResourceLocation);
     char err[1024] = {0};
     if (!resources || ensure_python(resources, err, sizeof err) != 0) {
-        LOG_ERROR(c, "fmi2Instantiate: %s", resources ? err : "out of memory");
+        LOG_ERROR(c, "fmi2Instantiate: %s", resources ? err : "fmuResourceLocation must be a "
+                  "file URI of this machine (file:///...)");
         free(resources);
         free_comp(c);
         return NULL;
@@ -1018,21 +966,64 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
 
 /* --- FMU state ------------------------------------------------------------------------------ */
 
+/* The FMU states alive in the process: a pointer a host hands back is looked up here before
+ * it is read, so a freed, foreign or made-up pointer is refused rather than dereferenced. */
+static SavedState *g_states;
+static pthread_mutex_t g_states_lock = PTHREAD_MUTEX_INITIALIZER;
+
+static SavedState *new_saved(const Comp *m)
+{
+    SavedState *st = calloc(1, sizeof *st);
+    if (!st) return NULL;
+    st->owner = strdup(m->guid);
+    st->magic = STATE_MAGIC;
+    pthread_mutex_lock(&g_states_lock);
+    st->next = g_states;
+    g_states = st;
+    pthread_mutex_unlock(&g_states_lock);
+    return st;
+}
+
+static int is_live(const SavedState *st)
+{
+    pthread_mutex_lock(&g_states_lock);
+    const SavedState *p = g_states;
+    while (p && p != st) p = p->next;
+    pthread_mutex_unlock(&g_states_lock);
+    return p != NULL;
+}
+
 static void free_saved(SavedState *st)
 {
     if (!st) return;
+    pthread_mutex_lock(&g_states_lock);
+    for (SavedState **p = &g_states; *p; p = &(*p)->next) {
+        if (*p == st) {
+            *p = st->next;
+            break;
+        }
+    }
+    pthread_mutex_unlock(&g_states_lock);
+    st->magic = 0;
     PyGILState_STATE g = PyGILState_Ensure();
     Py_XDECREF(st->py);
     Py_XDECREF(st->bytes);
     PyGILState_Release(g);
+    free(st->owner);
     free(st);
 }
 
 static SavedState *as_saved(Comp *m, fmi2FMUstate s, const char *fn)
 {
     SavedState *st = (SavedState *)s;
-    if (!st || st->magic != STATE_MAGIC) {
-        LOG_ERROR(m, "%s: not an FMU state of this FMU", fn);
+    if (!st || !is_live(st) || st->magic != STATE_MAGIC) {
+        LOG_ERROR(m, "%s: %p is not an FMU state made by fmi2GetFMUstate or "
+                     "fmi2DeSerializeFMUstate of this FMU (or it was freed)", fn, s);
+        return NULL;
+    }
+    if (strcmp(st->owner, m->guid) != 0) {
+        LOG_ERROR(m, "%s: the FMU state belongs to another FMU (GUID %s), not to this one "
+                     "(GUID %s)", fn, st->owner, m->guid);
         return NULL;
     }
     return st;
@@ -1058,9 +1049,8 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
         return fmi2Error;
     }
     if (!st) {
-        st = calloc(1, sizeof *st);
+        st = new_saved(m);
         if (!st) return fmi2Error;
-        st->magic = STATE_MAGIC;
     } else {
         g = PyGILState_Ensure();
         Py_CLEAR(st->py);
@@ -1100,7 +1090,6 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     if (!FMUstate || !*FMUstate) return fmi2OK;
     SavedState *st = as_saved(COMP(c), *FMUstate, "fmi2FreeFMUstate");
     if (!st) return fmi2Error;
-    st->magic = 0;
     free_saved(st);
     *FMUstate = NULL;
     return fmi2OK;
@@ -1190,14 +1179,13 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     PyObject *py = PyObject_CallMethod(m->slave, "_fmi_deserialize", "y#",
                                        serializedState + sizeof h,
                                        (Py_ssize_t)(size - sizeof h));
-    if (!py) log_exception(m, "fmi2DeSerializeFMUstate");
+    if (!py) log_exception_as(m, "fmi2DeSerializeFMUstate", 1); /* the reason, one line */
     drain_log(m);
     PyGILState_Release(g);
     if (!py) return fmi2Error;
     if (*FMUstate) fmi2FreeFMUstate(c, FMUstate);
-    SavedState *st = calloc(1, sizeof *st);
+    SavedState *st = new_saved(m);
     if (!st) return fmi2Error;
-    st->magic = STATE_MAGIC;
     st->state = (State)h.state;
     st->time = h.time;
     st->py = py;
