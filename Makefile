@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/data/* fmus/*.py fmus/native/*.c) harness/crosscheck.py
+FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/data/* fmus/*.py fmus/native/*.c fmus/native/*.h) harness/crosscheck.py
 FMUS   := fmus/build/ThreeLinkArm.fmu fmus/build/AfcaflController.fmu
 
 .PHONY: run test fmus bench clean venv

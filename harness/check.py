@@ -241,7 +241,7 @@ def build_host(out_dir: Path) -> Path:
     exe = out_dir / "fmu_host"
     headers = Path(fmpy.__file__).parent / "c-code"
     subprocess.run(["cc", "-O1", "-Wall", f"-I{headers}", str(HOST_SOURCE), "-o", str(exe),
-                    "-ldl"], check=True, capture_output=True, text=True)
+                    "-ldl", "-lpthread"], check=True, capture_output=True, text=True)
     return exe
 
 
@@ -252,10 +252,11 @@ def _extract(path: Path, into: Path) -> Path:
     return folder
 
 
-def _host(exe: Path, folder: Path, model: str, guid: str, vr: int, scenario: str):
+def _host(exe: Path, folder: Path, model: str, guid: str, vr: int, scenario: str, *settings):
+    """Run the native host; ``settings`` as its "S<vr>=text" / "I<vr>=number" arguments."""
     env = {k: v for k, v in os.environ.items()
            if not k.startswith(("PYTHON", "LD_PRELOAD", "VIRTUAL_ENV"))}
-    p = subprocess.run([str(exe), str(folder), model, guid, str(vr), scenario],
+    p = subprocess.run([str(exe), str(folder), model, guid, str(vr), scenario, *settings],
                        capture_output=True, text=True, timeout=300, env=env)
     values = {}
     for line in p.stdout.splitlines():
@@ -292,6 +293,11 @@ def native_host(path: Path, work: Path, runs: int = 10) -> List[Check]:
         and v.get("set_input") == "0"
     out.append(Check(model, "native C host: serialize/deserialize state, reset", ok,
                      f"replay identical {v.get('replay_identical')}, reset {v.get('reset')}"))
+    from . import hosts  # the checks in other hosts build on this module's
+    out.append(hosts.native_threads(path, exe, folder, vr, _host))
+    out.append(hosts.recorded_python_gone(path, exe, folder, _host))
+    if model == "AfcaflController":
+        out.append(hosts.native_fis(path, exe, folder, _host))
     return out
 
 
@@ -389,4 +395,10 @@ def run_checks(fmu_dir: Path = FMU_DIR, native_runs: int = 10,
             add(native_host(p, work / p.stem, native_runs))
         add(missing_module(paths[0], work / "missing"))
         add(libcosim(fmu_dir))
+        from . import hosts
+        add(hosts.threaded_first_instantiation(*paths))
+        add(hosts.repeated_extraction(*paths))
+        add(hosts.fresh_venv(*paths))
+        for p in paths:
+            add(hosts.foreign_python(p, work / p.stem))
     return checks

@@ -6,6 +6,10 @@
  *   fmu_host DIR MODEL GUID VR run      instantiate, initialize, 100 steps of 1 ms, free
  *   fmu_host DIR MODEL GUID VR errors   calls in the wrong state and bad arguments
  *   fmu_host DIR MODEL GUID VR state    get / set / serialize / deserialize the FMU state
+ *   fmu_host DIR MODEL GUID VR threads  4 threads at once, each its own instance, run as "run"
+ *
+ * Arguments after the scenario set parameters before initialization: "S<vr>=text" a String,
+ * "I<vr>=number" an Integer (e.g. the controller's fuzzy system file and mode).
  *
  * VR is the value reference of a Real output it reads; "state" also sets the Real with
  * value reference 0 (an input of both FMUs) to 0.5 first, so that the plant moves.
@@ -14,6 +18,7 @@
  * the test parses them. Exit status 0 when the scenario ran to its end.
  */
 #include <dlfcn.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -35,12 +40,62 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     printf("log %s %d %s %s\n", name, (int)status, category ? category : "-", buf);
 }
 
-#define LOAD(name) name##TYPE *name = (name##TYPE *)dlsym(lib, #name)
+#define LOAD(name) name = (name##TYPE *)dlsym(lib, #name)
+#define DECLARE(name) static name##TYPE *name;
+DECLARE(fmi2Instantiate) DECLARE(fmi2FreeInstance) DECLARE(fmi2SetupExperiment)
+DECLARE(fmi2EnterInitializationMode) DECLARE(fmi2ExitInitializationMode) DECLARE(fmi2DoStep)
+DECLARE(fmi2GetReal) DECLARE(fmi2SetReal) DECLARE(fmi2SetString) DECLARE(fmi2SetInteger)
+DECLARE(fmi2Terminate) DECLARE(fmi2Reset) DECLARE(fmi2GetFMUstate) DECLARE(fmi2SetFMUstate)
+DECLARE(fmi2FreeFMUstate) DECLARE(fmi2SerializedFMUstateSize) DECLARE(fmi2SerializeFMUstate)
+DECLARE(fmi2DeSerializeFMUstate)
+
+static fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+static const char *g_guid, *g_uri;
+static char **g_assign;
+static int g_nassign;
+static fmi2ValueReference g_vr0;
+
+/* the "S<vr>=text" / "I<vr>=number" arguments */
+static void assign(fmi2Component c)
+{
+    for (int i = 0; i < g_nassign; i++) {
+        const char *a = g_assign[i], *eq = strchr(a, '=');
+        if (!eq) continue;
+        fmi2ValueReference vr = (fmi2ValueReference)strtoul(a + 1, NULL, 10);
+        if (a[0] == 'S') {
+            fmi2String v = eq + 1;
+            printf("set_string %u %d\n", vr, fmi2SetString(c, &vr, 1, &v));
+        } else if (a[0] == 'I') {
+            fmi2Integer v = (fmi2Integer)strtol(eq + 1, NULL, 10);
+            printf("set_integer %u %d\n", vr, fmi2SetInteger(c, &vr, 1, &v));
+        }
+    }
+}
+
+/* one instance through "run" (no printing: for the threads) */
+static void *run_thread(void *arg)
+{
+    double *out = arg;
+    char name[32];
+    snprintf(name, sizeof name, "thread%d", (int)(out[1]));
+    fmi2Component c = fmi2Instantiate(name, fmi2CoSimulation, g_guid, g_uri, &cb, fmi2False,
+                                      fmi2False);
+    out[0] = -1e300;
+    if (!c) return NULL;
+    int failed = fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) > fmi2Warning
+                 || fmi2EnterInitializationMode(c) > fmi2Warning
+                 || fmi2ExitInitializationMode(c) > fmi2Warning;
+    for (int k = 0; k < 100 && !failed; k++) failed = fmi2DoStep(c, k * 1e-3, 1e-3, fmi2True) > 1;
+    if (!failed && fmi2GetReal(c, &g_vr0, 1, &out[0]) > fmi2Warning) out[0] = -1e300;
+    fmi2FreeInstance(c);
+    return NULL;
+}
 
 int main(int argc, char **argv)
 {
-    if (argc != 6) {
-        fprintf(stderr, "usage: %s DIR MODEL GUID VR run|errors|state\n", argv[0]);
+    if (argc < 6) {
+        fprintf(stderr, "usage: %s DIR MODEL GUID VR run|errors|state|threads [S<vr>=text "
+                        "I<vr>=number ...]\n", argv[0]);
         return 2;
     }
     char path[4096], uri[4200];
@@ -59,6 +114,8 @@ int main(int argc, char **argv)
     LOAD(fmi2DoStep);
     LOAD(fmi2GetReal);
     LOAD(fmi2SetReal);
+    LOAD(fmi2SetString);
+    LOAD(fmi2SetInteger);
     LOAD(fmi2Terminate);
     LOAD(fmi2Reset);
     LOAD(fmi2GetFMUstate);
@@ -71,14 +128,31 @@ int main(int argc, char **argv)
         printf("dlsym_error missing FMI functions\n");
         return 3;
     }
-    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    g_guid = argv[3];
+    g_uri = uri;
+    g_assign = argv + 6;
+    g_nassign = argc - 6;
+    g_vr0 = (fmi2ValueReference)strtoul(argv[4], NULL, 10);
+    const char *scenario = argv[5];
+    if (strcmp(scenario, "threads") == 0) { /* first instantiations race each other */
+        pthread_t threads[4];
+        double results[4][2];
+        for (int i = 0; i < 4; i++) {
+            results[i][1] = i;
+            pthread_create(&threads[i], NULL, run_thread, results[i]);
+        }
+        for (int i = 0; i < 4; i++) pthread_join(threads[i], NULL);
+        for (int i = 0; i < 4; i++) printf("thread_value %d %.17g\n", i, results[i][0]);
+        dlclose(lib);
+        printf("end\n");
+        return 0;
+    }
     fmi2Component c = fmi2Instantiate("native", fmi2CoSimulation, argv[3], uri, &cb, fmi2False,
                                       fmi2False);
     printf("instantiate %s\n", c ? "ok" : "null");
     if (!c) return 4;
-
-    const char *scenario = argv[5];
-    fmi2ValueReference vr0 = (fmi2ValueReference)strtoul(argv[4], NULL, 10);
+    assign(c);
+    fmi2ValueReference vr0 = g_vr0;
     double value = 0.0;
     if (strcmp(scenario, "errors") == 0) {
         printf("doStep_before_init %d\n", fmi2DoStep(c, 0.0, 1e-3, fmi2True));
