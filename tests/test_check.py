@@ -10,5 +10,7 @@ def test_conformance_suite_passes(plant_fmu, controller_fmu):
     assert not failed, "\n".join(failed)
     names = " ".join(c.name for c in checks)
     for part in ("fmpy validate", "call sequence", "bit for bit", "fmi2Reset", "interfere",
-                 "cross-check", "native C host", "without numpy", "libcosim"):
+                 "cross-check", "native C host", "without numpy", "libcosim",
+                 "4 threads at once, both FMUs", "memory flat", "only fmpy", "another version",
+                 "interpreter gone", "shipped .fis"):
         assert part in names
