@@ -3,7 +3,8 @@ import math
 
 from fmus.framework import Choices, FmuModel, ParameterError, StepRejected, Var
 from plant import PAPER_ARM, ArmParameters, Inputs
-from plant.integrate import SOLVERS, advance, joint_accelerations
+from plant.integrate import (MAX_EVALUATIONS, SOLVERS, IntegrationError, SolverUnavailable,
+                             advance, joint_accelerations, require_solver)
 from plant.kinematics import start_configuration, tip_terms
 from plant.params import ParameterError as ArmParameterError
 
@@ -70,6 +71,10 @@ class ThreeLinkArm(FmuModel):
             declared_type="Gain", start=1e-8, min=0.0),
         Var("atol", "parameter", "absolute tolerance of the adaptive solvers",
             declared_type="Gain", start=1e-10, min=0.0),
+        Var("max_evaluations", "parameter",
+            "most right-hand-side evaluations of an adaptive solver in one communication "
+            "step (beyond: the step is discarded)", type="Integer", start=MAX_EVALUATIONS,
+            min=1),
     )
 
     def __init__(self, **kwargs):
@@ -97,12 +102,18 @@ class ThreeLinkArm(FmuModel):
                 if not math.isfinite(x):
                     raise ParameterError(f"{name}[{i}] = {x!r} is not finite")
         self.solver = self.choice("solver")
+        try:
+            require_solver(self.solver)  # scipy for the adaptive ones: say so now, not in a step
+        except SolverUnavailable as e:
+            raise ParameterError(str(e)) from None
         for name in ("max_substep", "rtol", "atol"):
             x = v(name)
             if not (math.isfinite(x) and x > 0):
                 raise ParameterError(f"{name} = {x!r} must be positive and finite")
+        if v("max_evaluations") < 1:
+            raise ParameterError(f"max_evaluations = {v('max_evaluations')} must be >= 1")
         self.solver_options = dict(max_substep_s=v("max_substep"), rtol=v("rtol"),
-                                   atol=v("atol"))
+                                   atol=v("atol"), max_evaluations=v("max_evaluations"))
 
     def initialize(self):
         self._configure()
@@ -135,15 +146,11 @@ class ThreeLinkArm(FmuModel):
     def step(self, t, h):
         inputs = self._inputs()
         try:
-            q, qd = advance(self.arm, self.q, self.qd, inputs, h, self.solver,
-                            **self.solver_options)
-        except (ArithmeticError, ValueError, RuntimeError) as e:  # overflow, nan in sqrt/cos
-            raise StepRejected(f"integration failed between t = {t:.9g} s and {t + h:.9g} s: "
-                               f"{type(e).__name__}: {e}") from None
-        if not math.isfinite(sum(q) + sum(qd)) and not all(math.isfinite(x) for x in q + qd):
-            raise StepRejected(f"the state became non-finite between t = {t:.9g} s and "
-                               f"{t + h:.9g} s (q = {q}, qd = {qd})")
-        self.q, self.qd = q, qd
+            self.q, self.qd = advance(self.arm, self.q, self.qd, inputs, h, self.solver,
+                                      **self.solver_options)
+        except IntegrationError as e:
+            raise StepRejected(f"{e.cause}, at t = {t + e.at_s:.9g} s (in the step from "
+                               f"{t:.9g} s to {t + h:.9g} s)") from None
 
     def internal_state(self):
         return {"q": self.q, "qd": self.qd}

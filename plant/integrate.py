@@ -3,7 +3,14 @@
 The default is classical RK4 on floats with internal sub-steps no longer than
 ``max_substep_s``: a communication step of 0.1-1 ms costs one to ten RK4 steps. The
 adaptive solvers (scipy's DOP853 and LSODA; LSODA switches to Adams methods on non-stiff
-problems, the family of the paper's ode113) take ``rtol`` / ``atol``.
+problems, the family of the paper's ode113) take ``rtol`` / ``atol`` and at most
+``max_evaluations`` evaluations of the right-hand side per call: a diverging state or a huge
+input makes them take ever smaller steps, and the budget bounds that work. scipy is imported
+only when an adaptive solver is used (``require_solver`` checks it is there): RK4 needs
+numpy alone.
+
+Every solver stops with ``IntegrationError`` (the cause, and how far into the step) when
+the state or its acceleration overflows to non-finite values or the budget runs out.
 
 ``step_rk4`` and ``joint_accelerations_py`` are the definition in Python. When the package
 is installed, ``advance`` and ``joint_accelerations`` run the same operations compiled
@@ -14,10 +21,10 @@ from __future__ import annotations
 
 import contextlib
 import math
+import sys
 from typing import Callable, NamedTuple, Sequence, Tuple
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .dynamics import accelerations, generalized_forces
 from .params import ArmParameters
@@ -45,6 +52,44 @@ Vec3 = Tuple[float, float, float]
 
 #: Solver names accepted by ``advance`` (index = the FMU's ``solver`` enumeration value - 1).
 SOLVERS = ("rk4", "dop853", "lsoda")
+#: The solvers that need scipy.
+ADAPTIVE = ("dop853", "lsoda")
+#: Default budget of right-hand-side evaluations of an adaptive solver in one ``advance``:
+#: a normal 1 ms step takes 20-70, a whole 3.14 s run in one step about 4000 at rtol 1e-12.
+MAX_EVALUATIONS = 10000
+
+
+class IntegrationError(ArithmeticError):
+    """The integration over a step was stopped: ``cause`` (the message) says why, ``at_s``
+    how far into the step (s) the integration had come when it was stopped."""
+
+    def __init__(self, cause: str, at_s: float):
+        super().__init__(cause)
+        self.cause, self.at_s = cause, float(at_s)
+
+
+class SolverUnavailable(ImportError):
+    """An adaptive solver was chosen and scipy cannot be imported."""
+
+
+def require_solver(solver: str) -> None:
+    """Check that ``solver`` can run here: a known name, and scipy importable for the
+    adaptive ones (ValueError / SolverUnavailable with a one-line message otherwise)."""
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown solver {solver!r}; choose one of {SOLVERS}")
+    if solver in ADAPTIVE:
+        _solve_ivp(solver)
+
+
+def _solve_ivp(solver: str):
+    try:
+        from scipy.integrate import solve_ivp
+    except ImportError as e:
+        raise SolverUnavailable(
+            f"solver {solver} needs scipy, which the Python interpreter {sys.executable} "
+            f"cannot import ({type(e).__name__}: {e}); install scipy there or use solver "
+            f"rk4") from None
+    return solve_ivp
 
 
 class Inputs(NamedTuple):
@@ -109,23 +154,89 @@ def _rhs(arm: ArmParameters, inputs: Inputs):
     return rhs
 
 
+def _finite(values) -> bool:
+    # one sum for all (it overflows only if a value is huge: then look at each)
+    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
+
+
+def _size(q, qd) -> str:
+    return (f"|q| <= {max(map(abs, q)):.3g} rad, |qd| <= {max(map(abs, qd)):.3g} rad/s")
+
+
+def _guarded_rhs(arm: ArmParameters, inputs: Inputs, solver: str, max_evaluations: int):
+    """The right-hand side of ``_rhs`` (the same values), stopping the solver with
+    IntegrationError when it is not finite or after ``max_evaluations`` calls."""
+    calls = 0
+
+    def rhs(t, y):
+        nonlocal calls
+        calls += 1
+        q, qd = y[:3].tolist(), y[3:].tolist()
+        if calls > max_evaluations:
+            raise IntegrationError(
+                f"{solver} used up its budget of {max_evaluations} right-hand-side "
+                f"evaluations (max_evaluations): the state changes too fast to follow "
+                f"({_size(q, qd)}; a diverging loop or a huge input?)", t)
+        try:
+            qdd = joint_accelerations(arm, q, qd, inputs)
+        except ValueError:  # cos(inf), H(nan) not positive definite: a non-finite state
+            qdd = (math.nan,)
+        f = [*qd, *qdd]
+        if not _finite(f):
+            raise IntegrationError(f"{solver}: the state or its acceleration overflowed to "
+                                   f"non-finite values", t)
+        return f
+    return rhs
+
+
+def _rk4_failure(arm: ArmParameters, q, qd, inputs: Inputs, h: float, n: int):
+    """Where n RK4 sub-steps of h from (q, qd) fail (the sub-steps again, one by one, in the
+    Python definition: the same doubles as the kernel): an IntegrationError."""
+    for k in range(n):
+        try:
+            qn, qdn = step_rk4(arm, q, qd, inputs, h)
+        except (ArithmeticError, ValueError):  # a stage's state was non-finite
+            qn = qdn = (math.nan,)
+        if not _finite(qn + qdn):
+            return IntegrationError(
+                f"rk4: the state or its acceleration overflowed to non-finite values in "
+                f"sub-step {k + 1} of {n} (from {_size(q, qd)})", k * h)
+        q, qd = qn, qdn
+    return IntegrationError(f"rk4: failed in one of {n} sub-steps", 0.0)  # not reached
+
+
 def advance(arm: ArmParameters, q, qd, inputs: Inputs, dt: float, solver: str = "rk4",
-            max_substep_s: float = 1e-4, rtol: float = 1e-8, atol: float = 1e-10):
-    """Integrate the state over dt (s) with the inputs held; returns (q, qd) tuples."""
+            max_substep_s: float = 1e-4, rtol: float = 1e-8, atol: float = 1e-10,
+            max_evaluations: int = MAX_EVALUATIONS):
+    """Integrate the state over dt (s) with the inputs held; returns (q, qd) tuples.
+
+    IntegrationError when the state or its acceleration overflows to non-finite values, or
+    an adaptive solver needs more than ``max_evaluations`` right-hand-side evaluations."""
     if solver == "rk4":
         n = substeps(dt, max_substep_s)
         h = dt / n
-        if _kernel is not None:
-            return _kernel.advance_rk4(arm.coeffs, arm.kt_nm_per_a, q, qd, *inputs, h, n)
-        for _ in range(n):
-            q, qd = step_rk4(arm, q, qd, inputs, h)
+        q0, qd0 = q, qd
+        try:
+            if _kernel is not None:
+                q, qd = _kernel.advance_rk4(arm.coeffs, arm.kt_nm_per_a, q, qd, *inputs, h, n)
+            else:
+                for _ in range(n):
+                    q, qd = step_rk4(arm, q, qd, inputs, h)
+            finite = _finite(q + qd)
+        except (ArithmeticError, ValueError):  # a non-finite state in some stage
+            finite = False
+        if not finite:
+            with np.errstate(over="ignore", invalid="ignore"):  # (numpy floats in q0, qd0)
+                raise _rk4_failure(arm, q0, qd0, inputs, h, n)
         return q, qd
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}; choose one of {SOLVERS}")
-    sol = solve_ivp(_rhs(arm, inputs), (0.0, dt), [*q, *qd], method=solver.upper(),
-                    rtol=rtol, atol=atol)
+    solve_ivp = _solve_ivp(solver)
+    with np.errstate(over="ignore", invalid="ignore"):  # (the solver's norms of huge values)
+        sol = solve_ivp(_guarded_rhs(arm, inputs, solver, max_evaluations), (0.0, dt),
+                        [*q, *qd], method=solver.upper(), rtol=rtol, atol=atol)
     if not sol.success:
-        raise RuntimeError(f"{solver} failed over a {dt:g} s step: {sol.message}")
+        raise IntegrationError(f"{solver} failed: {sol.message}", sol.t[-1])
     y = sol.y[:, -1]
     return tuple(y[:3].tolist()), tuple(y[3:].tolist())
 
@@ -138,6 +249,7 @@ def integrate_reference(arm: ArmParameters, q0: Sequence[float], qd0: Sequence[f
     ``inputs_at(t_k)`` gives the inputs held on [t_k, t_k+1). Returns an array of shape
     (len(times), 6) with (q, qd) at each time.
     """
+    solve_ivp = _solve_ivp("dop853")
     times = np.asarray(times, dtype=float)
     out = np.empty((len(times), 6))
     y = np.array([*q0, *qd0], dtype=float)

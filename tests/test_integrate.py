@@ -50,3 +50,81 @@ def test_adaptive_solvers_agree_with_rk4():
 def test_unknown_solver():
     with pytest.raises(ValueError, match="unknown solver"):
         advance(PAPER_ARM, tuple(Q0), tuple(QD0), Inputs(), 1e-3, solver="euler")
+
+
+HUGE = Inputs(current=(1e12, 0.0, 0.0))  # 2.6e11 N.m on joint 1: no solver can follow
+Q0_, QD0_ = tuple(Q0.tolist()), tuple(QD0.tolist())  # floats, as the FMU has them
+
+
+@pytest.mark.parametrize("solver", ["dop853", "lsoda"])
+def test_adaptive_solvers_stop_at_their_budget_of_evaluations(solver):
+    """A huge input makes an adaptive solver shrink its steps without end (minutes or
+    forever in one step before): the budget of right-hand-side evaluations stops it with
+    IntegrationError, naming the solver, the budget and how far it came."""
+    import time
+    from plant.integrate import IntegrationError
+    t0 = time.perf_counter()
+    with pytest.raises(IntegrationError, match=rf"^{solver} used up its budget of 500 "
+                                               r"right-hand-side evaluations") as e:
+        advance(PAPER_ARM, Q0_, QD0_, HUGE, 1e-3, solver=solver,
+                max_evaluations=500)
+    print(f"{solver}: stopped after {time.perf_counter() - t0:.3f} s at {e.value.at_s:.3g} s "
+          f"into the step")
+    assert 0.0 <= e.value.at_s < 1e-3
+    assert "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("solver", ["dop853", "lsoda"])
+@pytest.mark.parametrize("qd, u", [
+    ((1e200, 0.0, 0.0), Inputs()),  # qd^2 in the bias terms overflows
+    (QD0_, Inputs(current=(1e308, 0.0, 0.0), tau_d=(1.7e308, 0.0, 0.0))),  # the torque
+], ids=["state", "torque"])
+def test_adaptive_solvers_stop_when_the_right_hand_side_overflows(solver, qd, u):
+    from plant.integrate import IntegrationError
+    with pytest.raises(IntegrationError, match=rf"^{solver}: the state or its acceleration "
+                                               r"overflowed to non-finite values$") as e:
+        advance(PAPER_ARM, Q0_, qd, u, 1e-3, solver=solver)
+    assert e.value.at_s == 0.0
+
+
+@pytest.mark.parametrize("solver", ["dop853", "lsoda"])
+def test_the_guarded_right_hand_side_leaves_normal_solutions_unchanged(solver):
+    """The budget and the checks change nothing of a normal step: the same doubles as
+    solve_ivp on the plain right-hand side."""
+    from scipy.integrate import solve_ivp
+    from plant.integrate import _rhs
+    u = Inputs(current=(0.4, -0.2, 0.1), tau_d=(0.01, 0, -0.02), f_tip=(0.5, -0.3))
+    for dt in (1e-4, 1e-3, 0.05):
+        got = advance(PAPER_ARM, Q0_, QD0_, u, dt, solver=solver)
+        plain = solve_ivp(_rhs(PAPER_ARM, u), (0.0, dt), [*Q0, *QD0], method=solver.upper(),
+                          rtol=1e-8, atol=1e-10).y[:, -1]
+        assert got == (tuple(plain[:3].tolist()), tuple(plain[3:].tolist()))
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["kernel", "python definition"])
+def test_rk4_overflow_is_an_integration_error_naming_the_sub_step(compiled):
+    """RK4 with a huge current: the state overflows in the second 0.1 ms sub-step; that is
+    what it says (not 'LinAlgError: matrix is not positive definite')."""
+    import contextlib
+    from plant.integrate import IntegrationError, python_definition
+    with python_definition() if not compiled else contextlib.nullcontext():
+        with pytest.raises(IntegrationError, match=r"^rk4: the state or its acceleration "
+                                                   r"overflowed to non-finite values in "
+                                                   r"sub-step 2 of 10 \(from \|q\| <= ") as e:
+            advance(PAPER_ARM, Q0_, QD0_, HUGE, 1e-3)
+    assert e.value.at_s == pytest.approx(1e-4, rel=1e-12)
+
+
+def test_require_solver_names_what_is_missing(monkeypatch):
+    import sys
+    from plant.integrate import SolverUnavailable, require_solver
+    require_solver("rk4")
+    require_solver("lsoda")
+    with pytest.raises(ValueError, match="unknown solver 'euler'"):
+        require_solver("euler")
+    monkeypatch.setitem(sys.modules, "scipy", None)  # as if scipy were not installed
+    monkeypatch.delitem(sys.modules, "scipy.integrate", raising=False)
+    require_solver("rk4")
+    with pytest.raises(SolverUnavailable, match=r"^solver dop853 needs scipy, which the Python "
+                                                rf"interpreter {sys.executable} cannot import"):
+        require_solver("dop853")

@@ -22,7 +22,7 @@ CONTRACT = {
     "parameter": {"l[1]", "l[2]", "l[3]", "m[1]", "m[2]", "m[3]", "m_payload", "Kt",
                   "q0[1]", "q0[2]", "q0[3]", "qd0[1]", "qd0[2]", "qd0[3]",
                   # integrator settings
-                  "solver", "max_substep", "rtol", "atol"},
+                  "solver", "max_substep", "rtol", "atol", "max_evaluations"},
 }
 
 
@@ -157,6 +157,74 @@ def test_non_finite_state_is_discarded_with_a_message(plant_fmu):
                 arm.do_step(k * 1e-3, 1e-3)
         assert e.value.status == 2  # fmi2Discard
         assert any("non-finite" in m.text or "integration failed" in m.text for m in arm.messages)
+
+
+HUGE_CURRENT_STEP = """
+import json, sys, time
+from harness.fmu import FmuError, Instance
+with Instance(sys.argv[1], "arm") as arm:
+    arm.initialize({"solver": int(sys.argv[2])})
+    arm.do_step(0.0, 1e-3)
+    before = arm.get_real(["q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]"]).tolist()
+    arm.set({"I[1]": 1e12})
+    t0 = time.perf_counter()
+    try:
+        arm.do_step(1e-3, 1e-3)
+        status, text = 0, ""
+    except FmuError as e:
+        status, text = e.status, str(e)
+    elapsed = time.perf_counter() - t0
+    after = arm.get_real(["q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]"]).tolist()
+print(json.dumps(dict(status=status, text=text, elapsed=elapsed, same=before == after)))
+"""
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_huge_current_is_discarded_with_a_clear_message_and_bounded_work(plant_fmu, solver):
+    """I[1] = 1e12 A: RK4 overflows (it said 'LinAlgError: matrix is not positive definite'),
+    DOP853 and LSODA shrink their steps without end (more than 240 s in this one doStep,
+    measured before the budget). Now: fmi2Discard with one line naming the cause and the
+    time, after bounded work, and the state of the last communication point kept. Run in a
+    subprocess so that a hang is a failure, not a stuck suite."""
+    out = subprocess.run([sys.executable, "-c", HUGE_CURRENT_STEP, str(plant_fmu),
+                          str(SOLVERS.index(solver) + 1)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    r = json.loads(out.stdout)
+    print(f"{solver}: one doStep with I[1] = 1e12 A took {r['elapsed']:.3f} s: {r['text']}")
+    assert r["status"] == 2  # fmi2Discard
+    assert r["same"]  # the state is that of t = 1 ms
+    text = r["text"].split("doStep rejected: ", 1)[1]
+    assert "\n" not in text and "Error" not in text, text
+    if solver == "rk4":
+        assert text.startswith("rk4: the state or its acceleration overflowed to non-finite "
+                               "values in sub-step 2 of 10 (from |q| <= "), text
+        assert text.endswith(", at t = 0.0011 s (in the step from 0.001 s to 0.002 s)"), text
+    else:
+        assert text.startswith(f"{solver} used up its budget of 10000 right-hand-side "
+                               "evaluations (max_evaluations): the state changes too fast "
+                               "to follow"), text
+        assert " at t = 0.001" in text and text.endswith(
+            "(in the step from 0.001 s to 0.002 s)"), text
+    assert r["elapsed"] < 30.0  # about 0.3 s here for the adaptive solvers
+
+
+@pytest.mark.parametrize("solver", ["dop853", "lsoda"])
+def test_the_budget_is_a_parameter(plant_fmu, solver):
+    with Instance(plant_fmu, "arm") as arm:
+        arm.initialize({"solver": SOLVERS.index(solver) + 1, "max_evaluations": 50})
+        arm.do_step(0.0, 1e-4)  # a normal step needs fewer
+        arm.set({"I[2]": -1e12})
+        with pytest.raises(FmuError) as e:
+            arm.do_step(1e-4, 1e-4)
+        assert e.value.status == 2
+        assert f"{solver} used up its budget of 50 right-hand-side evaluations" in str(e.value)
+    with Instance(plant_fmu, "arm") as arm:
+        arm.setup()
+        arm.set({"max_evaluations": 0})
+        with pytest.raises(FmuError) as e:
+            arm.enter_initialization()
+        assert e.value.status == 3 and "max_evaluations = 0 must be >= 1" in str(e.value)
 
 
 def test_fmu_runs_from_any_folder_not_from_the_checkout(plant_fmu, tmp_path):
