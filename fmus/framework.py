@@ -191,6 +191,22 @@ class StepRejected(RuntimeError):
     """The step cannot be completed (e.g. non-finite state): becomes fmi2Discard."""
 
 
+class NonFiniteInputs(ValueError):
+    """Some inputs are not finite (``FmuModel.nonfinite_inputs``): ``bad`` holds their
+    (name, value) pairs, ``substituted`` all the values read, each non-finite one replaced
+    by its start value (finite, so that the outputs that do not depend on it can be
+    computed as usual)."""
+
+    def __init__(self, bad: Tuple[Tuple[str, float], ...], substituted: Tuple[float, ...]):
+        self.bad, self.substituted = bad, substituted
+        super().__init__(self.describe())
+
+    def describe(self) -> str:
+        which = ", ".join(f"{n} = {x!r}" for n, x in self.bad)
+        return f"input {which} is not finite" if len(self.bad) == 1 else \
+            f"inputs {which} are not finite"
+
+
 @dataclass
 class _Slot:
     var: Var
@@ -329,6 +345,78 @@ class FmuModel(Fmi2Slave):
             raise ValueError(f"{first}..{last} are not Reals")
         span = self.span(first, last)
         return span.start, span.stop - span.start
+
+    @classmethod
+    def scalar_names(cls, first: str, last: str) -> Tuple[str, ...]:
+        """The scalar names of the Reals ``first``..``last`` (a ``span``), in buffer order."""
+        names = [n for s in cls.slots().values() if s.kind == "real"
+                 for n in s.var.element_names()]
+        return tuple(names[cls.span(first, last)])
+
+    def nonfinite_inputs(self, first: str, last: str, values) -> NonFiniteInputs:
+        """The NonFiniteInputs of ``values`` (the Reals ``first``..``last``, some of them not
+        finite; for a model's reader of its inputs, on its slow path)."""
+        names = self.scalar_names(first, last)
+        starts = self._real_starts()[self.span(first, last)]
+        bad = tuple((n, x) for n, x in zip(names, values) if not math.isfinite(x))
+        return NonFiniteInputs(bad, tuple(x if math.isfinite(x) else float(s)
+                                          for x, s in zip(values, starts)))
+
+    def _real_starts(self) -> np.ndarray:
+        cls = type(self)
+        if "_real_start_values" not in cls.__dict__:
+            starts = np.full(self._counts["real"], np.nan)
+            for s in self.slots().values():
+                if s.kind == "real":
+                    starts[s.indices] = [np.nan if v is None else v for v in s.var.starts()]
+            cls._real_start_values = starts
+        return cls._real_start_values
+
+    @classmethod
+    def _fed_by(cls, inputs: frozenset) -> np.ndarray:
+        """Buffer indices of the Real outputs that depend directly on any of the named scalar
+        inputs while stepping (the ModelStructure's Outputs)."""
+        if "_fed_cache" not in cls.__dict__:
+            cls._fed_cache = {}
+        if inputs not in cls._fed_cache:
+            slots = cls.slots()
+            out = []
+            for s in slots.values():
+                v = s.var
+                if v.causality != "output" or s.kind != "real":
+                    continue
+                for k in range(v.size):
+                    for dep in v.depends_on:
+                        elems = slots[dep].var.element_names()
+                        if v.elementwise and len(elems) == v.size:
+                            elems = [elems[k]]
+                        if inputs.intersection(elems):
+                            out.append(s.first + k)
+                            break
+            cls._fed_cache[inputs] = np.array(out, dtype=np.intp)
+        return cls._fed_cache[inputs]
+
+    def mask_outputs(self, e: NonFiniteInputs) -> int:
+        """Write NaN into every output that depends directly on the non-finite inputs of
+        ``e``, log why (one line) and return fmi2Warning: for ``compute_outputs``."""
+        fed = self._fed_by(frozenset(n for n, _ in e.bad))
+        self._real[fed] = np.nan
+        names = self._scalar_names("real")
+        self.log(f"t = {self.time:.9g} s: {e.describe()}: "
+                 f"{', '.join(names[i] for i in fed) or 'no output'} read as NaN", WARNING)
+        return WARNING
+
+    def masks_every_output(self, e: NonFiniteInputs) -> bool:
+        """Whether every Real output depends directly on a non-finite input of ``e``."""
+        n_outputs = sum(s.var.size for s in self.slots().values()
+                        if s.var.causality == "output" and s.kind == "real")
+        return len(self._fed_by(frozenset(n for n, _ in e.bad))) == n_outputs
+
+    @staticmethod
+    def reject_step(e: NonFiniteInputs, t: float, h: float):
+        """StepRejected for a doStep from t with non-finite inputs: nothing is changed."""
+        return StepRejected(f"{e.describe()} at t = {t:.9g} s: the step to {t + h:.9g} s is "
+                            f"not taken, the state is unchanged")
 
     def value(self, name: str):
         """Current value: a float / int / str, or a tuple of them for a vector variable."""

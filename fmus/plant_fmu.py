@@ -1,7 +1,7 @@
 """ThreeLinkArm: the plant FMU (SPEC section 7), a thin map from FMI variables onto plant/."""
 import math
 
-from fmus.framework import Choices, FmuModel, ParameterError, StepRejected, Var
+from fmus.framework import Choices, FmuModel, NonFiniteInputs, ParameterError, StepRejected, Var
 from plant import PAPER_ARM, ArmParameters, Inputs
 from plant.integrate import (MAX_EVALUATIONS, SOLVERS, IntegrationError, SolverUnavailable,
                              advance, joint_accelerations, require_solver)
@@ -120,19 +120,27 @@ class ThreeLinkArm(FmuModel):
         self.q, self.qd = self.value("q0"), self.value("qd0")
 
     def _inputs(self) -> Inputs:
+        """The inputs held; NonFiniteInputs if any is not finite."""
         v = self._read_inputs()
         if v == self._held[0]:  # unchanged (doStep reads them, then its outputs do)
             return self._held[1]
-        if not math.isfinite(sum(v)):  # one test for all; name the culprit only when needed
-            names = [n for name in INPUTS for n in self.slots()[name].var.element_names()]
-            bad = next(i for i, x in enumerate(v) if not math.isfinite(x))
-            raise ParameterError(f"input {names[bad]} = {v[bad]!r} is not finite")
+        # one sum for all (it overflows only if a value is huge: then look at each)
+        if not math.isfinite(sum(v)) and not all(map(math.isfinite, v)):
+            raise self.nonfinite_inputs("I", "F_tip", v)
         u = Inputs(v[0:3], v[3:6], v[6:8])
         self._held = (v, u)
         return u
 
     def compute_outputs(self):
-        u = self._inputs()
+        try:
+            u = self._inputs()
+        except NonFiniteInputs as e:  # the outputs they reach are NaN, the others as usual
+            v = e.substituted
+            self._write(Inputs(v[0:3], v[3:6], v[6:8]))
+            return self.mask_outputs(e)
+        self._write(u)
+
+    def _write(self, u: Inputs):
         arm, q, qd = self.arm, self.q, self.qd
         kt, i = arm.kt_nm_per_a, u.current
         qdd_tau = joint_accelerations(arm, q, qd, u) + (kt * i[0], kt * i[1], kt * i[2])
@@ -144,7 +152,10 @@ class ThreeLinkArm(FmuModel):
         self._shown, self._shown_qd = q, qd
 
     def step(self, t, h):
-        inputs = self._inputs()
+        try:
+            inputs = self._inputs()
+        except NonFiniteInputs as e:
+            raise self.reject_step(e, t, h) from None
         try:
             self.q, self.qd = advance(self.arm, self.q, self.qd, inputs, h, self.solver,
                                       **self.solver_options)

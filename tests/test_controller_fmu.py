@@ -191,3 +191,71 @@ def test_the_fmu_evaluates_its_fuzzy_system_compiled(controller_fmu):
     assert copies and all(m.AVAILABLE for m in copies)
     unzipped = str(load(controller_fmu).unzipdir)
     assert any(m._fuzzy_kernel.__file__.startswith(unzipped) for m in copies)
+
+
+def get_with_status(instance, names):
+    """fmi2GetReal's status and values (fmpy passes a warning silently)."""
+    from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+    _, vrs = instance.resolve(names)
+    vr, value = (fmi2ValueReference * len(vrs))(*vrs), (fmi2Real * len(vrs))()
+    status = instance._slave.fmi2GetReal(instance._slave.component, vr, len(vrs), value)
+    return status, list(value)
+
+
+CURRENTS, IN, TD = OUT[0:3], OUT[3:6], OUT[6:9]
+
+
+@pytest.mark.parametrize("name, value, nan_outputs", [
+    ("x_ref", float("nan"), CURRENTS),
+    ("qd[2]", float("inf"), CURRENTS),
+    ("qdd[3]", float("nan"), CURRENTS + TD),
+    ("tau[1]", float("-inf"), CURRENTS + TD),
+    ("q[2]", float("nan"), OUT),
+])
+def test_non_finite_input_reads_as_nan_where_it_reaches_and_discards_the_step(
+        controller_fmu, name, value, nan_outputs):
+    """Issue 11, item 8 (before: fmi2Error on any read and on doStep, then fmi2Reset was
+    needed): fmi2SetReal accepts a non-finite input; the outputs that depend on it
+    directly (ModelStructure: I on every input, IN on q, Td_est on q, qdd, tau) read as
+    NaN with fmi2Warning and one logged line naming it, the others as with finite inputs;
+    doStep is fmi2Discard naming it and the time, the state unchanged: restoring a saved
+    state continues exactly as a run that never saw the bad value."""
+    x = random_inputs()
+    config = {"mode": Mode.AFCAFL_FULL.value, "Td_filter": 0.002}
+    with Instance(controller_fmu, "twin") as twin:
+        twin.initialize(config)
+        twin.set_real(MEAS + REF, x)
+        twin.do_step(0.0, 1e-3)
+        good = twin.get_real(OUT)
+        twin.do_step(1e-3, 1e-3)
+        after = twin.get_real(OUT)
+    with Instance(controller_fmu, "ctrl") as c:
+        c.initialize(config)
+        c.set_real(MEAS + REF, x)
+        c.do_step(0.0, 1e-3)
+        saved = c.get_state()
+        c.set({name: value})  # accepted
+        mark = len(c.messages)
+        status, got = get_with_status(c, OUT)
+        assert status == 1  # fmi2Warning
+        for n, v, g in zip(OUT, got, good):
+            assert (np.isnan(v) if n in nan_outputs else v == g), (n, v, g)
+        warnings = [m.text for m in c.messages[mark:] if m.status == 1]
+        assert warnings == [f"t = 0.001 s: input {name} = {value!r} is not finite: "
+                            f"{', '.join(nan_outputs)} read as NaN"]
+        with pytest.raises(FmuError) as e:
+            c.do_step(1e-3, 1e-3)
+        assert e.value.status == 2  # fmi2Discard
+        assert (f"doStep rejected: input {name} = {value!r} is not finite at t = 0.001 s: the "
+                f"step to 0.002 s is not taken, the state is unchanged") in str(e.value)
+        assert not c.errors()
+        status, again = get_with_status(c, OUT)  # still readable after the discarded step
+        assert status <= 1
+        np.testing.assert_array_equal(again, got)
+        c.set_state(saved)
+        c.do_step(1e-3, 1e-3)
+        assert c.get_real(OUT).tolist() == after.tolist()
+        c.free_state(saved)
+        c.reset()
+        c.initialize(config)
+        c.do_step(0.0, 1e-3)

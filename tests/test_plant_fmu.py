@@ -1,5 +1,6 @@
 """The ThreeLinkArm FMU driven through fmpy, against the plant library."""
 import json
+import math
 import subprocess
 import sys
 import zipfile
@@ -259,3 +260,80 @@ def test_descriptor_records_the_python_environment(plant_fmu):
     assert python == sys.executable
     assert "binaries/linux64/ThreeLinkArm.so" in names
     assert not any(n.endswith(".dll") for n in names)
+
+
+def get_with_status(instance, names):
+    """fmi2GetReal's status and values (fmpy passes a warning silently)."""
+    from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+    _, vrs = instance.resolve(names)
+    vr, value = (fmi2ValueReference * len(vrs))(*vrs), (fmi2Real * len(vrs))()
+    status = instance._slave.fmi2GetReal(instance._slave.component, vr, len(vrs), value)
+    return status, list(value)
+
+
+TAU = ["tau[1]", "tau[2]", "tau[3]"]
+STATE_OUTPUTS = Q + QD + ["x", "y", "xd", "yd"]
+
+
+@pytest.mark.parametrize("name, value, nan_outputs", [
+    ("I[2]", float("nan"), QDD + ["tau[2]"]),
+    ("tau_d[1]", float("inf"), QDD),
+    ("F_tip[2]", float("-inf"), QDD),
+])
+def test_non_finite_input_reads_as_nan_where_it_reaches_and_discards_the_step(
+        plant_fmu, name, value, nan_outputs):
+    """FMI-conformant handling of a non-finite input (issue 11, item 8; before, reading
+    any output or stepping was fmi2Error and the instance needed fmi2Reset): fmi2SetReal
+    accepts it; the outputs that depend on it directly (the ModelStructure) read as NaN
+    with fmi2Warning and one logged line naming it, the others as usual; doStep is
+    fmi2Discard naming it and the time, with the state unchanged, and restoring a saved
+    state continues the run exactly as if nothing had happened."""
+    u = [0.2, -0.1, 0.05, 0.01, 0.0, -0.02, 0.3, 0.1]
+    with Instance(plant_fmu, "twin") as twin:  # the run without the bad value
+        twin.initialize({"qd0[2]": 0.3})
+        twin.do_step(0.0, 1e-3)
+        twin.set_real(INPUTS, u)
+        good = dict(zip(QDD + TAU + STATE_OUTPUTS, twin.get_real(QDD + TAU + STATE_OUTPUTS)))
+        twin.do_step(1e-3, 1e-3)
+        after = twin.get_real(QDD + TAU + STATE_OUTPUTS)
+    with Instance(plant_fmu, "arm") as arm:
+        arm.initialize({"qd0[2]": 0.3})
+        arm.do_step(0.0, 1e-3)
+        arm.set_real(INPUTS, u)
+        saved = arm.get_state()
+        arm.set({name: value})  # accepted: no exception
+        mark = len(arm.messages)
+        assert get_with_status(arm, STATE_OUTPUTS) == (0, [good[n] for n in STATE_OUTPUTS])
+        status, got = get_with_status(arm, QDD + TAU)
+        assert status == 1  # fmi2Warning
+        for n, x in zip(QDD + TAU, got):
+            assert (math.isnan(x) if n in nan_outputs else x == good[n]), (n, x)
+        warnings = [m.text for m in arm.messages[mark:] if m.status == 1]
+        assert len(warnings) == 1 and "\n" not in warnings[0]
+        assert warnings[0] == (f"t = 0.001 s: input {name} = {value!r} is not finite: "
+                               f"{', '.join(nan_outputs)} read as NaN")
+        with pytest.raises(FmuError) as e:
+            arm.do_step(1e-3, 1e-3)
+        assert e.value.status == 2  # fmi2Discard
+        assert (f"doStep rejected: input {name} = {value!r} is not finite at t = 0.001 s: the "
+                f"step to 0.002 s is not taken, the state is unchanged") in str(e.value)
+        assert not arm.errors()
+        # the host can still read the outputs: those of t = 1 ms
+        assert arm.get_real(STATE_OUTPUTS).tolist() == [good[n] for n in STATE_OUTPUTS]
+        arm.set_state(saved)  # t = 1 ms, the inputs before the bad value
+        arm.do_step(1e-3, 1e-3)
+        assert arm.get_real(QDD + TAU + STATE_OUTPUTS).tolist() == after.tolist()
+        arm.free_state(saved)
+        arm.reset()  # or start again
+        arm.initialize({"qd0[2]": 0.3})
+        arm.do_step(0.0, 1e-3)
+
+
+def test_huge_finite_inputs_are_not_taken_for_non_finite_ones(plant_fmu):
+    """Two inputs of 1e308 overflow a sum of the inputs (the quick test for non-finite
+    values): they are finite, and read so."""
+    with Instance(plant_fmu, "arm") as arm:
+        arm.initialize()
+        arm.set({"tau_d[1]": 1e308, "tau_d[2]": 1e308})
+        status, got = get_with_status(arm, TAU)
+        assert (status, got) == (0, [0.0, 0.0, 0.0])
