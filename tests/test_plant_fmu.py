@@ -1,5 +1,6 @@
 """The ThreeLinkArm FMU driven through fmpy, against the plant library."""
 import json
+import math
 import subprocess
 import sys
 import zipfile
@@ -23,7 +24,7 @@ CONTRACT = {
     "parameter": {"l[1]", "l[2]", "l[3]", "m[1]", "m[2]", "m[3]", "m_payload", "Kt",
                   "q0[1]", "q0[2]", "q0[3]", "qd0[1]", "qd0[2]", "qd0[3]",
                   # integrator settings
-                  "solver", "max_substep", "rtol", "atol"},
+                  "solver", "max_substep", "rtol", "atol", "max_evaluations"},
 }
 
 
@@ -160,6 +161,74 @@ def test_non_finite_state_is_discarded_with_a_message(plant_fmu):
         assert any("non-finite" in m.text or "integration failed" in m.text for m in arm.messages)
 
 
+HUGE_CURRENT_STEP = """
+import json, sys, time
+from harness.fmu import FmuError, Instance
+with Instance(sys.argv[1], "arm") as arm:
+    arm.initialize({"solver": int(sys.argv[2])})
+    arm.do_step(0.0, 1e-3)
+    before = arm.get_real(["q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]"]).tolist()
+    arm.set({"I[1]": 1e12})
+    t0 = time.perf_counter()
+    try:
+        arm.do_step(1e-3, 1e-3)
+        status, text = 0, ""
+    except FmuError as e:
+        status, text = e.status, str(e)
+    elapsed = time.perf_counter() - t0
+    after = arm.get_real(["q[1]", "q[2]", "q[3]", "qd[1]", "qd[2]", "qd[3]"]).tolist()
+print(json.dumps(dict(status=status, text=text, elapsed=elapsed, same=before == after)))
+"""
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+def test_huge_current_is_discarded_with_a_clear_message_and_bounded_work(plant_fmu, solver):
+    """I[1] = 1e12 A: RK4 overflows (it said 'LinAlgError: matrix is not positive definite'),
+    DOP853 and LSODA shrink their steps without end (more than 240 s in this one doStep,
+    measured before the budget). Now: fmi2Discard with one line naming the cause and the
+    time, after bounded work, and the state of the last communication point kept. Run in a
+    subprocess so that a hang is a failure, not a stuck suite."""
+    out = subprocess.run([sys.executable, "-c", HUGE_CURRENT_STEP, str(plant_fmu),
+                          str(SOLVERS.index(solver) + 1)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    r = json.loads(out.stdout)
+    print(f"{solver}: one doStep with I[1] = 1e12 A took {r['elapsed']:.3f} s: {r['text']}")
+    assert r["status"] == 2  # fmi2Discard
+    assert r["same"]  # the state is that of t = 1 ms
+    text = r["text"].split("doStep rejected: ", 1)[1]
+    assert "\n" not in text and "Error" not in text, text
+    if solver == "rk4":
+        assert text.startswith("rk4: the state or its acceleration overflowed to non-finite "
+                               "values in sub-step 2 of 10 (from |q| <= "), text
+        assert text.endswith(", at t = 0.0011 s (in the step from 0.001 s to 0.002 s)"), text
+    else:
+        assert text.startswith(f"{solver} used up its budget of 10000 right-hand-side "
+                               "evaluations (max_evaluations): the state changes too fast "
+                               "to follow"), text
+        assert " at t = 0.001" in text and text.endswith(
+            "(in the step from 0.001 s to 0.002 s)"), text
+    assert r["elapsed"] < 30.0  # about 0.3 s here for the adaptive solvers
+
+
+@pytest.mark.parametrize("solver", ["dop853", "lsoda"])
+def test_the_budget_is_a_parameter(plant_fmu, solver):
+    with Instance(plant_fmu, "arm") as arm:
+        arm.initialize({"solver": SOLVERS.index(solver) + 1, "max_evaluations": 50})
+        arm.do_step(0.0, 1e-4)  # a normal step needs fewer
+        arm.set({"I[2]": -1e12})
+        with pytest.raises(FmuError) as e:
+            arm.do_step(1e-4, 1e-4)
+        assert e.value.status == 2
+        assert f"{solver} used up its budget of 50 right-hand-side evaluations" in str(e.value)
+    with Instance(plant_fmu, "arm") as arm:
+        arm.setup()
+        arm.set({"max_evaluations": 0})
+        with pytest.raises(FmuError) as e:
+            arm.enter_initialization()
+        assert e.value.status == 3 and "max_evaluations = 0 must be >= 1" in str(e.value)
+
+
 def test_fmu_runs_from_any_folder_not_from_the_checkout(plant_fmu, tmp_path):
     """A host whose own `plant` is broken still gets the FMU's copy."""
     fmu = tmp_path / "copy.fmu"
@@ -196,3 +265,80 @@ def test_descriptor_records_the_python_environment(plant_fmu):
     assert "binaries/linux64/ThreeLinkArm.so" in names
     assert f"binaries/linux64/{record['layer']}" in names
     assert not any(n.endswith(".dll") for n in names)
+
+
+def get_with_status(instance, names):
+    """fmi2GetReal's status and values (fmpy passes a warning silently)."""
+    from fmpy.fmi2 import fmi2Real, fmi2ValueReference
+    _, vrs = instance.resolve(names)
+    vr, value = (fmi2ValueReference * len(vrs))(*vrs), (fmi2Real * len(vrs))()
+    status = instance._slave.fmi2GetReal(instance._slave.component, vr, len(vrs), value)
+    return status, list(value)
+
+
+TAU = ["tau[1]", "tau[2]", "tau[3]"]
+STATE_OUTPUTS = Q + QD + ["x", "y", "xd", "yd"]
+
+
+@pytest.mark.parametrize("name, value, nan_outputs", [
+    ("I[2]", float("nan"), QDD + ["tau[2]"]),
+    ("tau_d[1]", float("inf"), QDD),
+    ("F_tip[2]", float("-inf"), QDD),
+])
+def test_non_finite_input_reads_as_nan_where_it_reaches_and_discards_the_step(
+        plant_fmu, name, value, nan_outputs):
+    """FMI-conformant handling of a non-finite input (issue 11, item 8; before, reading
+    any output or stepping was fmi2Error and the instance needed fmi2Reset): fmi2SetReal
+    accepts it; the outputs that depend on it directly (the ModelStructure) read as NaN
+    with fmi2Warning and one logged line naming it, the others as usual; doStep is
+    fmi2Discard naming it and the time, with the state unchanged, and restoring a saved
+    state continues the run exactly as if nothing had happened."""
+    u = [0.2, -0.1, 0.05, 0.01, 0.0, -0.02, 0.3, 0.1]
+    with Instance(plant_fmu, "twin") as twin:  # the run without the bad value
+        twin.initialize({"qd0[2]": 0.3})
+        twin.do_step(0.0, 1e-3)
+        twin.set_real(INPUTS, u)
+        good = dict(zip(QDD + TAU + STATE_OUTPUTS, twin.get_real(QDD + TAU + STATE_OUTPUTS)))
+        twin.do_step(1e-3, 1e-3)
+        after = twin.get_real(QDD + TAU + STATE_OUTPUTS)
+    with Instance(plant_fmu, "arm") as arm:
+        arm.initialize({"qd0[2]": 0.3})
+        arm.do_step(0.0, 1e-3)
+        arm.set_real(INPUTS, u)
+        saved = arm.get_state()
+        arm.set({name: value})  # accepted: no exception
+        mark = len(arm.messages)
+        assert get_with_status(arm, STATE_OUTPUTS) == (0, [good[n] for n in STATE_OUTPUTS])
+        status, got = get_with_status(arm, QDD + TAU)
+        assert status == 1  # fmi2Warning
+        for n, x in zip(QDD + TAU, got):
+            assert (math.isnan(x) if n in nan_outputs else x == good[n]), (n, x)
+        warnings = [m.text for m in arm.messages[mark:] if m.status == 1]
+        assert len(warnings) == 1 and "\n" not in warnings[0]
+        assert warnings[0] == (f"t = 0.001 s: input {name} = {value!r} is not finite: "
+                               f"{', '.join(nan_outputs)} read as NaN")
+        with pytest.raises(FmuError) as e:
+            arm.do_step(1e-3, 1e-3)
+        assert e.value.status == 2  # fmi2Discard
+        assert (f"doStep rejected: input {name} = {value!r} is not finite at t = 0.001 s: the "
+                f"step to 0.002 s is not taken, the state is unchanged") in str(e.value)
+        assert not arm.errors()
+        # the host can still read the outputs: those of t = 1 ms
+        assert arm.get_real(STATE_OUTPUTS).tolist() == [good[n] for n in STATE_OUTPUTS]
+        arm.set_state(saved)  # t = 1 ms, the inputs before the bad value
+        arm.do_step(1e-3, 1e-3)
+        assert arm.get_real(QDD + TAU + STATE_OUTPUTS).tolist() == after.tolist()
+        arm.free_state(saved)
+        arm.reset()  # or start again
+        arm.initialize({"qd0[2]": 0.3})
+        arm.do_step(0.0, 1e-3)
+
+
+def test_huge_finite_inputs_are_not_taken_for_non_finite_ones(plant_fmu):
+    """Two inputs of 1e308 overflow a sum of the inputs (the quick test for non-finite
+    values): they are finite, and read so."""
+    with Instance(plant_fmu, "arm") as arm:
+        arm.initialize()
+        arm.set({"tau_d[1]": 1e308, "tau_d[2]": 1e308})
+        status, got = get_with_status(arm, TAU)
+        assert (status, got) == (0, [0.0, 0.0, 0.0])
