@@ -10,6 +10,7 @@ import json
 import math
 import platform
 import sys
+from array import array
 from dataclasses import asdict, dataclass
 from importlib import metadata
 from pathlib import Path
@@ -19,7 +20,7 @@ import numpy as np
 from fmpy.util import write_csv
 
 from controller.law import Mode
-from plant.kinematics import inverse_kinematics
+from plant.kinematics import augmented_jacobian, inverse_kinematics
 from plant.params import PHI0_RAD, ArmParameters
 
 from .fmu import load
@@ -61,9 +62,56 @@ class RunSummary:
     wall_s: float = 0.0
     loop_iterations: int = 0
     residual_evaluations: int = 0
+    start: str = "rest"
+    settle_s: float = 0.0
+    # max error over t >= settle_s; None if the run diverged or ended before settle_s
+    settled_max_error_mm: Optional[float] = None
+    # max |tip - tip of the undisturbed run|: 0 with no disturbance; None if this run or its
+    # baseline diverged, or no baseline was given (baseline_diverged says which)
+    disturbance_error_mm: Optional[float] = None
+    baseline_diverged: Optional[bool] = None
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+@dataclass
+class TipTrack:
+    """The tip position (m) at every communication point of a run (the baseline of the
+    disturbance error), and whether the run diverged (then it is cut short)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    diverged: bool
+    reason: str = ""
+
+
+def disturbance_error_m(track: TipTrack, baseline: TipTrack) -> Optional[float]:
+    """max_k |tip_k - tip_undisturbed_k| (m) over every communication point; None when
+    either run diverged (a diverged run has no error to report)."""
+    if track.diverged or baseline.diverged:
+        return None
+    if len(track.x) != len(baseline.x):
+        raise ValueError(f"the baseline has {len(baseline.x)} points, the run {len(track.x)}: "
+                         "not the same step and stop time")
+    if not len(track.x):
+        return None
+    return float(np.max(np.hypot(track.x - baseline.x, track.y - baseline.y)))
+
+
+def apply_baseline(summary: "RunSummary", track: TipTrack, baseline: Optional[TipTrack],
+                   disturbed: bool = True) -> "RunSummary":
+    """Fill the summary's disturbance error from the undisturbed run (``disturbed=False``:
+    the run is its own baseline, the error is 0 unless it diverged)."""
+    if not disturbed:
+        baseline = track
+    if baseline is None:
+        summary.disturbance_error_mm, summary.baseline_diverged = None, None
+        return summary
+    err = disturbance_error_m(track, baseline)
+    summary.disturbance_error_mm = None if err is None else err * 1e3
+    summary.baseline_diverged = baseline.diverged
+    return summary
 
 
 class TrackingMonitor:
@@ -74,19 +122,28 @@ class TrackingMonitor:
     reads = ("plant.x", "plant.y", "controller.x_ref", "controller.y_ref",
              "controller.IN[1]", "controller.IN[2]", "controller.IN[3]")
 
-    def __init__(self, bound_m: float = DIVERGENCE_BOUND_M):
+    def __init__(self, bound_m: float = DIVERGENCE_BOUND_M, settle_step: int = 0):
         self.bound_m = bound_m
+        self.settle_step = settle_step          # the settled max is over points k >= this
         self.max_m, self.sum_sq, self.count = 0.0, 0.0, 0
+        self.settled_max_m, self.settled_count = 0.0, 0
         self.in_min = [math.inf] * 3
         self.in_max = [-math.inf] * 3
+        self.x, self.y = array("d"), array("d")  # the tip at every point
 
     def update(self, clock, values) -> Optional[str]:
         x, y, x_ref, y_ref, in1, in2, in3 = values
         err = math.hypot(x - x_ref, y - y_ref)
         if not math.isfinite(err):
             return "non-finite tip position"
+        self.x.append(x)
+        self.y.append(y)
         if err > self.max_m:
             self.max_m = err
+        if clock.step >= self.settle_step:
+            self.settled_count += 1
+            if err > self.settled_max_m:
+                self.settled_max_m = err
         self.sum_sq += err * err
         self.count += 1
         lo, hi = self.in_min, self.in_max  # written out: this runs at every point
@@ -110,20 +167,56 @@ class TrackingMonitor:
     def rms_m(self) -> float:
         return math.sqrt(self.sum_sq / self.count) if self.count else math.nan
 
+    def track(self, diverged: bool, reason: str = "") -> TipTrack:
+        return TipTrack(np.frombuffer(self.x, dtype=float).copy(),
+                        np.frombuffer(self.y, dtype=float).copy(), diverged, reason)
+
+
+def settle_step(scenario: Scenario) -> int:
+    """The first communication point at or after the scenario's settle time."""
+    return math.ceil(scenario.settle_time_s / scenario.step_s - 1e-9)
+
+
+def _plant_arm(scenario: Scenario) -> ArmParameters:
+    p = dict(scenario.plant_parameters)
+    lengths = tuple(p.get(f"l[{i}]", ArmParameters().lengths_m[i - 1]) for i in (1, 2, 3))
+    return ArmParameters(lengths_m=lengths)
+
 
 def scenario_start_q(scenario: Scenario) -> tuple:
     """q0 that puts the tip on the trajectory's start with phi = phi0 (elbow up)."""
     start = scenario.make_trajectory().at(0.0)
-    p = dict(scenario.plant_parameters)
-    lengths = tuple(p.get(f"l[{i}]", ArmParameters().lengths_m[i - 1]) for i in (1, 2, 3))
     phi0 = scenario.controller_parameters.get("phi0", PHI0_RAD)
-    return tuple(inverse_kinematics((start.x, start.y), phi0, ArmParameters(lengths_m=lengths)))
+    return tuple(float(v) for v in inverse_kinematics((start.x, start.y), phi0, _plant_arm(scenario)))
+
+
+def on_path_start(scenario: Scenario) -> tuple:
+    """(q0, qd0) of start = "on_path": the tip on the reference's position at t = 0 with
+    phi = phi0 (elbow up), and moving with the reference's velocity with phi held
+    (qd0 = Ja^-1 (xd_ref, yd_ref, 0), Ja the augmented Jacobian of the plant's arm)."""
+    ref = scenario.make_trajectory().at(0.0)
+    q0 = scenario_start_q(scenario)
+    qd0 = np.linalg.solve(augmented_jacobian(q0, _plant_arm(scenario)),
+                          np.array([ref.xd, ref.yd, 0.0]))
+    return q0, tuple(float(v) for v in qd0)
+
+
+def start_parameters(scenario: Scenario) -> dict:
+    """The plant's q0[i] (and qd0[i] on the path) for the scenario's start; with start =
+    "rest", q0 given in plant_parameters wins and qd0 stays the FMU's (0)."""
+    if scenario.start == "on_path":
+        q0, qd0 = on_path_start(scenario)
+        return {**{f"q0[{i + 1}]": v for i, v in enumerate(q0)},
+                **{f"qd0[{i + 1}]": v for i, v in enumerate(qd0)}}
+    if any(k.startswith("q0[") for k in scenario.plant_parameters):
+        return {}
+    return {f"q0[{i + 1}]": v for i, v in enumerate(scenario_start_q(scenario))}
 
 
 def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None) -> Master:
-    plant_params = dict(scenario.plant_parameters)
-    if not any(k.startswith("q0[") for k in plant_params):
-        plant_params.update({f"q0[{i + 1}]": v for i, v in enumerate(scenario_start_q(scenario))})
+    # the controller's q, qd inputs come from the plant's outputs at initialization (the
+    # master's t = 0 coupling pass), so they start consistent with q0, qd0
+    plant_params = {**dict(scenario.plant_parameters), **start_parameters(scenario)}
     controller_params = {"mode": Mode.from_label(scenario.controller).value,
                          **dict(scenario.controller_parameters)}
     components = [Component("plant", str(Path(fmu_dir) / PLANT_FMU), plant_params),
@@ -144,14 +237,26 @@ def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None) -> Mast
     return Master(components, connections, sources, coupling, pool=pool)
 
 
-def run_scenario(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None, pool=None):
+def run_scenario(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None, pool=None,
+                 baseline: Optional[TipTrack] = None):
     """Run one scenario; returns (RunResult, RunSummary). With an InstancePool the FMU
-    instances are reused (fmi2Reset) instead of instantiated anew."""
-    monitor = TrackingMonitor()
+    instances are reused (fmi2Reset) instead of instantiated anew. ``baseline``: the
+    TipTrack of the undisturbed run (``scenario.undisturbed()``), for the disturbance
+    error; without it a disturbed run's disturbance error is None."""
+    result, summary, _ = run_tracked(scenario, fmu_dir, progress, pool, baseline)
+    return result, summary
+
+
+def run_tracked(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None, pool=None,
+                baseline: Optional[TipTrack] = None):
+    """run_scenario, plus the run's TipTrack: (RunResult, RunSummary, TipTrack)."""
+    monitor = TrackingMonitor(settle_step=settle_step(scenario))
     with build_master(scenario, fmu_dir, pool) as master:
         result = master.run(scenario.step_s, scenario.t_end_s, RECORD, scenario.record_every,
                             monitor=monitor, progress=progress)
     finite = monitor.count > 0
+    settled = (monitor.settled_max_m * 1e3
+               if monitor.settled_count and not result.diverged else None)
     summary = RunSummary(
         scenario=scenario.scenario, controller=scenario.controller_label,
         coupling=scenario.coupling, step_s=scenario.step_s,
@@ -162,8 +267,11 @@ def run_scenario(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None, poo
         IN_max=monitor.in_max if finite else [None] * 3,
         mode=scenario.controller, run_id=scenario.run_id, reason=result.reason,
         steps=result.steps, wall_s=result.wall_s, loop_iterations=result.loop_iterations,
-        residual_evaluations=result.residual_evaluations)
-    return result, summary
+        residual_evaluations=result.residual_evaluations, start=scenario.start,
+        settle_s=scenario.settle_time_s, settled_max_error_mm=settled)
+    track = monitor.track(result.diverged, result.reason)
+    apply_baseline(summary, track, baseline, disturbed=scenario.disturbance != "none")
+    return result, summary, track
 
 
 def versions(fmu_dir: Path = FMU_DIR) -> dict:

@@ -6,11 +6,12 @@ parameters. Parameters are written once here, with the FMU's variable names (``K
 """
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Dict, List, Mapping, Tuple
+from typing import Dict, List, Mapping, Optional, Tuple
 
 from controller.law import Mode
 from controller.trajectory import TRAJECTORIES
@@ -18,6 +19,8 @@ from controller.trajectory import TRAJECTORIES
 from . import disturbances
 
 PAPER_CAMPAIGN = Path(__file__).resolve().parent / "scenarios" / "paper.toml"
+START_CONDITIONS = ("rest", "on_path")
+DEFAULT_SETTLE_S = 0.1   # the settled error is the max over t >= this, unless settle_s is set
 
 
 class ScenarioError(ValueError):
@@ -40,6 +43,8 @@ class Scenario:
     record_every: int = 10
     noise: Mapping[str, float] = field(default_factory=dict)  # signal (q, qd, qdd, tau) -> sigma
     noise_seed: int = 0
+    start: str = "rest"                        # rest | on_path (q0, qd0 on the reference at t=0)
+    settle_s: Optional[float] = None           # settled error over t >= settle_s (None: 0.1 s)
     label: str = ""                            # the controller entry's name in a campaign
     name: str = ""                             # the disturbance scenario's name in a campaign
 
@@ -57,6 +62,21 @@ class Scenario:
             raise ScenarioError(f"step_s = {self.step_s!r} must be in (0, 0.1] s")
         if not (self.t_end_s > 0 and math.isfinite(self.t_end_s)):
             raise ScenarioError(f"t_end_s = {self.t_end_s!r} must be positive")
+        if self.start not in START_CONDITIONS:
+            raise ScenarioError(f"start = {self.start!r} must be one of "
+                                f"{', '.join(repr(c) for c in START_CONDITIONS)}")
+        if self.start == "on_path":
+            given = sorted(k for k in self.plant_parameters if k.startswith(("q0[", "qd0[")))
+            if given:
+                raise ScenarioError(f"start = 'on_path' sets q0 and qd0 from the reference; "
+                                    f"remove {', '.join(given)} from plant_parameters or use "
+                                    "start = 'rest'")
+        if self.settle_s is not None and not (
+                isinstance(self.settle_s, (int, float)) and not isinstance(self.settle_s, bool)
+                and 0 <= self.settle_s < self.t_end_s):
+            raise ScenarioError(f"settle_s = {self.settle_s!r} must be in [0, t_end_s) = "
+                                f"[0, {self.t_end_s:g}) s: the settled error is the max over "
+                                "t >= settle_s within the run")
         if not (isinstance(self.record_every, int) and self.record_every >= 1):
             raise ScenarioError(f"record_every = {self.record_every!r} must be an integer >= 1")
         unknown = set(self.noise) - {"q", "qd", "qdd", "tau"}
@@ -73,6 +93,11 @@ class Scenario:
             self.make_trajectory()
         except (ValueError, TypeError) as e:
             raise ScenarioError(str(e)) from None
+
+    @property
+    def settle_time_s(self) -> float:
+        """The start of the settled part of the run (s): settle_s, or DEFAULT_SETTLE_S."""
+        return DEFAULT_SETTLE_S if self.settle_s is None else float(self.settle_s)
 
     @property
     def scenario(self) -> str:
@@ -100,6 +125,18 @@ class Scenario:
     def to_dict(self) -> dict:
         d = asdict(self)
         return {k: dict(v) if isinstance(v, Mapping) else v for k, v in d.items()}
+
+    def undisturbed(self) -> "Scenario":
+        """The same run with no disturbance: the baseline of the disturbance error."""
+        return replace(self, disturbance="none", disturbance_params={})
+
+    def baseline_key(self) -> str:
+        """Equal for two scenarios whose undisturbed runs are the same run (same controller,
+        coupling, step, start, parameters, noise ...); names and recording do not count."""
+        d = self.undisturbed().to_dict()
+        for k in ("label", "name", "record_every", "settle_s"):
+            d.pop(k)
+        return json.dumps(d, sort_keys=True, default=str)
 
     def with_(self, **changes) -> "Scenario":
         return replace(self, **changes)
