@@ -3,6 +3,10 @@
 ``run_campaign`` runs the scenarios in worker processes (one co-simulation each, FMUs
 extracted once per worker), writes each run's result.csv / run.json as it finishes, runs
 the loop analysis, and writes summary.json, the plots and report.md.
+
+The disturbance error of a run compares its tip with the undisturbed run of the same
+scenario (``Scenario.undisturbed``): the campaign's own "none" runs serve as those baselines,
+and only a baseline the campaign does not contain is run in addition (not reported).
 """
 from __future__ import annotations
 
@@ -13,29 +17,55 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from pathlib import Path
-from typing import List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
+import numpy as np
 from tqdm import tqdm
 
-from .runner import FMU_DIR, RunSummary, run_scenario, save_run, versions
+from .runner import (FMU_DIR, RunSummary, TipTrack, apply_baseline, run_tracked, save_run,
+                     versions)
 from .scenario import PAPER_CAMPAIGN, Scenario, load_campaign
 
 RESULTS = Path("results") / "paper"
 
 
 def _run_one(args):
-    scenario, out_dir, fmu_dir = args
+    """One run: (its summary dict, its TipTrack); a baseline-only run is not saved."""
+    scenario, out_dir, fmu_dir, save = args
     t0 = time.perf_counter()
     try:
-        result, summary = run_scenario(scenario, fmu_dir)
-        save_run(Path(out_dir) / "runs", scenario, result, summary, fmu_dir)
+        result, summary, track = run_tracked(scenario, fmu_dir)
+        if save:
+            save_run(Path(out_dir) / "runs", scenario, result, summary, fmu_dir)
     except Exception as e:  # a broken run is recorded, the campaign goes on
         summary = RunSummary(scenario.scenario, scenario.controller_label, scenario.coupling,
                              scenario.step_s, None, None, True, 0.0, [None] * 3, [None] * 3,
                              mode=scenario.controller, run_id=scenario.run_id,
-                             reason=f"{type(e).__name__}: {e}")
+                             reason=f"{type(e).__name__}: {e}", start=scenario.start,
+                             settle_s=scenario.settle_time_s)
+        track = TipTrack(np.zeros(0), np.zeros(0), True, summary.reason)
     summary.wall_s = time.perf_counter() - t0
-    return summary.to_dict()
+    return summary.to_dict(), track
+
+
+def _update_run_json(path: Path, summary: dict):
+    """The run's run.json gets the metrics known only once its baseline has run."""
+    if path.exists():
+        doc = json.loads(path.read_text())
+        doc["summary"] = {**doc["summary"], **{k: summary[k] for k in (
+            "disturbance_error_mm", "baseline_diverged")}}
+        path.write_text(json.dumps(doc, indent=2, default=float))
+
+
+def _baseline_jobs(scenarios: Sequence[Scenario]) -> List[Scenario]:
+    """The undisturbed runs the disturbed scenarios need and the campaign does not have."""
+    have = {s.baseline_key() for s in scenarios if s.disturbance == "none"}
+    extra: Dict[str, Scenario] = {}
+    for s in scenarios:
+        key = s.baseline_key()
+        if s.disturbance != "none" and key not in have and key not in extra:
+            extra[key] = s.undisturbed().with_(name=f"baseline-of-{s.scenario}")
+    return list(extra.values())
 
 
 def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
@@ -47,27 +77,42 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
     for name in ("ThreeLinkArm.fmu", "AfcaflController.fmu"):
         if not (Path(fmu_dir) / name).exists():
             raise FileNotFoundError(f"{Path(fmu_dir) / name} is missing: run `make fmus`")
-    workers = max(1, min(workers or os.cpu_count() or 1, len(scenarios)))
+    extra = _baseline_jobs(scenarios)
+    workers = max(1, min(workers or os.cpu_count() or 1, len(scenarios) + len(extra)))
     t0 = time.perf_counter()
-    runs: List[dict] = []
-    jobs = [(s, str(out_dir), str(fmu_dir)) for s in scenarios]
+    jobs = ([(s, str(out_dir), str(fmu_dir), True) for s in scenarios]
+            + [(s, str(out_dir), str(fmu_dir), False) for s in extra])
+    done: List[tuple] = []  # (job index, summary dict, track)
     bar = tqdm(total=len(jobs), desc="campaign", unit="run", disable=not progress)
     if workers == 1:
-        for job in jobs:
-            runs.append(_run_one(job))
-            bar.set_postfix_str(runs[-1]["run_id"])
+        for i, job in enumerate(jobs):
+            done.append((i, *_run_one(job)))
+            bar.set_postfix_str(done[-1][1]["run_id"])
             bar.update()
     else:
         ctx = multiprocessing.get_context("spawn")  # a clean interpreter for each worker
         with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-            futures = [pool.submit(_run_one, job) for job in jobs]
+            futures = {pool.submit(_run_one, job): i for i, job in enumerate(jobs)}
             for f in as_completed(futures):
-                runs.append(f.result())
-                bar.set_postfix_str(runs[-1]["run_id"])
+                done.append((futures[f], *f.result()))
+                bar.set_postfix_str(done[-1][1]["run_id"])
                 bar.update()
     bar.close()
-    order = {s.run_id: i for i, s in enumerate(scenarios)}
-    runs.sort(key=lambda r: order[r["run_id"]])
+    done.sort(key=lambda d: d[0])
+    everything = list(scenarios) + extra
+    baselines: Dict[str, TipTrack] = {}
+    for i, _, track in done:
+        s = everything[i]
+        if s.disturbance == "none":
+            baselines.setdefault(s.baseline_key(), track)
+    runs = []
+    for i, run, track in done[:len(scenarios)]:
+        s = scenarios[i]
+        summary = RunSummary(**run)
+        apply_baseline(summary, track, baselines.get(s.baseline_key()),
+                       disturbed=s.disturbance != "none")
+        runs.append(summary.to_dict())
+        _update_run_json(out_dir / "runs" / s.run_id / "run.json", runs[-1])
     wall = time.perf_counter() - t0
 
     from .report import write_report  # plotting imports only when reporting

@@ -46,6 +46,23 @@ def _fmt_mm(run: Optional[dict]) -> str:
     return f"{run['max_error_mm']:.3g}"
 
 
+def _fmt_metric(run: Optional[dict], key: str) -> str:
+    """A settled or disturbance error cell: diverged runs have none."""
+    if run is None:
+        return "-"
+    if run["diverged"]:
+        return "diverged"
+    if run.get(key) is None:
+        if key == "disturbance_error_mm" and run.get("baseline_diverged"):
+            return "baseline diverged"
+        return "-"
+    return f"{run[key]:.3g}"
+
+
+def _settle_times(runs: List[dict]) -> List[float]:
+    return sorted({r.get("settle_s") for r in runs if r.get("settle_s") is not None})
+
+
 def _series(out_dir: Path, run: dict):
     path = out_dir / "runs" / run["run_id"] / "result.csv"
     if not path.exists():
@@ -55,16 +72,26 @@ def _series(out_dir: Path, run: dict):
     return d, err * 1e3
 
 
+FLOOR_MM = 1e-6  # the error panels are log scale: values below 1 nm are drawn at 1 nm
+
+
 def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Path]:
+    """The paper's Figures 12-15 for one disturbance: (a) the path, (b) the track error
+    with the settle time marked, (c) the disturbance error (against the same controller's
+    run with no disturbance, from the recorded points), (d-f) IN."""
     by = {_key(r): r for r in runs if r["scenario"] == scenario}
+    by_none = {(_key(r), r.get("start")): r for r in runs if r["scenario"] == "none"}
     main = by.get("afcafl-strong") or next(iter(by.values()), None)
     if main is None:
         return None
-    fig = plt.figure(figsize=(12, 8))
-    ax_xy = fig.add_subplot(2, 3, 1)
-    ax_err = fig.add_subplot(2, 3, (2, 3))
-    ax_in = [fig.add_subplot(2, 3, 4 + i) for i in range(3)]
-    shown = False
+    fig = plt.figure(figsize=(12, 11))
+    grid = fig.add_gridspec(3, 3)
+    ax_xy = fig.add_subplot(grid[0, 0])
+    ax_err = fig.add_subplot(grid[0, 1:])
+    ax_leg = fig.add_subplot(grid[1, 0])
+    ax_dist = fig.add_subplot(grid[1, 1:], sharex=ax_err)
+    ax_in = [fig.add_subplot(grid[2, i]) for i in range(3)]
+    shown, drawn = False, 0
     for key, (label, color) in STYLE.items():
         run = by.get(key)
         s = _series(out_dir, run) if run else None
@@ -78,8 +105,15 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
                        label="desired")
             shown = True
         tail = f" (diverged at {run['diverged_at_s']:.3g} s)" if run["diverged"] else ""
-        ax_err.semilogy(d["time"], np.maximum(err, 1e-6), color=color, lw=0.8,
+        ax_err.semilogy(d["time"], np.maximum(err, FLOOR_MM), color=color, lw=0.8,
                         label=label + tail)
+        base = by_none.get((key, run.get("start")))
+        b = _series(out_dir, base) if base and scenario != "none" else None
+        if b is not None and not run["diverged"] and not base["diverged"] \
+                and len(b[0]) == len(d):
+            derr = np.hypot(d["plant.x"] - b[0]["plant.x"], d["plant.y"] - b[0]["plant.y"])
+            ax_dist.semilogy(d["time"], np.maximum(derr * 1e3, FLOOR_MM), color=color, lw=0.8)
+            drawn += 1
         if key == "afcafl-strong":
             for i, ax in enumerate(ax_in):
                 ax.plot(d["time"], d[f"controller.IN[{i + 1}]"], color=color, lw=1, label=label)
@@ -87,7 +121,7 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
         lo, hi = paper.IN_RANGES[scenario][i] if scenario in paper.IN_RANGES else (None, None)
         if lo is not None:
             ax.axhspan(lo, hi, color="0.85", label="paper, Table 3")
-        ax.set_title(f"({'cde'[i]}) IN{i + 1}")
+        ax.set_title(f"({'def'[i]}) IN{i + 1}")
         ax.set_xlabel("time (s)")
         ax.set_ylabel("kg m$^2$")
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, -3), useOffset=False)
@@ -97,12 +131,25 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
     ax_xy.set_ylabel("y (m)")
     ax_xy.set_aspect("equal", adjustable="datalim")
     ax_xy.legend(fontsize=7)
+    for settle in _settle_times(list(by.values())):
+        for ax in (ax_err, ax_dist):
+            ax.axvline(settle, color="0.4", lw=0.8, ls=":",
+                       label=f"settle time {settle:g} s (settled error: t >= it)")
     ax_err.set_title("(b) track error |tip - reference| (mm, log scale)")
-    ax_err.set_xlabel("time (s)")
     ax_err.set_ylabel("mm")
-    ax_err.legend(fontsize=7, loc="upper right")
+    ax_dist.set_title("(c) disturbance error |tip - tip with no disturbance| (mm, log scale)")
+    ax_dist.set_xlabel("time (s)")
+    ax_dist.set_ylabel("mm")
+    if not drawn:
+        ax_dist.text(0.5, 0.5, "no disturbance: 0" if scenario == "none" else
+                     "no undisturbed run to compare with", transform=ax_dist.transAxes,
+                     ha="center", va="center")
+    handles, labels = ax_err.get_legend_handles_labels()
+    ax_leg.axis("off")
+    ax_leg.legend(handles, labels, fontsize=7, loc="center", title=f"(b), (c); values below "
+                  f"{FLOOR_MM:g} mm drawn at it", title_fontsize=7)
     fig.suptitle(f"{paper.DISTURBANCE_TITLES.get(scenario, scenario)}: step "
-                 f"{main['step_s'] * 1e3:g} ms")
+                 f"{main['step_s'] * 1e3:g} ms, start {main.get('start', 'rest')}")
     fig.tight_layout()
     path = out_dir / f"fig_{scenario}.png"
     fig.savefig(path, dpi=110)
@@ -214,12 +261,27 @@ def markdown(summary: dict) -> str:
              f"0 to {max(r['step_s'] * r['steps'] for r in runs):.4g} s; wall time "
              f"{summary['wall_s']:.1f} s on {summary['workers']} worker(s). Produced by "
              "`afcafl campaign`; every number below comes from `summary.json` beside this file.",
-             "", "## Table 2: maximum trajectory track error (mm)", "",
-             "| disturbance | paper | " + " | ".join(STYLE[k][0] for k in keys) + " |",
-             "|---|---|" + "---|" * len(keys)]
+             "", "## Table 2: trajectory track error (mm)", ""]
+    settle = ", ".join(f"{t:g}" for t in _settle_times(runs)) or "-"
+    starts = ", ".join(sorted({r.get("start", "rest") for r in runs}))
+    lines += [f"Start: {starts}. **max**: max |tip - reference| over the run (the paper's "
+              f"measure; from rest it is the start transient). **settled**: the same over t >= "
+              f"{settle} s. **disturbance**: max |tip - tip of the same controller's undisturbed "
+              f"run| (same coupling, step and start), what the disturbance itself did; 0 with "
+              f"none. A diverged run has no settled or disturbance error.", "",
+              f"| disturbance | paper (max, AFCAFL) | controller | max | settled (t >= {settle} s)"
+              " | disturbance |", "|---|---|---|---|---|---|"]
     for s in scen:
-        lines.append(f"| {s} | {paper.MAX_ERROR_MM.get(s, '-')} | "
-                     + " | ".join(_fmt_mm(by.get((s, k))) for k in keys) + " |")
+        first = True
+        for k in keys:
+            r = by.get((s, k))
+            if r is None:
+                continue
+            lines.append(f"| {s if first else ''} | "
+                         f"{paper.MAX_ERROR_MM.get(s, '-') if first else ''} | {STYLE[k][0]} | "
+                         f"{_fmt_mm(r)} | {_fmt_metric(r, 'settled_max_error_mm')} | "
+                         f"{_fmt_metric(r, 'disturbance_error_mm')} |")
+            first = False
     lines += ["", "## Table 3: IN ranges (kg m2), paper vs ours (AFCAFL diagonal fuzzy IN, "
               "loop solved)", "", "| disturbance | IN1 paper | IN1 ours | IN2 paper | IN2 ours "
               "| IN3 paper | IN3 ours |", "|---|---|---|---|---|---|---|"]
