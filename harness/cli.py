@@ -50,10 +50,10 @@ def cmd_run(args) -> int:
     from .runner import run_scenario, save_run
     _, scenarios = paper_scenarios(args.scenarios)
     s = _find(scenarios, args.scenario, args.controller, args.coupling)
-    if args.step is not None:
-        s = replace(s, step_s=args.step)
-    if args.t_end is not None:
-        s = replace(s, t_end_s=args.t_end)
+    changes = {field: value for field, value in (
+        ("step_s", args.step), ("t_end_s", args.t_end), ("start", args.start),
+        ("settle_s", args.settle)) if value is not None}
+    s = replace(s, **changes)  # together: settle_s is checked against the new t_end_s
     bar = tqdm(total=int(round(s.t_end_s / s.step_s)) + 1, desc=s.run_id, unit="step",
                disable=args.quiet, mininterval=0.5)
     last = [0]
@@ -238,6 +238,11 @@ def parser() -> argparse.ArgumentParser:
                    help="coupling (default: the first entry of that controller in the file)")
     r.add_argument("--step", type=_positive_step, default=None, help="communication step (s)")
     r.add_argument("--t-end", type=float, default=None, help="stop time (s)")
+    r.add_argument("--start", choices=("rest", "on_path"), default=None,
+                   help="start at rest on the path's start point (default) or on the path, "
+                   "moving with the reference (no start transient)")
+    r.add_argument("--settle", type=float, default=None,
+                   help="settle time (s): the settled error is the max over t >= it (default 0.1)")
     r.add_argument("--scenarios", type=Path, default=PAPER_CAMPAIGN, help="campaign TOML file")
     r.add_argument("--out", type=Path, default=Path("results/runs"), help="output folder")
     r.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")

@@ -14,6 +14,10 @@ each worker process extracts each FMU once, keyed by its hash, and reuses instan
 runs with fmi2Reset (harness.fmu.InstancePool).
 Rows are appended to DIR/runs.csv as runs finish, so ``resume=True`` continues an
 interrupted study; a run that fails, or kills its worker, is recorded with its error.
+
+``disturbance_error_mm`` needs the undisturbed run of each disturbed run
+(``Scenario.undisturbed``): when the study asks for it, each distinct baseline
+(``Scenario.baseline_key``) is run once as its own task and handed to the runs that need it.
 """
 from __future__ import annotations
 
@@ -38,8 +42,10 @@ from .runner import CONTROLLER_FMU, FMU_DIR, PLANT_FMU
 from .scenario import PAPER_CAMPAIGN, Scenario, ScenarioError, load_campaign, read_toml
 
 STUDIES = Path(__file__).resolve().parent / "studies"
-DEFAULT_METRICS = ("max_error_mm", "rms_error_mm", "diverged", "diverged_at_s", "wall_s")
-METRICS = DEFAULT_METRICS + ("steps", "reason", "IN_min", "IN_max", "loop_iterations")
+DEFAULT_METRICS = ("max_error_mm", "settled_max_error_mm", "disturbance_error_mm",
+                   "rms_error_mm", "diverged", "diverged_at_s", "wall_s")
+METRICS = DEFAULT_METRICS + ("steps", "reason", "IN_min", "IN_max", "loop_iterations",
+                             "settle_s", "start", "baseline_diverged")
 _PATH = re.compile(r"^(?P<field>[a-z_]+)(\.(?P<key>[A-Za-z_][\w\[\]]*?))?(\[(?P<index>\d+)\])?$")
 
 
@@ -107,7 +113,10 @@ def set_path(scenario: Scenario, path: str, value) -> Scenario:
                          f"{sorted(Scenario.__dataclass_fields__)}")
     name, key, index = m["field"], m["key"], m["index"]
     if key is None and index is None:
-        return replace(scenario, **{name: value})
+        try:
+            return replace(scenario, **{name: value})
+        except (ScenarioError, TypeError, ValueError) as e:
+            raise StudyError(f"axis {path!r} = {value!r}: {e}") from None
     current = copy.deepcopy(getattr(scenario, name))
     if key is None:
         current = list(current)
@@ -226,18 +235,36 @@ def _materialize(fmus: Mapping[str, bytes]) -> Path:
     return _WORKER_FMUS[digest]
 
 
-def run_spec(spec: RunSpec, fmus, metrics: Sequence[str]) -> dict:
-    """Run one spec (on a worker): a row of the table. Never raises for a failed run."""
+def _worker_pool():
     global _WORKER_POOL
     from .fmu import InstancePool
-    from .runner import run_scenario
     if _WORKER_POOL is None:
         _WORKER_POOL = InstancePool()
+    return _WORKER_POOL
+
+
+def run_baseline(scenario: Scenario, fmus):
+    """The undisturbed run's TipTrack (on a worker); a failure is a diverged track."""
+    import numpy as np
+
+    from .runner import TipTrack, run_tracked
+    try:
+        folder = _materialize(fmus) if isinstance(fmus, Mapping) else Path(fmus)
+        return run_tracked(scenario, folder, pool=_worker_pool())[2]
+    except Exception as e:
+        return TipTrack(np.zeros(0), np.zeros(0), True, f"{type(e).__name__}: {e}")
+
+
+def run_spec(spec: RunSpec, fmus, metrics: Sequence[str], baseline=None) -> dict:
+    """Run one spec (on a worker): a row of the table. Never raises for a failed run.
+    ``baseline``: the TipTrack of its undisturbed run, for the disturbance error."""
+    from .runner import run_scenario
     t0 = time.perf_counter()
     row = {"index": spec.index, **{k: _cell(v) for k, v in spec.values.items()}}
     try:
         folder = _materialize(fmus) if isinstance(fmus, Mapping) else Path(fmus)
-        _, summary = run_scenario(spec.scenario, folder, pool=_WORKER_POOL)
+        _, summary = run_scenario(spec.scenario, folder, pool=_worker_pool(),
+                                  baseline=baseline)
         got = summary.to_dict()
         for m in metrics:
             value = got[m]
@@ -316,7 +343,15 @@ def run_study(study: Study, out_dir: Path, fmu_dir: Path = FMU_DIR,
         else:  # remote workers get the FMU files themselves, once each
             fmus = {n: (Path(fmu_dir) / n).read_bytes() for n in (PLANT_FMU, CONTROLLER_FMU)}
             shipped = client.scatter(fmus, broadcast=True, hash=False) if todo else None
-        futures = {client.submit(run_spec, s, shipped, study.metrics, pure=False): s
+        baselines = {}  # one task per distinct undisturbed run, shared by the runs needing it
+        if "disturbance_error_mm" in study.metrics:
+            for s in todo:
+                key = s.scenario.baseline_key()
+                if s.scenario.disturbance != "none" and key not in baselines:
+                    baselines[key] = client.submit(run_baseline, s.scenario.undisturbed(),
+                                                   shipped, pure=False)
+        futures = {client.submit(run_spec, s, shipped, study.metrics,
+                                 baselines.get(s.scenario.baseline_key()), pure=False): s
                    for s in todo}
         with table.open("a", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")

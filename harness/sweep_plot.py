@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Dict, List, Tuple
+from typing import Dict, List, Sequence, Tuple
 
 import matplotlib
 
@@ -14,6 +14,9 @@ import numpy as np  # noqa: E402
 from matplotlib.colors import LogNorm  # noqa: E402
 
 from .sweep import Study, read_table  # noqa: E402
+
+ERROR_METRICS = ("max_error_mm", "settled_max_error_mm", "disturbance_error_mm", "rms_error_mm")
+PLOTTED = ("max_error_mm", "settled_max_error_mm", "disturbance_error_mm")
 
 
 def _variant_key(study: Study, row: dict) -> Tuple:
@@ -37,7 +40,7 @@ def _value(row: dict, metric: str) -> float:
     """The metric, NaN when the run failed; diverged runs count as infinitely bad."""
     if row.get("error"):
         return math.nan
-    if row.get("diverged") is True and metric in ("max_error_mm", "rms_error_mm"):
+    if row.get("diverged") is True and metric in ERROR_METRICS:
         return math.inf
     v = row.get(metric)
     return float(v) if isinstance(v, (int, float)) else math.nan
@@ -77,7 +80,7 @@ def heat_maps(study: Study, rows: List[dict], out: Path, metric: str = "max_erro
         ax.axis("off")
     if norm is not None:
         fig.colorbar(mesh, ax=axes, shrink=0.8, label=f"{metric} ('div': diverged)")
-    fig.suptitle(study.description or study.name, fontsize=10)
+    fig.suptitle(f"{study.description or study.name}: {metric}", fontsize=10)
     path = out / f"heatmap_{metric}.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -139,22 +142,25 @@ def monte_carlo(study: Study, rows: List[dict], out: Path, metric: str = "max_er
     axes[0][-1].set_ylabel("runs")
     axes[0][-1].legend(fontsize=7)
     axes[0][0].legend(fontsize=7)
-    fig.suptitle(study.description or study.name, fontsize=10)
+    fig.suptitle(f"{study.description or study.name}: {metric}", fontsize=10)
     path = out / f"montecarlo_{metric}.png"
     fig.savefig(path, dpi=110, bbox_inches="tight")
     plt.close(fig)
     return path
 
 
-def plot_study(study: Study, table: Path, metric: str = "max_error_mm") -> List[Path]:
-    """The plots that fit the study's shape, next to its table."""
+def plot_study(study: Study, table: Path, metrics: Sequence[str] = ()) -> List[Path]:
+    """The plots that fit the study's shape, next to its table: one per metric (default:
+    the max, settled and disturbance errors the study records, disturbance error first)."""
     rows = read_table(table)
     out = Path(table).parent
+    metrics = list(metrics) or [m for m in reversed(PLOTTED) if m in study.metrics]
     paths = []
-    if study.draws:
-        paths.append(monte_carlo(study, rows, out, metric))
-    elif len(study.grid) >= 2:
-        paths.append(heat_maps(study, rows, out, metric))
-    elif len(study.grid) == 1:
-        paths.append(line_plot(study, rows, out, metric))
+    for metric in metrics:
+        if study.draws:
+            paths.append(monte_carlo(study, rows, out, metric))
+        elif len(study.grid) >= 2:
+            paths.append(heat_maps(study, rows, out, metric))
+        elif len(study.grid) == 1:
+            paths.append(line_plot(study, rows, out, metric))
     return paths

@@ -107,3 +107,55 @@ def test_an_existing_cluster_by_address(tmp_path, plant_fmu):
     rows = read_table(table)
     assert len(rows) == 4 and all((r["error"] is None) == (r["controller_parameters.Kp"] > 0)
                                   for r in rows)
+
+
+DISTURBANCE_STUDY = """
+[study]
+name = "dist"
+base_run = "pulse-afcafl-strong"
+metrics = ["max_error_mm", "settled_max_error_mm", "disturbance_error_mm", "diverged",
+           "baseline_diverged"]
+[base]
+t_end_s = 0.04
+settle_s = 0.02
+disturbance_params = { force_n = [100.0, 0.0], first_s = 0.02, width_s = 0.01, period_s = 0.5 }
+[[variants]]
+controller = "afcafl"
+coupling = "strong"
+[[variants]]
+controller = "afcafl"
+coupling = "loose"
+[grid]
+"disturbance_params.force_n[0]" = [50.0, 100.0]
+"""
+
+
+def test_study_disturbance_error_against_one_baseline_per_key(tmp_path, client, plant_fmu):
+    """Each row's disturbance error is the one computed by hand from its own run and the
+    undisturbed run; the two magnitudes of a variant share one baseline."""
+    from harness.runner import run_tracked
+    f = tmp_path / "dist.toml"
+    f.write_text(DISTURBANCE_STUDY)
+    study = load_study(f)
+    specs = expand(study)
+    assert len({s.scenario.baseline_key() for s in specs}) == 2  # one per variant
+    rows = {int(r["index"]): r for r in read_table(run_study(
+        study, tmp_path / "out", plant_fmu.parent, client=client, progress=False))}
+    _, _, base = run_tracked(specs[0].scenario.undisturbed(), plant_fmu.parent)
+    for i in (0, 1):  # afcafl, loop solved: 50 N and 100 N
+        _, want, _ = run_tracked(specs[i].scenario, plant_fmu.parent, baseline=base)
+        # dask workers run BLAS on one thread: the loop solver's first Jacobian inverse
+        # differs in the last bits, so the tips (0.6 m) differ by a few 1e-15 m; the
+        # disturbance error (3e-8 m here) is a difference of tips, hence an absolute bound
+        assert rows[i]["disturbance_error_mm"] == pytest.approx(want.disturbance_error_mm,
+                                                                rel=0, abs=1e-10)
+        assert rows[i]["settled_max_error_mm"] == pytest.approx(want.settled_max_error_mm,
+                                                                rel=1e-9)
+        assert rows[i]["baseline_diverged"] is False
+    assert 0 < rows[0]["disturbance_error_mm"] < rows[1]["disturbance_error_mm"]
+    for i in (2, 3):  # the sampled diagonal loop diverges, so does its baseline
+        assert rows[i]["diverged"] is True and rows[i]["disturbance_error_mm"] is None
+        assert rows[i]["settled_max_error_mm"] is None
+    plots = plot_study(study, tmp_path / "out" / "runs.csv")
+    assert [p.name for p in plots] == ["line_disturbance_error_mm.png",
+                                       "line_settled_max_error_mm.png", "line_max_error_mm.png"]
