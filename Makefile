@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/data/* fmus/*.py fmus/native/*.c fmus/native/*.h) harness/crosscheck.py
+FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/data/* fmus/*.py fmus/native/*.c fmus/native/*.h) harness/conformance/crosscheck.py
 FMUS   := fmus/build/ThreeLinkArm.fmu fmus/build/AfcaflController.fmu
 
 .PHONY: run test fmus bench clean venv
@@ -23,7 +23,7 @@ bench: $(FMUS)
 venv: $(STAMP)
 
 $(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics_core.h controller/_fuzzy_kernel.c \
-          harness/_fmi_calls.c
+          harness/engine/_fmi_calls.c
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -c constraints.txt -e '.[test]'
@@ -31,6 +31,7 @@ $(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics
 
 $(FMUS) &: $(STAMP) $(FMU_SOURCES)
 	$(BIN)/python -m fmus.build
+	$(BIN)/python -m harness.conformance.crosscheck
 
 clean:
 	rm -rf fmus/build results

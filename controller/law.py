@@ -5,56 +5,22 @@ currents; it is a pure function of them and of ``ControllerState``, which only
 ``advance`` changes (once per communication step). That split is what lets a master solve
 the algebraic AFC loop by setting inputs and reading outputs repeatedly.
 
-Modes (SPEC section 7, the FMU parameter ``mode``):
-  1 pd          RMAC-PD baseline, Ia = IN qdd_ref / Kt with the diagonal fuzzy IN, AFC off
-  2 afcafl      AFC with the paper's diagonal fuzzy IN
-  3 afcafl_full AFC with the full symmetric fuzzy IN (our extension, SPEC section 4)
-  4 afc_model   AFC with IN = H(q) from the arm model (the perfect estimator)
+The modes (SPEC section 7, the FMU parameter ``mode``) are data: controller/modes.py.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from enum import IntEnum
 from typing import NamedTuple, Optional, Sequence, Tuple
 
-from controller.trajectory import Sample
+from plant.params import PAPER_ARM, PHI0_RAD
 
 from .afc import Sym3, afc_current, disturbance_estimate
+from .modes import Mode
 from .rmac import PDGains, RmacResult, joint_acceleration_reference
+from .trajectory import Sample
 
 Vec3 = Tuple[float, float, float]
-
-
-class Mode(IntEnum):
-    PD = 1
-    AFCAFL = 2
-    AFCAFL_FULL = 3
-    AFC_MODEL = 4
-
-    @property
-    def label(self) -> str:
-        return {1: "pd", 2: "afcafl", 3: "afcafl_full", 4: "afc_model"}[self.value]
-
-    @property
-    def description(self) -> str:
-        return MODE_DESCRIPTIONS[self]
-
-    @classmethod
-    def from_label(cls, label: str) -> "Mode":
-        for m in cls:
-            if m.label == label:
-                return m
-        raise ValueError(f"unknown controller {label!r}; choose one of "
-                         f"{[m.label for m in cls]}")
-
-
-MODE_DESCRIPTIONS = {
-    Mode.PD: "RMAC-PD baseline: Ia = IN qdd_ref / Kt, diagonal fuzzy IN, AFC off",
-    Mode.AFCAFL: "AFCAFL as in the paper: AFC with the diagonal fuzzy IN",
-    Mode.AFCAFL_FULL: "AFCAFL with the full symmetric fuzzy IN (stable when sampled)",
-    Mode.AFC_MODEL: "AFC with the model IN = H(q) (perfect estimator, needs the masses)",
-}
 
 
 @dataclass(frozen=True)
@@ -70,9 +36,9 @@ class ControllerConfig:
 
     mode: Mode = Mode.AFCAFL_FULL
     gains: PDGains = field(default_factory=PDGains)
-    kt_nm_per_a: float = 0.263
-    lengths_m: Tuple[float, float, float] = (0.25, 0.2236, 0.2)
-    phi0_rad: float = 0.379083
+    kt_nm_per_a: float = PAPER_ARM.kt_nm_per_a
+    lengths_m: Tuple[float, float, float] = PAPER_ARM.lengths_m
+    phi0_rad: float = PHI0_RAD
     td_filter_s: float = 0.0
     in_sample_s: float = 0.0
     in_scale: float = 1.0
@@ -100,7 +66,7 @@ class ControllerConfig:
 
     @property
     def compensates(self) -> bool:
-        return self.mode != Mode.PD
+        return self.mode.spec.compensates
 
 
 class Measurement(NamedTuple):

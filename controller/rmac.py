@@ -33,6 +33,10 @@ class PDGains:
                 raise ValueError(f"{name.capitalize()} = {v!r} must be positive and finite")
 
 
+#: the paper's gains (SPEC section 3): the one place of Kp = 800, Kd = 600
+DEFAULT_GAINS = PDGains()
+
+
 class RmacResult(NamedTuple):
     qdd_ref: Vec3          # joint acceleration reference (rad/s2)
     xdd_ref: Vec3          # task acceleration reference (m/s2, m/s2, rad/s2)

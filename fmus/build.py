@@ -31,7 +31,6 @@ from pathlib import Path
 from typing import Tuple
 
 import fmpy
-from pythonfmu import FmuBuilder
 
 ROOT = Path(__file__).resolve().parent.parent
 HERE = ROOT / "fmus"
@@ -50,6 +49,8 @@ FMUS = (
     FmuSpec("ThreeLinkArm", HERE / "plant_fmu.py", ("plant",)),
     FmuSpec("AfcaflController", HERE / "controller_fmu.py", ("plant", "controller")),
 )
+#: the built FMUs' file names, as the harness finds them in BUILD_DIR
+PLANT_FMU, CONTROLLER_FMU = (f"{spec.model}.fmu" for spec in FMUS)
 
 
 class BuildError(RuntimeError):
@@ -215,6 +216,7 @@ def _post_process(fmu: Path, spec: FmuSpec, native: Native) -> None:
 
 def build_fmu(spec: FmuSpec, out_dir: Path, native: Native) -> Path:
     """One FMU: pythonfmu packages it, then the native layer goes in."""
+    from pythonfmu import FmuBuilder  # only to build: importing this module stays light
     with tempfile.TemporaryDirectory(prefix="afcafl_stage_") as staging:
         files = _stage(spec, Path(staging))
         fmu = Path(FmuBuilder.build_FMU(spec.script, dest=Path(out_dir) / f"{spec.model}.fmu",
@@ -223,26 +225,21 @@ def build_fmu(spec: FmuSpec, out_dir: Path, native: Native) -> Path:
     return fmu
 
 
-def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = (), cross_check: bool = True) -> list:
-    """Build every FMU (or those named in ``only``) and their cross-check material."""
+def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = ()) -> list:
+    """Build every FMU (or those named in ``only``). Their cross-check material is the
+    conformance code's (``python -m harness.conformance.crosscheck``, run by `make fmus`)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     native = compile_native(out_dir / "native")
-    built = [build_fmu(spec, out_dir, native) for spec in FMUS if not only or spec.model in only]
-    if cross_check:
-        from harness.crosscheck import write_material  # the reference runs use the libraries
-        built += write_material(out_dir)
-    return built
+    return [build_fmu(spec, out_dir, native) for spec in FMUS if not only or spec.model in only]
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=BUILD_DIR, help="output folder")
     parser.add_argument("--only", nargs="*", default=(), help="model identifiers to build")
-    parser.add_argument("--no-cross-check", action="store_true",
-                        help="skip the cross-check material (reference runs)")
     args = parser.parse_args(argv)
     try:
-        for fmu in build(args.out, tuple(args.only), not args.no_cross_check):
+        for fmu in build(args.out, tuple(args.only)):
             print(f"built {fmu}")
     except BuildError as e:
         print(f"error: {e}", file=sys.stderr)

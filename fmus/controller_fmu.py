@@ -5,8 +5,8 @@ from pathlib import Path
 
 from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelInertia
 from controller.fuzzy import FuzzyFileError
-from controller.law import (MODE_DESCRIPTIONS, ControllerConfig, ControllerState, Measurement,
-                            Mode, advance, control, rmac)
+from controller.law import ControllerConfig, ControllerState, Measurement, advance, control, rmac
+from controller.modes import MODES, Mode
 from controller.rmac import PDGains
 from controller.trajectory import Circle, Sample
 from fmus.framework import Choices, FmuModel, NonFiniteInputs, ParameterError, Var
@@ -19,10 +19,7 @@ MEASURED = ("q", "qd", "qdd", "tau")
 REFERENCE = ("x_ref", "y_ref", "xd_ref", "yd_ref", "xdd_ref", "ydd_ref")
 ALL_INPUTS = MEASURED + REFERENCE
 REF0 = Circle().start
-MODE = Choices("ControllerMode", tuple((m.label, MODE_DESCRIPTIONS[m]) for m in Mode),
-                   "Control law")
-ESTIMATOR_OF_MODE = {Mode.PD: "diagonal", Mode.AFCAFL: "diagonal",
-                     Mode.AFCAFL_FULL: "full", Mode.AFC_MODEL: "model"}
+MODE = Choices("ControllerMode", tuple((m.label, m.description) for m in MODES), "Control law")
 #: the shipped systems, read when this module is imported: an FMU's modules are shared by
 #: all its extraction folders, and the folder they were imported from may be gone later
 BUILT_IN = {"diagonal": FuzzyInertia.from_file(DIAGONAL_FILE),
@@ -116,7 +113,7 @@ class AfcaflController(FmuModel):
         self._last = self._outer = self._in_cache = None
 
     def _load_estimator(self, mode: Mode):
-        kind = ESTIMATOR_OF_MODE[mode]
+        kind = mode.spec.estimator
         if kind == "model":
             v = self.value
             return ModelInertia(ArmParameters(lengths_m=v("l"), masses_kg=v("m"),

@@ -6,7 +6,10 @@ import json
 import sys
 from pathlib import Path
 
-from .runner import FMU_DIR
+from controller import modes
+from controller.rmac import DEFAULT_GAINS
+
+from .experiment.runner import FMU_DIR
 
 
 def _positive_step(text: str) -> float:
@@ -20,7 +23,7 @@ def _positive_step(text: str) -> float:
 
 
 def cmd_campaign(args) -> int:
-    from .campaign import paper_scenarios, run_campaign
+    from .studies.campaign import paper_scenarios, run_campaign
     meta, scenarios = paper_scenarios(args.scenarios, args.step)
     summary = run_campaign(scenarios, args.out, args.fmu_dir, args.workers, meta,
                            progress=not args.quiet)
@@ -46,8 +49,8 @@ def cmd_run(args) -> int:
 
     from tqdm import tqdm
 
-    from .campaign import paper_scenarios
-    from .runner import run_scenario, save_run
+    from .studies.campaign import paper_scenarios
+    from .experiment.runner import run_scenario, save_run
     _, scenarios = paper_scenarios(args.scenarios)
     s = _find(scenarios, args.scenario, args.controller, args.coupling)
     changes = {field: value for field, value in (
@@ -71,8 +74,8 @@ def cmd_run(args) -> int:
 
 
 def cmd_analyze(args) -> int:
-    from .analysis import analyse
-    from .report import estimators
+    from .studies.analysis import analyse
+    from .studies.report import estimators
     a = analyse(estimators(), args.kp, args.kd)
     print(f"sampled PD loop: loop gain up to {a.pd_gain_max:.4g}, stable for step < "
           f"{a.pd_limit_s * 1e3:.4g} ms (exact linearisation: < {a.exact_limit_s * 1e3:.4g} ms)")
@@ -85,7 +88,7 @@ def cmd_analyze(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from . import bench
+    from .studies import bench
     figures = {}
     if args.profile:
         print(bench.profile(args.profile, fmu_dir=args.fmu_dir))
@@ -186,8 +189,8 @@ def cmd_bench(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .sweep import load_study, run_study
-    from .sweep_plot import plot_study
+    from .studies.sweep import load_study, run_study
+    from .studies.sweep_plot import plot_study
     study = load_study(args.study)
     out = args.out or Path("results") / "sweeps" / study.name
     table = run_study(study, out, args.fmu_dir, args.scheduler, args.workers, args.resume,
@@ -198,7 +201,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from .check import run_checks
+    from .conformance.check import run_checks
     checks = run_checks(args.fmu_dir, args.native_runs, report=lambda c: print(c.line(), flush=True))
     failed = [c for c in checks if not c.passed]
     print(f"\n{len(checks) - len(failed)} passed, {len(failed)} failed")
@@ -211,7 +214,7 @@ def cmd_build(args) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    from .scenario import PAPER_CAMPAIGN
+    from .experiment.scenario import PAPER_CAMPAIGN
     p = argparse.ArgumentParser(prog="afcafl", description="AFCAFL three-link arm: FMI 2.0 "
                                 "co-simulation of active force control with a fuzzy IN.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -233,7 +236,7 @@ def parser() -> argparse.ArgumentParser:
                        "`afcafl run --scenario pulse --controller afcafl`.")
     r.add_argument("--scenario", required=True, help="disturbance: none, torque, pulse, spring")
     r.add_argument("--controller", required=True,
-                   help="controller entry: pd, afcafl, afcafl_full, afc_model")
+                   help=f"controller entry: {modes.legend()}")
     r.add_argument("--coupling", choices=("strong", "loose"), default=None,
                    help="coupling (default: the first entry of that controller in the file)")
     r.add_argument("--step", type=_positive_step, default=None, help="communication step (s)")
@@ -250,8 +253,8 @@ def parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
 
     a = sub.add_parser("analyze", help="loop analysis: stability limits and spectral radii")
-    a.add_argument("--kp", type=float, default=800.0, help="Kp (1/s2)")
-    a.add_argument("--kd", type=float, default=600.0, help="Kd (1/s)")
+    a.add_argument("--kp", type=float, default=DEFAULT_GAINS.kp, help="Kp (1/s2)")
+    a.add_argument("--kd", type=float, default=DEFAULT_GAINS.kd, help="Kd (1/s)")
     a.set_defaults(func=cmd_analyze)
 
     k = sub.add_parser("bench", help="benchmarks: print figures, write results/bench.json",

@@ -2,7 +2,7 @@
 measured by `afcafl bench`, not by the tests)."""
 import math
 
-from harness import bench
+from harness.studies import bench
 
 
 def test_closed_loop_reports_every_case_and_paired_ratios():

@@ -1,5 +1,5 @@
 """`afcafl check`: the FMI conformance suite on the built FMUs passes in full."""
-from harness.check import run_checks
+from harness.conformance.check import run_checks
 
 
 def test_conformance_suite_passes(plant_fmu, controller_fmu):

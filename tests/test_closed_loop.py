@@ -3,8 +3,8 @@ import pytest
 
 from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelInertia
 from controller.law import ControllerConfig, Mode
-from harness.direct import run_direct
-from harness.disturbances import PAPER_DISTURBANCES
+from harness.experiment.direct import run_direct
+from harness.experiment.disturbances import PAPER_DISTURBANCES
 from plant import PAPER_ARM
 
 H = 1e-3

@@ -8,7 +8,7 @@ from fmpy.validation import validate_fmu
 from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelInertia
 from controller.law import ControllerConfig, ControllerState, Measurement, Mode, control
 from controller.trajectory import Circle, Sample
-from harness.fmu import FmuError, Instance, load
+from harness.engine.fmu import FmuError, Instance, load
 from plant import PAPER_ARM
 from plant.kinematics import start_configuration
 from plant.params import ArmParameters

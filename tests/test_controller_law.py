@@ -7,7 +7,7 @@ import pytest
 from controller.law import ControllerConfig, ControllerState, Measurement, Mode, advance, control
 from controller.rmac import PDGains
 from controller.trajectory import Circle, Sample
-from harness.master import LoopSolver
+from harness.engine.master import LoopSolver
 from plant import PAPER_ARM, augmented_jacobian, augmented_jacobian_dot_qd, forward_dynamics
 from plant import mass_matrix, tip_position, tip_velocity
 

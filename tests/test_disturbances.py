@@ -1,6 +1,6 @@
 import pytest
 
-from harness.disturbances import (Clock, Combined, ConstantTorque, NoDisturbance,
+from harness.experiment.disturbances import (Clock, Combined, ConstantTorque, NoDisturbance,
                                   SinusoidalTorque, Tip, TipPulse, TipSpring, make)
 
 TIP = Tip(0.55, 0.25, 0.1, -0.2)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fmus.build import FmuSpec, build_fmu, compile_native
-from harness.fmu import FmuError, Instance
+from harness.engine.fmu import FmuError, Instance
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +57,7 @@ def test_unknown_log_category_is_an_error_naming_the_known_ones(faulty_fmu):
 def test_wrong_guid_is_refused(faulty_fmu):
     from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave
-    from harness.fmu import load
+    from harness.engine.fmu import load
     fmu = load(faulty_fmu)
     slave = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=fmu.unzipdir,
                       modelIdentifier="FaultyModel", instanceName="wrong")
@@ -70,9 +70,9 @@ def test_wrong_guid_is_refused(faulty_fmu):
 def test_fast_paths_give_the_values_and_the_errors_of_the_fmi_calls(faulty_fmu, from_c,
                                                                      monkeypatch):
     """The master's per-step calls (ports, transfers, the stepper) are made from C by
-    harness/_fmi_calls when it is built (it is, with the package), else through ctypes:
+    harness/engine/_fmi_calls when it is built (it is, with the package), else through ctypes:
     both give the FMU's values and turn its error statuses into FmuError."""
-    import harness.fmu as fmu_module
+    import harness.engine.fmu as fmu_module
     assert fmu_module._fmi_calls is not None  # built with the package
     if not from_c:
         monkeypatch.setattr(fmu_module, "_fmi_calls", None)

@@ -14,10 +14,10 @@ import pytest
 
 from controller.estimators import DIAGONAL_FILE, FULL_FILE
 from controller.law import Mode
-from harness.fmu import FmuError, Instance, load
+from harness.engine.fmu import FmuError, Instance, load
 
 ROOT = Path(__file__).resolve().parent.parent
-CTYPES_HOST = ROOT / "harness" / "ctypes_host.py"
+CTYPES_HOST = ROOT / "harness" / "conformance" / "ctypes_host.py"
 SHIPPED = ROOT / "controller" / "data"
 
 

@@ -5,8 +5,8 @@ import pytest
 from controller.design import diagonal_system, full_system, path_configurations, region_configurations
 from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia
 from controller.fuzzy import load_system
-from harness.analysis import afc_spectral_radius
-from harness.paper import IN_ENVELOPE
+from harness.studies.analysis import afc_spectral_radius
+from harness.studies.paper import IN_ENVELOPE
 from plant import mass_matrix
 
 PATH = path_configurations(n=315)

@@ -6,11 +6,11 @@ import pytest
 
 from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelInertia
 from controller.law import ControllerConfig, Mode
-from harness.direct import run_direct
-from harness.disturbances import PAPER_DISTURBANCES
-from harness.master import Coupling, LoopNotConverged
-from harness.runner import build_master, run_scenario
-from harness.scenario import Scenario
+from harness.experiment.direct import run_direct
+from harness.experiment.disturbances import PAPER_DISTURBANCES
+from harness.engine.master import Coupling, LoopNotConverged
+from harness.experiment.runner import build_master, run_scenario
+from harness.experiment.scenario import Scenario
 from plant import PAPER_ARM
 
 ESTIMATORS = {"afc_model": lambda: ModelInertia(PAPER_ARM),
@@ -114,7 +114,7 @@ def test_recorded_columns_are_the_named_variables_in_any_order():
 def test_a_source_writes_only_when_its_values_change(monkeypatch):
     """The pulse is zero most of the time: its zeros are set once, then each edge; the
     reference changes at every point and is set at every point."""
-    import harness.fmu as fmu_module
+    import harness.engine.fmu as fmu_module
     counts = {}
 
     def counting(method):

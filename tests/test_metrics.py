@@ -9,12 +9,12 @@ import pytest
 from fmpy.util import read_csv
 
 from harness import cli
-from harness.campaign import _baseline_jobs, run_campaign
-from harness.disturbances import Clock
-from harness.runner import (TipTrack, TrackingMonitor, apply_baseline, build_master,
+from harness.studies.campaign import _baseline_jobs, run_campaign
+from harness.experiment.disturbances import Clock
+from harness.experiment.runner import (TipTrack, TrackingMonitor, apply_baseline, build_master,
                             disturbance_error_m, on_path_start, run_tracked, settle_step)
-from harness.scenario import Scenario, ScenarioError, load_campaign
-from harness.sweep import StudyError, load_study
+from harness.experiment.scenario import Scenario, ScenarioError, load_campaign
+from harness.studies.sweep import StudyError, load_study
 from plant.kinematics import tip_position, tip_velocity
 
 NEW_KEYS = {"start", "settle_s", "settled_max_error_mm", "disturbance_error_mm",
@@ -168,7 +168,7 @@ def test_bad_start_in_a_campaign_file(tmp_path):
 
 
 def test_bad_settle_in_a_study_fails_before_any_run(tmp_path, monkeypatch, capsys):
-    import harness.sweep as sweep
+    import harness.studies.executor as executor
     f = tmp_path / "s.toml"
     f.write_text('[study]\nbase_run = "pulse-pd-loose"\n[base]\nt_end_s = 0.5\n'
                  '[grid]\nsettle_s = [0.1, 0.6]\n')
@@ -177,7 +177,7 @@ def test_bad_settle_in_a_study_fails_before_any_run(tmp_path, monkeypatch, capsy
 
     def no_cluster(*a, **k):
         raise AssertionError("a cluster was started")
-    monkeypatch.setattr(sweep, "make_client", no_cluster)
+    monkeypatch.setattr(executor, "make_client", no_cluster)
     assert cli.main(["sweep", str(f), "--out", str(tmp_path / "out")]) == 2
     assert "settle_s = 0.6 must be in" in capsys.readouterr().err
     f.write_text('[study]\nbase_run = "pulse-pd-loose"\n[grid]\nstart = ["rest", "teleport"]\n')
@@ -186,7 +186,7 @@ def test_bad_settle_in_a_study_fails_before_any_run(tmp_path, monkeypatch, capsy
 
 
 def test_bad_settle_on_the_command_line(capsys, monkeypatch):
-    import harness.runner as runner
+    import harness.experiment.runner as runner
 
     def no_run(*a, **k):
         raise AssertionError("a run was started")

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from harness.crosscheck import plant_inputs as profile  # the cross-check's input profile
-from harness.fmu import FmuError, Instance, load
+from harness.conformance.crosscheck import plant_inputs as profile  # the cross-check's input profile
+from harness.engine.fmu import FmuError, Instance, load
 from plant import PAPER_ARM, SOLVERS, forward_dynamics, integrate_reference, tip_position
 
 Q = ["q[1]", "q[2]", "q[3]"]
@@ -163,7 +163,7 @@ def test_non_finite_state_is_discarded_with_a_message(plant_fmu):
 
 HUGE_CURRENT_STEP = """
 import json, sys, time
-from harness.fmu import FmuError, Instance
+from harness.engine.fmu import FmuError, Instance
 with Instance(sys.argv[1], "arm") as arm:
     arm.initialize({"solver": int(sys.argv[2])})
     arm.do_step(0.0, 1e-3)
@@ -237,7 +237,7 @@ def test_fmu_runs_from_any_folder_not_from_the_checkout(plant_fmu, tmp_path):
 import sys, types
 broken = types.ModuleType("plant"); broken.__path__ = []
 sys.modules["plant"] = broken  # the host's own 'plant' must not be used by the FMU
-from harness.fmu import Instance
+from harness.engine.fmu import Instance
 with Instance({str(fmu)!r}, "arm") as arm:
     arm.initialize()
     arm.do_step(0.0, 1e-3)

@@ -12,7 +12,7 @@ from plant import SOLVERS
 NO_SCIPY = """
 import json, sys
 sys.modules["scipy"] = None  # `import scipy...` raises ImportError from here on
-from harness.fmu import FmuError, Instance, load
+from harness.engine.fmu import FmuError, Instance, load
 plant_fmu, controller_fmu = sys.argv[1:3]
 load(plant_fmu), load(controller_fmu)  # the host's part: fmpy reads the model descriptions
 before = set(sys.modules)

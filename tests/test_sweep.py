@@ -1,10 +1,11 @@
 """Batch studies on a dask LocalCluster: end to end, resume, a failing run recorded."""
 import pytest
 
-from harness.scenario import Scenario
-from harness.sweep import (Draw, Study, StudyError, expand, load_study, make_client, read_table,
+from harness.experiment.scenario import Scenario
+from harness.studies.executor import make_client
+from harness.studies.sweep import (Draw, Study, StudyError, expand, load_study, read_table,
                            run_study, set_path)
-from harness.sweep_plot import plot_study
+from harness.studies.sweep_plot import plot_study
 
 STUDY = """
 [study]
@@ -133,7 +134,7 @@ coupling = "loose"
 def test_study_disturbance_error_against_one_baseline_per_key(tmp_path, client, plant_fmu):
     """Each row's disturbance error is the one computed by hand from its own run and the
     undisturbed run; the two magnitudes of a variant share one baseline."""
-    from harness.runner import run_tracked
+    from harness.experiment.runner import run_tracked
     f = tmp_path / "dist.toml"
     f.write_text(DISTURBANCE_STUDY)
     study = load_study(f)

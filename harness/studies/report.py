@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import matplotlib
 
@@ -14,18 +14,15 @@ import numpy as np  # noqa: E402
 from fmpy.util import read_csv  # noqa: E402
 
 from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelInertia  # noqa: E402
+from controller.modes import BY_LABEL, Mode  # noqa: E402
+from controller.rmac import DEFAULT_GAINS  # noqa: E402
 from plant.params import PAPER_ARM  # noqa: E402
 
 from . import paper  # noqa: E402
 from .analysis import afc_spectral_radius, analyse, path_configurations, static_torque_error_m  # noqa: E402
-from .runner import scenario_start_q  # noqa: E402
-from .scenario import Scenario  # noqa: E402
+from ..experiment.runner import scenario_start_q  # noqa: E402
+from ..experiment.scenario import Scenario  # noqa: E402
 
-STYLE = {"afcafl-strong": ("AFCAFL diagonal IN, loop solved", "C0"),
-         "afcafl-loose": ("AFCAFL diagonal IN, sampled", "C3"),
-         "afcafl_full-loose": ("AFCAFL full IN, sampled", "C2"),
-         "afc_model-loose": ("AFC model IN, sampled", "C4"),
-         "pd-loose": ("PD baseline", "C1")}
 
 
 def estimators() -> Dict[str, object]:
@@ -34,7 +31,43 @@ def estimators() -> Dict[str, object]:
 
 
 def _key(run: dict) -> str:
+    """A controller entry of the campaign and its coupling (one row, one line in a plot)."""
     return f"{run['controller']}-{run['coupling']}"
+
+
+def _style(run: dict) -> Tuple[str, str]:
+    """(label, colour) of a run's line and row, from its mode (controller/modes.py)."""
+    spec = BY_LABEL[run["mode"]]
+    label = spec.title
+    if spec.compensates:  # the algebraic AFC loop: solved or sampled (PD has none)
+        label += ", loop solved" if run["coupling"] == "strong" else ", sampled"
+    if run["controller"] != spec.label:
+        label += f" ({run['controller']})"
+    return label, spec.color(run["coupling"])
+
+
+def _keys(runs: List[dict]) -> List[str]:
+    """The entries in the registry's order, the AFC modes first (loop solved first), the
+    baseline last."""
+    order = {}
+    for r in runs:
+        spec = BY_LABEL[r["mode"]]
+        order.setdefault(_key(r), (not spec.compensates, spec.value, r["coupling"] != "strong",
+                                   r["controller"]))
+    return sorted(order, key=order.get)
+
+
+def _entry(runs: List[dict], mode: Mode, coupling: str) -> Optional[str]:
+    """The first entry (in _keys order) of a mode and coupling."""
+    keys = [k for k in _keys(runs) if any(_key(r) == k and r["mode"] == mode.label
+                                         and r["coupling"] == coupling for r in runs)]
+    return keys[0] if keys else None
+
+
+def _reference_key(runs: List[dict]) -> Optional[str]:
+    """The entry the figures centre on and Table 3 shows: the paper's own controller, the
+    diagonal fuzzy IN with the loop solved (what its Simulink model did)."""
+    return _entry(runs, Mode.AFCAFL, "strong")
 
 
 def _fmt_mm(run: Optional[dict]) -> str:
@@ -81,7 +114,8 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
     run with no disturbance, from the recorded points), (d-f) IN."""
     by = {_key(r): r for r in runs if r["scenario"] == scenario}
     by_none = {(_key(r), r.get("start")): r for r in runs if r["scenario"] == "none"}
-    main = by.get("afcafl-strong") or next(iter(by.values()), None)
+    main_key = _reference_key(runs)
+    main = by.get(main_key) or next(iter(by.values()), None)
     if main is None:
         return None
     fig = plt.figure(figsize=(12, 11))
@@ -92,13 +126,14 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
     ax_dist = fig.add_subplot(grid[1, 1:], sharex=ax_err)
     ax_in = [fig.add_subplot(grid[2, i]) for i in range(3)]
     shown, drawn = False, 0
-    for key, (label, color) in STYLE.items():
-        run = by.get(key)
-        s = _series(out_dir, run) if run else None
+    for key in _keys(list(by.values())):
+        run = by[key]
+        label, color = _style(run)
+        s = _series(out_dir, run)
         if s is None:
             continue
         d, err = s
-        if key in ("afcafl-strong", "pd-loose"):
+        if key in (main_key, _entry(runs, Mode.PD, "loose")):
             ax_xy.plot(d["plant.x"], d["plant.y"], color=color, lw=1, label=label)
         if not shown:
             ax_xy.plot(d["controller.x_ref"], d["controller.y_ref"], "k--", lw=0.8,
@@ -114,7 +149,7 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
             derr = np.hypot(d["plant.x"] - b[0]["plant.x"], d["plant.y"] - b[0]["plant.y"])
             ax_dist.semilogy(d["time"], np.maximum(derr * 1e3, FLOOR_MM), color=color, lw=0.8)
             drawn += 1
-        if key == "afcafl-strong":
+        if key == main_key:
             for i, ax in enumerate(ax_in):
                 ax.plot(d["time"], d[f"controller.IN[{i + 1}]"], color=color, lw=1, label=label)
     for i, ax in enumerate(ax_in):
@@ -182,7 +217,7 @@ def _predictions(summary: dict, scenarios: Sequence[Scenario], analysis, ests) -
         s = by_id[run["run_id"]]
         static = None
         dist = s.make_disturbance()
-        if run["controller"] == "pd" and hasattr(dist, "torque_nm"):
+        if BY_LABEL[run["mode"]].prediction == "pd" and hasattr(dist, "torque_nm"):
             kp = float(s.controller_parameters.get("Kp", analysis.kp))
             static = static_torque_error_m(ests["diagonal"], dist.torque_nm, kp,
                                            scenario_start_q(s))
@@ -208,7 +243,9 @@ def targets(summary: dict) -> List[dict]:
     def add(name, ok, measured):
         out.append({"target": name, "met": bool(ok), "measured": measured})
 
-    strong = [by.get((s, "afcafl-strong")) for s in scen]
+    key = {m: _entry(runs, m, c) for m, c in ((Mode.AFCAFL, "strong"), (Mode.AFCAFL_FULL, "loose"),
+                                               (Mode.PD, "loose"))}
+    strong = [by.get((s, key[Mode.AFCAFL])) for s in scen]
     if all(strong):
         worst = max((r["max_error_mm"] or math.inf) if not r["diverged"] else math.inf for r in strong)
         add("AFCAFL diagonal, strong: max error <= 0.35 mm in all scenarios", worst <= 0.35,
@@ -217,12 +254,13 @@ def targets(summary: dict) -> List[dict]:
             all(_within(r, paper.IN_ENVELOPE) for r in strong),
             "; ".join(f"{s} IN1 {r['IN_min'][0]:.5f}-{r['IN_max'][0]:.5f}" for s, r in zip(scen, strong)
                       if r["IN_min"][0] is not None))
-    full = [by.get((s, "afcafl_full-loose")) for s in scen]
+    full = [by.get((s, key[Mode.AFCAFL_FULL])) for s in scen]
     if all(full):
         worst = max((r["max_error_mm"] or math.inf) if not r["diverged"] else math.inf for r in full)
         add("AFCAFL full IN, loose: max error <= 1.0 mm in all scenarios", worst <= 1.0,
             ", ".join(f"{s} {_fmt_mm(r)}" for s, r in zip(scen, full)))
-    pd = [(s, by.get((s, "pd-loose")), by.get((s, "afcafl-strong"))) for s in scen if s != "none"]
+    pd = [(s, by.get((s, key[Mode.PD])), by.get((s, key[Mode.AFCAFL]))) for s in scen
+          if s != "none"]
     if all(p and a for _, p, a in pd):
         ok = all(p["diverged"] or (not a["diverged"] and p["max_error_mm"] >= 10 * a["max_error_mm"])
                  for _, p, a in pd)
@@ -251,7 +289,7 @@ def _scenarios(runs: List[dict]) -> List[str]:
 def markdown(summary: dict) -> str:
     runs = summary["runs"]
     scen = _scenarios(runs)
-    keys = [k for k in STYLE if any(_key(r) == k for r in runs)]
+    keys = _keys(runs)
     by = {(r["scenario"], _key(r)): r for r in runs}
     steps = sorted({r["step_s"] for r in runs})
     a = summary.get("analysis", {})
@@ -278,7 +316,7 @@ def markdown(summary: dict) -> str:
             if r is None:
                 continue
             lines.append(f"| {s if first else ''} | "
-                         f"{paper.MAX_ERROR_MM.get(s, '-') if first else ''} | {STYLE[k][0]} | "
+                         f"{paper.MAX_ERROR_MM.get(s, '-') if first else ''} | {_style(r)[0]} | "
                          f"{_fmt_mm(r)} | {_fmt_metric(r, 'settled_max_error_mm')} | "
                          f"{_fmt_metric(r, 'disturbance_error_mm')} |")
             first = False
@@ -286,7 +324,7 @@ def markdown(summary: dict) -> str:
               "loop solved)", "", "| disturbance | IN1 paper | IN1 ours | IN2 paper | IN2 ours "
               "| IN3 paper | IN3 ours |", "|---|---|---|---|---|---|---|"]
     for s in scen:
-        r = by.get((s, "afcafl-strong"))
+        r = by.get((s, _reference_key(runs)))
         cells = []
         for i in range(3):
             p = paper.IN_RANGES.get(s)
@@ -333,8 +371,9 @@ def write_report(summary: dict, scenarios: Sequence[Scenario], out_dir: Path) ->
     """Analysis, targets, plots and report.md; returns the summary with them added."""
     out_dir = Path(out_dir)
     ests = estimators()
-    kp = float(scenarios[0].controller_parameters.get("Kp", 800.0)) if scenarios else 800.0
-    kd = float(scenarios[0].controller_parameters.get("Kd", 600.0)) if scenarios else 600.0
+    params = scenarios[0].controller_parameters if scenarios else {}
+    kp = float(params.get("Kp", DEFAULT_GAINS.kp))
+    kd = float(params.get("Kd", DEFAULT_GAINS.kd))
     analysis = analyse(ests, kp, kd)
     preds = _predictions(summary, scenarios, analysis, ests)
     summary["analysis"] = {"kp": kp, "kd": kd, "rho_path": analysis.rho_path,

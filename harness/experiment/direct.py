@@ -30,10 +30,10 @@ from plant.integrate import joint_accelerations
 from plant.kinematics import tip_terms
 from plant.params import ArmParameters
 
-from .disturbances import Clock, NoDisturbance, Tip
-from .master import LoopSolver
-
-MAX_ERROR_M = 0.5  # a tip this far from the reference has diverged
+from ..engine.clock import Clock
+from ..engine.master import LoopSolver
+from .disturbances import NoDisturbance, Tip
+from .runner import DIVERGENCE_BOUND_M as MAX_ERROR_M
 
 
 @dataclass

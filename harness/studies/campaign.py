@@ -1,8 +1,9 @@
 """The paper campaign: every scenario of a campaign file on all cores, then the report.
 
-``run_campaign`` runs the scenarios in worker processes (one co-simulation each, FMUs
-extracted once per worker), writes each run's result.csv / run.json as it finishes, runs
-the loop analysis, and writes summary.json, the plots and report.md.
+``run_campaign`` runs the scenarios on the studies' executor (dask: a LocalCluster of
+worker processes by default, one co-simulation a task, FMUs extracted once per worker),
+writes each run's result.csv / run.json as it finishes, runs the loop analysis, and writes
+summary.json, the plots and report.md.
 
 The disturbance error of a run compares its tip with the undisturbed run of the same
 scenario (``Scenario.undisturbed``): the campaign's own "none" runs serve as those baselines,
@@ -11,10 +12,8 @@ and only a baseline the campaign does not contain is run in addition (not report
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence
@@ -22,9 +21,10 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 from tqdm import tqdm
 
-from .runner import (FMU_DIR, RunSummary, TipTrack, apply_baseline, run_tracked, save_run,
+from ..experiment.runner import (FMU_DIR, RunSummary, TipTrack, apply_baseline, run_tracked, save_run,
                      versions)
-from .scenario import PAPER_CAMPAIGN, Scenario, load_campaign
+from ..experiment.scenario import PAPER_CAMPAIGN, Scenario, load_campaign
+from .executor import completed, dask_client
 
 RESULTS = Path("results") / "paper"
 
@@ -70,7 +70,8 @@ def _baseline_jobs(scenarios: Sequence[Scenario]) -> List[Scenario]:
 
 def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
                  fmu_dir: Path = FMU_DIR, workers: Optional[int] = None,
-                 meta: Optional[dict] = None, progress: bool = True) -> dict:
+                 meta: Optional[dict] = None, progress: bool = True,
+                 scheduler: Optional[str] = None, client=None) -> dict:
     """Run the scenarios (in parallel), analyse, report; returns the summary dict."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -84,20 +85,14 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
             + [(s, str(out_dir), str(fmu_dir), False) for s in extra])
     done: List[tuple] = []  # (job index, summary dict, track)
     bar = tqdm(total=len(jobs), desc="campaign", unit="run", disable=not progress)
-    if workers == 1:
-        for i, job in enumerate(jobs):
-            done.append((i, *_run_one(job)))
+    with bar, dask_client(scheduler, workers, client) as client:
+        futures = {client.submit(_run_one, job, pure=False): i for i, job in enumerate(jobs)}
+        for fut, result, error in completed(futures):
+            if error:  # _run_one records a broken run itself: this is a dead worker
+                raise RuntimeError(f"campaign run {jobs[futures[fut]][0].run_id}: {error}")
+            done.append((futures[fut], *result))
             bar.set_postfix_str(done[-1][1]["run_id"])
             bar.update()
-    else:
-        ctx = multiprocessing.get_context("spawn")  # a clean interpreter for each worker
-        with ProcessPoolExecutor(workers, mp_context=ctx) as pool:
-            futures = {pool.submit(_run_one, job): i for i, job in enumerate(jobs)}
-            for f in as_completed(futures):
-                done.append((futures[f], *f.result()))
-                bar.set_postfix_str(done[-1][1]["run_id"])
-                bar.update()
-    bar.close()
     done.sort(key=lambda d: d[0])
     everything = list(scenarios) + extra
     baselines: Dict[str, TipTrack] = {}

@@ -21,10 +21,10 @@ from pathlib import Path
 from typing import List, Optional
 
 from .check import Check, point_python_at
-from .fmu import load
+from ..engine.fmu import load
 
 HERE = Path(__file__).resolve().parent
-ROOT = HERE.parent
+ROOT = HERE.parent.parent
 FMPY_HOST = HERE / "fmpy_host.py"
 CTYPES_HOST = HERE / "ctypes_host.py"
 FMPY_ONLY_VENV = ROOT / ".venv" / "fmpy-only"   # made once, reused while its pins hold

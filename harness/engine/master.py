@@ -28,7 +28,7 @@ from typing import Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 import networkx as nx
 import numpy as np
 
-from .disturbances import Clock
+from .clock import Clock
 from .fmu import FmuError, Instance, InstancePool, load
 
 
@@ -434,10 +434,47 @@ class Master:
         for inst in self.instances.values():
             inst.exit_initialization()
 
+    def _timed(self, parts: Dict[str, float], name: str, fn):
+        """fn, adding its wall time (s) to parts[name] at every call (the timing hook)."""
+        parts.setdefault(name, 0.0)
+        clock = _time.perf_counter
+
+        def timed(*args):
+            t0 = clock()
+            result = fn(*args)
+            parts[name] += clock() - t0
+            return result
+        return timed
+
+    def _timed_loop(self, steppers, couple, monitor, parts):
+        """The run's per-point callables with the timing hook around each part: the
+        steppers, each pass of a Gauss-Seidel coupling (or the whole coupling), the monitor."""
+        steppers = [self._timed(parts, f"doStep {name}", step)
+                    for name, step in zip(self.instances, steppers)]
+        if self.coupling.kind == "loose" and not self.coupling.jacobi:
+            passes = [self._timed(parts, f"pass: {name}'s inputs set from what feeds them"
+                                  if name in self.instances else f"pass: the {name} source",
+                                  step) for name, step in zip(self.order, self._loose_pass)]
+
+            def couple(clock):
+                for step in passes:
+                    step(clock)
+        else:
+            couple = self._timed(parts, f"coupling ({self.coupling.kind})", couple)
+        if monitor is not None:
+            monitor = _TimedMonitor(monitor, self._timed(parts, "monitor (read and update)",
+                                                         monitor.update))
+        return steppers, couple, monitor
+
     def run(self, h_s: float, t_end_s: float, record: Sequence[str] = (), record_every: int = 1,
-            monitor=None, progress: Optional[Callable[[int, int], None]] = None) -> RunResult:
+            monitor=None, progress: Optional[Callable[[int, int], None]] = None,
+            timing: Optional[Dict[str, float]] = None) -> RunResult:
         """Initialize and run to t_end_s with step h_s; record the named variables every
         ``record_every`` steps (and at the end).
+
+        ``timing`` (optional, for benchmarks): a dict that gets the wall time (s) spent in
+        each part of the loop (doStep of each instance, each coupling pass, the monitor);
+        without it the loop has no timers at all.
 
         ``monitor`` (optional) has ``reads`` (variable names) and ``update(clock, values)``
         (values: a list of floats, in the order of ``reads``),
@@ -465,6 +502,8 @@ class Master:
         couple = self._strong if self.coupling.kind == "strong" else self._loose
         try:
             steppers = [inst.stepper() for inst in self.instances.values()]
+            if timing is not None:
+                steppers, couple, monitor = self._timed_loop(steppers, couple, monitor, timing)
             for k in range(n + 1):
                 clock = Clock(k, h_s)
                 if k > 0:
@@ -510,3 +549,10 @@ class Master:
 
     def __exit__(self, *exc):
         self.free()
+
+
+class _TimedMonitor:
+    """A run's monitor with its update timed (Master.run's timing hook)."""
+
+    def __init__(self, monitor, update):
+        self.reads, self.update = monitor.reads, update

@@ -9,8 +9,9 @@ from typing import Sequence, Tuple
 
 import numpy as np
 
-from .disturbances import Clock, Tip
-from .master import Source
+from ..engine.clock import Clock
+from .disturbances import Tip
+from ..engine.master import Source
 
 TIP_OUTPUTS = ("x", "y", "xd", "yd")
 REFERENCE_INPUTS = ("x_ref", "y_ref", "xd_ref", "yd_ref", "xdd_ref", "ydd_ref")

@@ -147,3 +147,18 @@ def compare(folder: Path) -> dict:
     worst = max(float(np.max(np.abs(result[n] - ref[n]))) for n in ref.dtype.names[1:])
     return {"model": model, "outliers": float(outliers), "max_abs_deviation": worst,
             "samples": int(len(result))}
+
+
+def main(argv=None) -> int:
+    import argparse
+    from fmus.build import BUILD_DIR
+    parser = argparse.ArgumentParser(description="Write the cross-check material of the "
+                                     "built FMUs (reference runs by the libraries).")
+    parser.add_argument("--fmus", type=Path, default=BUILD_DIR, help="folder of the FMUs")
+    for folder in write_material(parser.parse_args(argv).fmus):
+        print(f"wrote {folder}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -38,10 +38,11 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 from tqdm import tqdm
 
-from .runner import CONTROLLER_FMU, FMU_DIR, PLANT_FMU
-from .scenario import PAPER_CAMPAIGN, Scenario, ScenarioError, load_campaign, read_toml
+from ..experiment.runner import CONTROLLER_FMU, FMU_DIR, PLANT_FMU
+from .executor import completed, dask_client
+from ..experiment.scenario import PAPER_CAMPAIGN, Scenario, ScenarioError, load_campaign, read_toml
 
-STUDIES = Path(__file__).resolve().parent / "studies"
+STUDIES = Path(__file__).resolve().parent
 DEFAULT_METRICS = ("max_error_mm", "settled_max_error_mm", "disturbance_error_mm",
                    "rms_error_mm", "diverged", "diverged_at_s", "wall_s")
 METRICS = DEFAULT_METRICS + ("steps", "reason", "IN_min", "IN_max", "loop_iterations",
@@ -237,7 +238,7 @@ def _materialize(fmus: Mapping[str, bytes]) -> Path:
 
 def _worker_pool():
     global _WORKER_POOL
-    from .fmu import InstancePool
+    from ..engine.fmu import InstancePool
     if _WORKER_POOL is None:
         _WORKER_POOL = InstancePool()
     return _WORKER_POOL
@@ -247,7 +248,7 @@ def run_baseline(scenario: Scenario, fmus):
     """The undisturbed run's TipTrack (on a worker); a failure is a diverged track."""
     import numpy as np
 
-    from .runner import TipTrack, run_tracked
+    from ..experiment.runner import TipTrack, run_tracked
     try:
         folder = _materialize(fmus) if isinstance(fmus, Mapping) else Path(fmus)
         return run_tracked(scenario, folder, pool=_worker_pool())[2]
@@ -258,7 +259,7 @@ def run_baseline(scenario: Scenario, fmus):
 def run_spec(spec: RunSpec, fmus, metrics: Sequence[str], baseline=None) -> dict:
     """Run one spec (on a worker): a row of the table. Never raises for a failed run.
     ``baseline``: the TipTrack of its undisturbed run, for the disturbance error."""
-    from .runner import run_scenario
+    from ..experiment.runner import run_scenario
     t0 = time.perf_counter()
     row = {"index": spec.index, **{k: _cell(v) for k, v in spec.values.items()}}
     try:
@@ -299,24 +300,12 @@ def _columns(study: Study) -> List[str]:
     return cols + ["error", "run_wall_s", "worker"]
 
 
-def make_client(scheduler: Optional[str] = None, workers: Optional[int] = None):
-    """A dask client: to ``scheduler`` if given, else to a new LocalCluster of processes."""
-    from dask.distributed import Client, LocalCluster
-    if scheduler:
-        return Client(scheduler), None
-    cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                           processes=True, dashboard_address=":0", silence_logs=40)
-    return Client(cluster), cluster
-
-
 def run_study(study: Study, out_dir: Path, fmu_dir: Path = FMU_DIR,
               scheduler: Optional[str] = None, workers: Optional[int] = None,
               resume: bool = False, progress: bool = True, client=None,
               limit: Optional[int] = None) -> Path:
     """Run the study's missing runs on dask; returns DIR/runs.csv. ``limit`` stops after
     that many new runs (for trying a study out)."""
-    from dask.distributed import as_completed
-
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     table = out_dir / "runs.csv"
@@ -329,15 +318,11 @@ def run_study(study: Study, out_dir: Path, fmu_dir: Path = FMU_DIR,
         {"name": study.name, "description": study.description, "runs": len(specs),
          "axes": study.axes, "metrics": list(study.metrics), "base": study.base.to_dict()},
         indent=2, default=str))
-    own = client is None
-    cluster = None
-    if own:
-        client, cluster = make_client(scheduler, workers)
     columns = _columns(study)
     failed = sum(1 for r in done.values() if r.get("error"))
     bar = tqdm(total=len(specs), initial=len(done), desc=study.name, unit="run",
                disable=not progress)
-    try:
+    with bar, dask_client(scheduler, workers, client) as client:
         if scheduler is None:  # local workers read the FMUs where they are
             shipped = str(Path(fmu_dir).resolve())
         else:  # remote workers get the FMU files themselves, once each
@@ -357,24 +342,16 @@ def run_study(study: Study, out_dir: Path, fmu_dir: Path = FMU_DIR,
             writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
             if not done:
                 writer.writeheader()
-            for fut in as_completed(futures):
+            for fut, row, error in completed(futures):
                 spec = futures[fut]
-                try:
-                    row = fut.result()
-                except Exception as e:  # the worker died (KilledWorker) or the task broke
+                if error:  # the worker died (KilledWorker) or the task broke
                     row = {"index": spec.index, **{k: _cell(v) for k, v in spec.values.items()},
-                           "error": f"{type(e).__name__}: {e}"}
+                           "error": error}
                 failed += bool(row.get("error"))
                 writer.writerow(row)
                 f.flush()  # a finished run is never lost
                 bar.set_postfix(failed=failed)
                 bar.update()
-    finally:
-        bar.close()
-        if own:
-            client.close()
-            if cluster is not None:
-                cluster.close()
     return table
 
 

@@ -17,8 +17,8 @@ from plant import PAPER_ARM, Inputs
 from plant.integrate import advance
 from plant.kinematics import start_configuration
 
-from .fmu import Instance
-from .runner import FMU_DIR, PLANT_FMU
+from ..engine.fmu import Instance
+from ..experiment.runner import FMU_DIR, PLANT_FMU
 
 BENCH_JSON = Path("results") / "bench.json"
 
@@ -98,10 +98,10 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR)
 
     from plant.integrate import python_definition
 
-    from .direct import run_direct
-    from .disturbances import TipPulse
-    from .runner import run_scenario
-    from .scenario import Scenario
+    from ..experiment.direct import run_direct
+    from ..experiment.disturbances import TipPulse
+    from ..experiment.runner import run_scenario
+    from ..experiment.scenario import Scenario
 
     estimator = FuzzyInertia.from_file(FULL_FILE)
     config = ControllerConfig(mode=Mode.AFCAFL_FULL)
@@ -198,8 +198,9 @@ def sweep_throughput(runs: int = 16, t_end_s: float = 0.2, fmu_dir: Path = FMU_D
     instances made) before the timed batch."""
     import tempfile
 
-    from .scenario import Scenario
-    from .sweep import Study, make_client, run_study
+    from ..experiment.scenario import Scenario
+    from .executor import make_client
+    from .sweep import Study, run_study
 
     base = Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s, record_every=100)
     study = Study("bench", base, grid=(("controller_parameters.IN_scale",
@@ -223,17 +224,17 @@ def sweep_throughput(runs: int = 16, t_end_s: float = 0.2, fmu_dir: Path = FMU_D
 
 
 def loop_sections(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR) -> Dict:
-    """Where a loose-coupling step of the benchmark run goes, measured inside the loop: the
-    same calls as ``Master.run`` makes per communication point (the steppers, the coupling
-    pass in its order, the monitor), each timed, with the direct loop (c) run beside it.
-    Median us per step of each part over the repeats (a timer costs about 0.05 us)."""
+    """Where a loose-coupling step of the benchmark run goes: ``Master.run`` with its timing
+    hook (the steppers, each coupling pass in its order, the monitor), with the direct loop
+    (c) run beside it. Median us per step of each part over the repeats (a timer costs about
+    0.05 us)."""
     from controller.estimators import FULL_FILE, FuzzyInertia
     from controller.law import ControllerConfig, Mode
 
-    from .direct import run_direct
-    from .disturbances import Clock, TipPulse
-    from .runner import TrackingMonitor, build_master
-    from .scenario import Scenario
+    from ..experiment.direct import run_direct
+    from ..experiment.disturbances import TipPulse
+    from ..experiment.runner import TrackingMonitor, build_master
+    from ..experiment.scenario import Scenario
 
     scenario = Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s)
     h, n = scenario.step_s, int(round(t_end_s / scenario.step_s))
@@ -242,33 +243,11 @@ def loop_sections(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DI
     clock = time.perf_counter
     rounds: List[Dict[str, float]] = []
     for _ in range(repeats):
+        parts: Dict[str, float] = {}
         with build_master(scenario, fmu_dir) as master:
-            master.initialize(h, n * h)
-            steppers = [(f"doStep {name}", inst.stepper())
-                        for name, inst in master.instances.items()]
-            passes = [(f"pass: {name}'s inputs set from what feeds them"
-                       if name in master.instances else f"pass: the {name} source", step)
-                      for name, step in zip(master.order, master._loose_pass)]
-            monitor = TrackingMonitor()
-            watch = master._list_reader(monitor.reads)
-            parts = {name: 0.0 for name, _ in steppers + passes}
-            parts.update({"monitor (read and update)": 0.0, "the rest of the loop": 0.0})
-            t_start = clock()
-            for k in range(1, n + 1):
-                point = Clock(k, h)
-                for name, step in steppers:
-                    t0 = clock()
-                    step((k - 1) * h, h)
-                    parts[name] += clock() - t0
-                for name, apply in passes:
-                    t0 = clock()
-                    apply(point)
-                    parts[name] += clock() - t0
-                t0 = clock()
-                monitor.update(point, watch())
-                parts["monitor (read and update)"] += clock() - t0
-            total = clock() - t_start
-        parts["the rest of the loop"] = total - sum(parts.values())
+            result = master.run(h, t_end_s, monitor=TrackingMonitor(), timing=parts)
+        # the loop's wall time less initialization (RunResult: wall_s includes it)
+        parts["the rest of the loop"] = result.wall_s - result.init_s - sum(parts.values())
         t0 = clock()
         run_direct(config, estimator, TipPulse(), h_s=h, t_end_s=t_end_s)
         parts["(c) the direct loop, whole step"] = clock() - t0
@@ -282,8 +261,8 @@ def profile(coupling: str = "loose", t_end_s: float = 0.3, fmu_dir: Path = FMU_D
         from pyinstrument import Profiler
     except ImportError:
         raise RuntimeError("profiling needs pyinstrument: .venv/bin/pip install pyinstrument")
-    from .runner import run_scenario
-    from .scenario import Scenario
+    from ..experiment.runner import run_scenario
+    from ..experiment.scenario import Scenario
     scenario = Scenario(**BENCH_SCENARIO, coupling=coupling, t_end_s=t_end_s)
     run_scenario(scenario, fmu_dir)  # warm: FMUs extracted and imported before profiling
     profiler = Profiler(interval=0.0005)

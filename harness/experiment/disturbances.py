@@ -13,17 +13,7 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import NamedTuple, Tuple
 
-
-class Clock(NamedTuple):
-    """Communication point number ``step`` of a fixed step ``h_s`` (s). (A NamedTuple: one
-    is made at every communication point, and a tuple is the cheapest immutable record.)"""
-
-    step: int
-    h_s: float
-
-    @property
-    def t(self) -> float:
-        return self.step * self.h_s
+from ..engine.clock import Clock
 
 
 class Tip(NamedTuple):

@@ -19,11 +19,15 @@ import control as ct
 import numpy as np
 
 from controller.afc import Sym3
+from controller.modes import BY_LABEL
+from controller.rmac import DEFAULT_GAINS
 from controller.design import path_configurations, region_configurations
 from controller.trajectory import Circle
 from plant.dynamics import mass_matrix, sym3_to_array
 from plant.kinematics import augmented_jacobian
 from plant.params import PAPER_ARM, ArmParameters
+
+from ..experiment.runner import DIVERGENCE_BOUND_M
 
 
 def pd_closed_loop(gain: float, kp: float, kd: float, h_s: float):
@@ -39,7 +43,7 @@ def pd_spectral_radius(gain: float, kp: float, kd: float, h_s: float) -> float:
 
 
 @lru_cache(maxsize=256)
-def pd_step_limit(gain: float, kp: float = 800.0, kd: float = 600.0,
+def pd_step_limit(gain: float, kp: float = DEFAULT_GAINS.kp, kd: float = DEFAULT_GAINS.kd,
                   upper_s: float = 0.05) -> float:
     """Largest communication step (s) for which the sampled PD loop is stable."""
     lo, hi = 0.0, upper_s
@@ -99,11 +103,14 @@ class LoopAnalysis:
     pd_limit_s: float                     # sampled PD stability limit for that gain
     exact_limit_s: float                  # RMAC with exact linearisation (gain 1)
 
-    def predict(self, controller: str, coupling: str, step_s: float,
-                static_error_m: Optional[float] = None, bound_m: float = 0.5) -> Prediction:
-        """What a run of this controller mode, coupling and step does; ``static_error_m`` is
-        the error a constant torque needs under the PD law (None: no constant torque)."""
-        if controller == "pd":
+    def predict(self, mode: str, coupling: str, step_s: float,
+                static_error_m: Optional[float] = None,
+                bound_m: float = DIVERGENCE_BOUND_M) -> Prediction:
+        """What a run of this controller mode (a label), coupling and step does, by the mode's
+        rule (controller/modes.py); ``static_error_m`` is the error a constant torque needs
+        under the PD law (None: no constant torque)."""
+        spec = BY_LABEL[mode]
+        if spec.prediction == "pd":
             if step_s >= self.pd_limit_s:
                 return Prediction("unstable", f"sampled PD loop: step {step_s * 1e3:g} ms >= "
                                   f"{self.pd_limit_s * 1e3:.3g} ms (loop gain up to "
@@ -118,14 +125,14 @@ class LoopAnalysis:
         if coupling == "strong":
             return Prediction("stable", "loop solved at every point: qdd = qdd_ref whatever IN; "
                               f"step < {self.exact_limit_s * 1e3:.3g} ms")
-        est = {"afcafl": "diagonal", "afcafl_full": "full", "afc_model": "model"}[controller]
-        rho = self.rho_path[est][1]
+        rho = self.rho_path[spec.estimator][1]
         if rho >= 1:
             return Prediction("unstable", f"sampled AFC loop: rho(I - H^-1 IN) up to {rho:.3g} > 1")
         return Prediction("stable", f"sampled AFC loop: rho(I - H^-1 IN) <= {rho:.3g} < 1")
 
 
-def analyse(estimators: Dict[str, Callable], kp: float = 800.0, kd: float = 600.0,
+def analyse(estimators: Dict[str, Callable], kp: float = DEFAULT_GAINS.kp,
+            kd: float = DEFAULT_GAINS.kd,
             trajectory=Circle(), arm: ArmParameters = PAPER_ARM) -> LoopAnalysis:
     """estimators: "diagonal", "full", "model" (and optionally more) -> callables of q."""
     path = path_configurations(trajectory, arm=arm)

@@ -23,14 +23,14 @@ from controller.law import Mode
 from plant.kinematics import augmented_jacobian, inverse_kinematics
 from plant.params import PHI0_RAD, ArmParameters
 
-from .fmu import load
-from .master import Component, Connection, Coupling, Master, RunResult
+from fmus.build import BUILD_DIR, CONTROLLER_FMU, PLANT_FMU
+
+from ..engine.fmu import load
+from ..engine.master import Component, Connection, Coupling, Master, RunResult
 from .scenario import Scenario
 from .sources import DisturbanceSource, ReferenceSource, SensorNoise
 
-ROOT = Path(__file__).resolve().parent.parent
-FMU_DIR = ROOT / "fmus" / "build"
-PLANT_FMU, CONTROLLER_FMU = "ThreeLinkArm.fmu", "AfcaflController.fmu"
+FMU_DIR = BUILD_DIR
 DIVERGENCE_BOUND_M = 0.5   # a tip this far from its reference has diverged
 SIGNALS = ("q", "qd", "qdd", "tau")
 ORDER = ("reference", "noise", "controller", "disturbance", "plant")  # loose: Gauss-Seidel

@@ -32,8 +32,9 @@ from fmpy.validation import validate_fmu
 from controller.law import Mode
 
 from . import crosscheck
-from .fmu import FmuError, Instance, load
-from .runner import CONTROLLER_FMU, FMU_DIR, PLANT_FMU
+from ..engine.fmu import FmuError, Instance, load
+from fmus.build import BUILD_DIR as FMU_DIR
+from fmus.build import CONTROLLER_FMU, PLANT_FMU
 
 HOST_SOURCE = Path(__file__).resolve().parent / "native" / "fmu_host.c"
 
