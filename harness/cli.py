@@ -35,10 +35,10 @@ def cmd_campaign(args) -> int:
 
 
 def _find(scenarios, scenario: str, controller: str, coupling):
-    hits = [s for s in scenarios if s.scenario == scenario and s.controller_label == controller
+    hits = [s for s in scenarios if s.scenario == scenario and s.controller == controller
             and (coupling is None or s.coupling == coupling)]
     if not hits:
-        have = sorted({(s.scenario, s.controller_label, s.coupling) for s in scenarios})
+        have = sorted({(s.scenario, s.controller, s.coupling) for s in scenarios})
         raise SystemExit(f"error: no run {scenario}/{controller}/{coupling or '*'} in the "
                          f"campaign file; it has: " + ", ".join("/".join(h) for h in have))
     return hits[0]

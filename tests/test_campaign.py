@@ -16,7 +16,7 @@ def test_paper_campaign_file():
     meta, runs = load_campaign(PAPER_CAMPAIGN)
     assert meta["name"] == "paper" and len(runs) == 20
     assert len({r.run_id for r in runs}) == 20
-    assert {(r.controller_label, r.coupling) for r in runs} == {
+    assert {(r.controller, r.coupling) for r in runs} == {
         ("pd", "loose"), ("afcafl", "strong"), ("afcafl", "loose"), ("afcafl_full", "loose"),
         ("afc_model", "loose")}
     assert all(r.step_s == 1e-4 for r in runs)
@@ -42,8 +42,8 @@ def test_bad_campaign_files_say_what_is_wrong(tmp_path, text, message):
 
 
 def test_small_campaign_end_to_end(tmp_path, plant_fmu):
-    s = [Scenario(disturbance=d, controller=c, coupling=cp, step_s=1e-4, t_end_s=0.05,
-                  label=c, name=d)
+    s = [Scenario(disturbance=d, mode=c, coupling=cp, step_s=1e-4, t_end_s=0.05,
+                  controller_name=c, disturbance_name=d)
          for d in ("none", "pulse") for c, cp in (("afcafl", "strong"), ("afcafl", "loose"))]
     summary = run_campaign(s, tmp_path, plant_fmu.parent, workers=2, meta={"name": "tiny"},
                            progress=False)

@@ -28,7 +28,7 @@ def test_fmu_cosimulation_reproduces_the_library_loop(controller, coupling, step
                                                       disturbance):
     """Same physics, same law, same coupling semantics: the same numbers (the strong loop is
     solved to 1e-10 by two different solvers)."""
-    s = Scenario(disturbance=disturbance, controller=controller, coupling=coupling, step_s=step,
+    s = Scenario(disturbance=disturbance, mode=controller, coupling=coupling, step_s=step,
                  t_end_s=1.0)
     _, summary = run_scenario(s)
     direct = run_direct(ControllerConfig(mode=Mode.from_label(controller)),
@@ -39,7 +39,7 @@ def test_fmu_cosimulation_reproduces_the_library_loop(controller, coupling, step
 
 
 def test_sampled_diagonal_in_diverges_and_is_recorded():
-    s = Scenario(disturbance="none", controller="afcafl", coupling="loose", step_s=1e-4,
+    s = Scenario(disturbance="none", mode="afcafl", coupling="loose", step_s=1e-4,
                  t_end_s=0.5)
     result, summary = run_scenario(s)
     assert summary.diverged and summary.diverged_at_s < 0.005
@@ -48,7 +48,7 @@ def test_sampled_diagonal_in_diverges_and_is_recorded():
 
 
 def test_strong_coupling_solves_the_loop_at_every_point():
-    s = Scenario(disturbance="torque", controller="afcafl", coupling="strong", step_s=1e-4,
+    s = Scenario(disturbance="torque", mode="afcafl", coupling="strong", step_s=1e-4,
                  t_end_s=0.05, record_every=1)
     result, summary = run_scenario(s)
     assert not summary.diverged
@@ -56,7 +56,7 @@ def test_strong_coupling_solves_the_loop_at_every_point():
 
 
 def test_unsolvable_loop_ends_the_run_with_time_and_residual(monkeypatch):
-    s = Scenario(disturbance="none", controller="afcafl", coupling="strong", step_s=1e-4,
+    s = Scenario(disturbance="none", mode="afcafl", coupling="strong", step_s=1e-4,
                  t_end_s=0.01)
     master = build_master(s)
     master.coupling = Coupling(kind="strong", tolerance=1e-300, max_iterations=2)
@@ -65,7 +65,7 @@ def test_unsolvable_loop_ends_the_run_with_time_and_residual(monkeypatch):
 
 
 def test_pulse_edges_fall_on_communication_points():
-    s = Scenario(disturbance="pulse", controller="afc_model", coupling="loose", step_s=1e-4,
+    s = Scenario(disturbance="pulse", mode="afc_model", coupling="loose", step_s=1e-4,
                  t_end_s=0.92, record_every=1)
     result, _ = run_scenario(s)
     t, f = result.data["time"], result.data["plant.F_tip[1]"]
@@ -77,12 +77,12 @@ def test_pulse_edges_fall_on_communication_points():
 
 def test_pulse_that_misses_the_grid_is_a_clear_error():
     with pytest.raises(ValueError, match="not a whole number of communication steps"):
-        run_scenario(Scenario(disturbance="pulse", controller="pd", coupling="loose",
+        run_scenario(Scenario(disturbance="pulse", mode="pd", coupling="loose",
                               step_s=3e-4, t_end_s=0.5))
 
 
 def test_jacobi_order_runs_and_differs_from_gauss_seidel():
-    base = Scenario(disturbance="none", controller="afc_model", coupling="loose", step_s=1e-4,
+    base = Scenario(disturbance="none", mode="afc_model", coupling="loose", step_s=1e-4,
                     t_end_s=0.2)
     _, gs = run_scenario(base)
     _, jacobi = run_scenario(base.with_(jacobi=True))
@@ -91,7 +91,7 @@ def test_jacobi_order_runs_and_differs_from_gauss_seidel():
 
 
 def test_results_are_structured_arrays_with_time_first():
-    result, _ = run_scenario(Scenario(controller="afc_model", coupling="loose", step_s=1e-3,
+    result, _ = run_scenario(Scenario(mode="afc_model", coupling="loose", step_s=1e-3,
                                       t_end_s=0.1, record_every=10))
     assert result.data.dtype.names[0] == "time"
     assert len(result.data) == 11 and math.isclose(result.data["time"][-1], 0.1)
@@ -99,7 +99,7 @@ def test_results_are_structured_arrays_with_time_first():
 
 def test_recorded_columns_are_the_named_variables_in_any_order():
     """Names of the two instances interleaved: each column holds its own variable."""
-    s = Scenario(controller="afc_model", coupling="loose", step_s=1e-3, t_end_s=0.02)
+    s = Scenario(mode="afc_model", coupling="loose", step_s=1e-3, t_end_s=0.02)
     names = ["controller.I[2]", "plant.q[3]", "controller.x_ref", "plant.x", "plant.q[1]",
              "controller.IN[1]"]
     with build_master(s) as master:
@@ -124,7 +124,7 @@ def test_a_source_writes_only_when_its_values_change(monkeypatch):
         return set_
     monkeypatch.setattr(fmu_module, "_fmi_calls", None)  # the ports' methods: countable
     monkeypatch.setattr(fmu_module.RealPort, "set", counting(fmu_module.RealPort.set))
-    s = Scenario(disturbance="pulse", controller="afc_model", coupling="loose", step_s=1e-3,
+    s = Scenario(disturbance="pulse", mode="afc_model", coupling="loose", step_s=1e-3,
                  t_end_s=0.45, record_every=1)
     result, summary = run_scenario(s)
     assert not summary.diverged and summary.steps == 450

@@ -80,7 +80,7 @@ def test_disturbance_error_on_synthetic_tracks():
 def test_a_run_reports_the_settled_and_disturbance_errors(plant_fmu):
     """The disturbance error from run_tracked equals max |tip - tip undisturbed| over the
     recorded points (every point recorded); a run without its baseline reports None."""
-    s = Scenario(disturbance="pulse", disturbance_params=EARLY_PULSE, controller="afcafl",
+    s = Scenario(disturbance="pulse", disturbance_params=EARLY_PULSE, mode="afcafl",
                  coupling="strong", t_end_s=0.05, settle_s=0.03, record_every=1)
     rb, base_summary, base = run_tracked(s.undisturbed(), plant_fmu.parent)
     assert base_summary.disturbance_error_mm == 0.0 and base_summary.start == "rest"
@@ -115,7 +115,7 @@ def test_on_path_start_state():
 def test_on_path_start_in_the_fmus(plant_fmu):
     """The plant starts at q0, qd0 on the path; the controller's q, qd inputs agree; the
     start transient is gone (rest: about 0.2/Kd = 0.3 mm)."""
-    s = Scenario(start="on_path", controller="afcafl", coupling="strong", t_end_s=0.2,
+    s = Scenario(start="on_path", mode="afcafl", coupling="strong", t_end_s=0.2,
                  record_every=1, settle_s=0.1)
     q0, qd0 = on_path_start(s)
     names = ([f"plant.q[{i}]" for i in (1, 2, 3)] + [f"plant.qd[{i}]" for i in (1, 2, 3)]
@@ -211,8 +211,8 @@ def test_campaign_baselines_are_its_own_undisturbed_runs():
 
 
 def test_campaign_reports_the_new_metrics(tmp_path, plant_fmu):
-    runs = [Scenario(disturbance=d, disturbance_params=p, controller="afcafl", coupling=c,
-                     t_end_s=0.05, settle_s=0.03, record_every=1, label="afcafl", name=d)
+    runs = [Scenario(disturbance=d, disturbance_params=p, mode="afcafl", coupling=c,
+                     t_end_s=0.05, settle_s=0.03, record_every=1, controller_name="afcafl", disturbance_name=d)
             for d, p in (("none", {}), ("pulse", EARLY_PULSE)) for c in ("strong", "loose")]
     summary = run_campaign(runs, tmp_path, plant_fmu.parent, workers=2, progress=False)
     doc = json.loads((tmp_path / "summary.json").read_text())

@@ -15,9 +15,9 @@ metrics = ["max_error_mm", "diverged", "diverged_at_s", "IN_max"]
 [base]
 t_end_s = 0.03
 [[variants]]
-controller = "afcafl_full"
+mode = "afcafl_full"
 [[variants]]
-controller = "afcafl"
+mode = "afcafl"
 [grid]
 step_s = [1e-4, 2e-4]
 "controller_parameters.Kp" = [800.0, -5.0]
@@ -38,9 +38,9 @@ def test_study_file_expands_to_valid_runs(tmp_path):
     study = load_study(f)
     runs = expand(study)
     assert len(runs) == 8 and [r.index for r in runs] == list(range(8))
-    assert runs[5].scenario.controller == "afcafl" and runs[5].scenario.step_s == 1e-4
+    assert runs[5].scenario.mode == "afcafl" and runs[5].scenario.step_s == 1e-4
     assert runs[5].scenario.controller_parameters["Kp"] == -5.0
-    assert study.axes == ["controller", "step_s", "controller_parameters.Kp"]
+    assert study.axes == ["mode", "step_s", "controller_parameters.Kp"]
 
 
 def test_set_path_and_draws():
@@ -121,10 +121,10 @@ t_end_s = 0.04
 settle_s = 0.02
 disturbance_params = { force_n = [100.0, 0.0], first_s = 0.02, width_s = 0.01, period_s = 0.5 }
 [[variants]]
-controller = "afcafl"
+mode = "afcafl"
 coupling = "strong"
 [[variants]]
-controller = "afcafl"
+mode = "afcafl"
 coupling = "loose"
 [grid]
 "disturbance_params.force_n[0]" = [50.0, 100.0]

@@ -217,7 +217,7 @@ def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None) -> Mast
     # the controller's q, qd inputs come from the plant's outputs at initialization (the
     # master's t = 0 coupling pass), so they start consistent with q0, qd0
     plant_params = {**dict(scenario.plant_parameters), **start_parameters(scenario)}
-    controller_params = {"mode": Mode.from_label(scenario.controller).value,
+    controller_params = {"mode": Mode.from_label(scenario.mode).value,
                          **dict(scenario.controller_parameters)}
     components = [Component("plant", str(Path(fmu_dir) / PLANT_FMU), plant_params),
                   Component("controller", str(Path(fmu_dir) / CONTROLLER_FMU), controller_params)]
@@ -258,14 +258,14 @@ def run_tracked(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None, pool
     settled = (monitor.settled_max_m * 1e3
                if monitor.settled_count and not result.diverged else None)
     summary = RunSummary(
-        scenario=scenario.scenario, controller=scenario.controller_label,
+        scenario=scenario.scenario, controller=scenario.controller,
         coupling=scenario.coupling, step_s=scenario.step_s,
         max_error_mm=monitor.max_m * 1e3 if finite else None,
         rms_error_mm=monitor.rms_m * 1e3 if finite else None,
         diverged=result.diverged, diverged_at_s=result.diverged_at_s,
         IN_min=monitor.in_min if finite else [None] * 3,
         IN_max=monitor.in_max if finite else [None] * 3,
-        mode=scenario.controller, run_id=scenario.run_id, reason=result.reason,
+        mode=scenario.mode, run_id=scenario.run_id, reason=result.reason,
         steps=result.steps, wall_s=result.wall_s, loop_iterations=result.loop_iterations,
         residual_evaluations=result.residual_evaluations, start=scenario.start,
         settle_s=scenario.settle_time_s, settled_max_error_mm=settled)

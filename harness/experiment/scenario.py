@@ -31,7 +31,7 @@ class ScenarioError(ValueError):
 class Scenario:
     disturbance: str = "none"                  # a kind of harness.disturbances.KINDS
     disturbance_params: Mapping[str, object] = field(default_factory=dict)
-    controller: str = "afcafl"                 # a controller mode label (controller.law.Mode)
+    mode: str = "afcafl"                       # a controller mode label (controller/modes.py)
     coupling: str = "strong"                   # strong | loose
     jacobi: bool = False                       # loose coupling in Jacobi order
     step_s: float = 1e-4
@@ -45,12 +45,12 @@ class Scenario:
     noise_seed: int = 0
     start: str = "rest"                        # rest | on_path (q0, qd0 on the reference at t=0)
     settle_s: Optional[float] = None           # settled error over t >= settle_s (None: 0.1 s)
-    label: str = ""                            # the controller entry's name in a campaign
-    name: str = ""                             # the disturbance scenario's name in a campaign
+    controller_name: str = ""                  # the controller entry's name in a campaign
+    disturbance_name: str = ""                 # the disturbance entry's name in a campaign
 
     def __post_init__(self):
         try:
-            Mode.from_label(self.controller)
+            Mode.from_label(self.mode)
         except ValueError as e:
             raise ScenarioError(str(e)) from None
         if self.coupling not in ("strong", "loose"):
@@ -101,15 +101,17 @@ class Scenario:
 
     @property
     def scenario(self) -> str:
-        return self.name or self.disturbance
+        """The disturbance entry (summary.json's "scenario"): its name, else its kind."""
+        return self.disturbance_name or self.disturbance
 
     @property
-    def controller_label(self) -> str:
-        return self.label or self.controller
+    def controller(self) -> str:
+        """The controller entry (summary.json's "controller"): its name, else the mode."""
+        return self.controller_name or self.mode
 
     @property
     def run_id(self) -> str:
-        return f"{self.scenario}-{self.controller_label}-{self.coupling}"
+        return f"{self.scenario}-{self.controller}-{self.coupling}"
 
     def make_disturbance(self):
         return disturbances.make(self.disturbance, **dict(self.disturbance_params))
@@ -134,7 +136,7 @@ class Scenario:
         """Equal for two scenarios whose undisturbed runs are the same run (same controller,
         coupling, step, start, parameters, noise ...); names and recording do not count."""
         d = self.undisturbed().to_dict()
-        for k in ("label", "name", "record_every", "settle_s"):
+        for k in ("controller_name", "disturbance_name", "record_every", "settle_s"):
             d.pop(k)
         return json.dumps(d, sort_keys=True, default=str)
 
@@ -146,7 +148,7 @@ SCENARIO_KEYS = {f for f in Scenario.__dataclass_fields__}
 
 
 def _scenario_fields(table: Mapping, where: str) -> dict:
-    unknown = set(table) - SCENARIO_KEYS - {"kind", "mode"}
+    unknown = set(table) - SCENARIO_KEYS - {"kind", "name"}
     if unknown:
         raise ScenarioError(f"{where}: unknown keys {sorted(unknown)}; scenario keys are "
                             f"{sorted(SCENARIO_KEYS)}")
@@ -181,8 +183,9 @@ def load_campaign(path: Path = PAPER_CAMPAIGN) -> Tuple[dict, List[Scenario]]:
             c = _scenario_fields(c, f"{path} controllers #{i}")
             fields = {**defaults, **{k: v for k, v in c.items() if k not in ("name", "mode")}}
             fields.update(disturbance=kind, disturbance_params=dtable,
-                          controller=c.get("mode", c.get("name")),
-                          label=c.get("name", c.get("mode", "")), name=dname)
+                          mode=c.get("mode", c.get("name")),
+                          controller_name=c.get("name", c.get("mode", "")),
+                          disturbance_name=dname)
             try:
                 runs.append(Scenario(**fields))
             except (ScenarioError, TypeError) as e:

@@ -81,7 +81,7 @@ def plant_step(h_s: float = 1e-3, steps: int = 300, repeats: int = 7,
 
 #: The benchmark run: the paper's pulse scenario at 0.1 ms with AFCAFL and the full fuzzy IN
 #: (the controller that is stable with both couplings).
-BENCH_SCENARIO = dict(disturbance="pulse", controller="afcafl_full", step_s=1e-4)
+BENCH_SCENARIO = dict(disturbance="pulse", mode="afcafl_full", step_s=1e-4)
 
 
 def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR) -> Dict:

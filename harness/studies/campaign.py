@@ -38,9 +38,9 @@ def _run_one(args):
         if save:
             save_run(Path(out_dir) / "runs", scenario, result, summary, fmu_dir)
     except Exception as e:  # a broken run is recorded, the campaign goes on
-        summary = RunSummary(scenario.scenario, scenario.controller_label, scenario.coupling,
+        summary = RunSummary(scenario.scenario, scenario.controller, scenario.coupling,
                              scenario.step_s, None, None, True, 0.0, [None] * 3, [None] * 3,
-                             mode=scenario.controller, run_id=scenario.run_id,
+                             mode=scenario.mode, run_id=scenario.run_id,
                              reason=f"{type(e).__name__}: {e}", start=scenario.start,
                              settle_s=scenario.settle_time_s)
         track = TipTrack(np.zeros(0), np.zeros(0), True, summary.reason)
@@ -64,7 +64,7 @@ def _baseline_jobs(scenarios: Sequence[Scenario]) -> List[Scenario]:
     for s in scenarios:
         key = s.baseline_key()
         if s.disturbance != "none" and key not in have and key not in extra:
-            extra[key] = s.undisturbed().with_(name=f"baseline-of-{s.scenario}")
+            extra[key] = s.undisturbed().with_(disturbance_name=f"baseline-of-{s.scenario}")
     return list(extra.values())
 
 

@@ -1,9 +1,9 @@
 """Batch studies on dask.distributed: grids and Monte Carlo draws over scenario parameters.
 
 A study file (TOML) names a base scenario (a run of a campaign file, plus overrides),
-variants (sets of fields that go together, e.g. controller and coupling), grid axes
+variants (sets of fields that go together, e.g. mode and coupling), grid axes
 (values) and drawn axes (distributions with a seed). Axis names address scenario fields:
-``step_s``, ``controller``, ``controller_parameters.IN_scale``,
+``step_s``, ``mode``, ``controller_parameters.IN_scale``,
 ``disturbance_params.force_n[0]``, ``plant_parameters.m_payload``, ``noise.qdd``,
 ``noise_seed`` ...
 
@@ -114,8 +114,11 @@ def set_path(scenario: Scenario, path: str, value) -> Scenario:
                          f"{sorted(Scenario.__dataclass_fields__)}")
     name, key, index = m["field"], m["key"], m["index"]
     if key is None and index is None:
+        # another mode is another controller: the run is named after the mode, not after
+        # the base run's controller entry
+        extra = {"controller_name": ""} if name == "mode" else {}
         try:
-            return replace(scenario, **{name: value})
+            return replace(scenario, **{name: value}, **extra)
         except (ScenarioError, TypeError, ValueError) as e:
             raise StudyError(f"axis {path!r} = {value!r}: {e}") from None
     current = copy.deepcopy(getattr(scenario, name))
