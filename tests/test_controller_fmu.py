@@ -59,10 +59,9 @@ def test_dependencies(controller_fmu):
 
 @pytest.mark.parametrize("mode", list(Mode))
 def test_outputs_follow_inputs_without_stepping(controller_fmu, mode):
-    est = {Mode.PD: FuzzyInertia.from_file(DIAGONAL_FILE),
-           Mode.AFCAFL: FuzzyInertia.from_file(DIAGONAL_FILE),
-           Mode.AFCAFL_FULL: FuzzyInertia.from_file(FULL_FILE),
-           Mode.AFC_MODEL: ModelInertia(PAPER_ARM)}[mode]
+    est = {"diagonal": FuzzyInertia.from_file(DIAGONAL_FILE),  # the registry says which
+           "full": FuzzyInertia.from_file(FULL_FILE),
+           "model": ModelInertia(PAPER_ARM)}[mode.spec.estimator]
     with Instance(controller_fmu, "ctrl") as c:
         c.initialize({"mode": mode.value})
         first = random_inputs()
