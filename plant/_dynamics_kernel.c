@@ -5,6 +5,8 @@
  *
  *   accelerations(coeffs, kt, q, qd, current, tau_d, f_tip) -> qdd
  *   advance_rk4(coeffs, kt, q, qd, current, tau_d, f_tip, h, n) -> (q, qd) after n steps of h
+ *   advance_rk4_lag(coeffs, kt, q, qd, current, tau_d, f_tip, h, n, i_a, tau_a)
+ *       -> (q, qd, i_a) after n steps of h with the actuator lag (current: the command)
  *
  * coeffs is plant.params.InertiaCoefficients (a1, a2, a3, b12, b13, b23, l1, l2, l3);
  * vectors are sequences of floats. Errors are Python's: ValueError("math domain error")
@@ -110,11 +112,43 @@ static PyObject *py_advance_rk4(PyObject *self, PyObject *const *args, Py_ssize_
     return Py_BuildValue("(NN)", pq, pqd);
 }
 
+static PyObject *py_advance_rk4_lag(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    Coeffs k;
+    Load u;
+    double q[3], qd[3], ia[3];
+    if (nargs != 11) {
+        PyErr_SetString(PyExc_TypeError, "advance_rk4_lag(coeffs, kt, q, qd, current, tau_d, "
+                                         "f_tip, h, n, i_a, tau_a) takes 11 arguments");
+        return NULL;
+    }
+    if (parse(args, &k, q, qd, &u) < 0) return NULL;
+    double h = PyFloat_AsDouble(args[7]);
+    if (h == -1.0 && PyErr_Occurred()) return NULL;
+    long n = PyLong_AsLong(args[8]);
+    if (n == -1 && PyErr_Occurred()) return NULL;
+    if (floats(args[9], ia, 3, "i_a") < 0) return NULL;
+    double tau_a = PyFloat_AsDouble(args[10]);
+    if (tau_a == -1.0 && PyErr_Occurred()) return NULL;
+    double decay_half, decay;
+    lag_decays(tau_a, h, &decay_half, &decay);
+    for (long i = 0; i < n; i++) {
+        int e = step_rk4_lag(&k, q, qd, ia, &u, h, decay_half, decay);
+        if (e < 0) return raise_for(e), NULL;
+    }
+    return Py_BuildValue("((ddd)(ddd)(ddd))", q[0], q[1], q[2], qd[0], qd[1], qd[2],
+                         ia[0], ia[1], ia[2]);
+}
+
 static PyMethodDef methods[] = {
     {"accelerations", (PyCFunction)(void (*)(void))py_accelerations, METH_FASTCALL,
      "accelerations(coeffs, kt, q, qd, current, tau_d, f_tip) -> qdd"},
     {"advance_rk4", (PyCFunction)(void (*)(void))py_advance_rk4, METH_FASTCALL,
      "advance_rk4(coeffs, kt, q, qd, current, tau_d, f_tip, h, n) -> (q, qd)"},
+    {"advance_rk4_lag", (PyCFunction)(void (*)(void))py_advance_rk4_lag, METH_FASTCALL,
+     "advance_rk4_lag(coeffs, kt, q, qd, current, tau_d, f_tip, h, n, i_a, tau_a) "
+     "-> (q, qd, i_a)"},
     {NULL, NULL, 0, NULL},
 };
 

@@ -7,6 +7,9 @@
  * definition (IEEE arithmetic, the same libm, no contraction into fused multiply-adds: compile
  * with -ffp-contract=off). tests/test_dynamics_kernel.py holds the two bit for bit. Every
  * function returns ARM_OK or an error code (ARM_DOMAIN, ARM_NOT_PD).
+ *
+ * The actuator lag (tau_a > 0, integrate.step_rk4_lag) is a step of its own, step_rk4_lag;
+ * step_rk4 is the ideal current source (tau_a = 0) and stays exactly what it was.
  */
 #ifndef AFCAFL_DYNAMICS_CORE_H
 #define AFCAFL_DYNAMICS_CORE_H
@@ -142,6 +145,51 @@ static int step_rk4(const Coeffs *k, double q[3], double qd[3], const Load *u, d
         double vn = qd[i] + h6 * (a[i] + 2.0 * (b[i] + c[i]) + d[i]);
         q[i] = qn;
         qd[i] = vn;
+    }
+    return 0;
+}
+
+/* The actuator lag: the motor current i_a follows the commanded current I (u->current) through
+ * di_a/dt = (I - i_a) / tau_a. The command is held over a step, so i_a has the closed form
+ * I + (i_a(0) - I) exp(-t / tau_a): the step advances i_a exactly (stable and accurate for any
+ * h / tau_a: no stiffness) and the arm's RK4 stages see the actual current at their times
+ * (0, h/2, h/2, h). decay_half = exp(-(h/2) / tau_a), decay = exp(-h / tau_a), as
+ * integrate.lag_decays. */
+static void lag_decays(double tau_a, double h, double *decay_half, double *decay)
+{
+    *decay_half = exp(-(0.5 * h) / tau_a);
+    *decay = exp(-h / tau_a);
+}
+
+/* one RK4 step of the arm with the lag, as integrate.step_rk4_lag: ia (the actual current,
+ * A) is advanced with q and qd */
+static int step_rk4_lag(const Coeffs *k, double q[3], double qd[3], double ia[3], const Load *u,
+                        double h, double decay_half, double decay)
+{
+    double a[3], b[3], c[3], d[3], qb[3], vb[3], qc[3], vc[3], qe[3], ve[3];
+    Load ua = *u, ub = *u, ue = *u;  /* the loads at the stage times: the actual current */
+    double hh = 0.5 * h;
+    int e;
+    for (int i = 0; i < 3; i++) {
+        double gap = ia[i] - u->current[i];
+        ua.current[i] = ia[i];
+        ub.current[i] = u->current[i] + gap * decay_half;
+        ue.current[i] = u->current[i] + gap * decay;
+    }
+    if ((e = joint_accelerations(k, q, qd, &ua, a)) < 0) return e;
+    for (int i = 0; i < 3; i++) { qb[i] = q[i] + hh * qd[i]; vb[i] = qd[i] + hh * a[i]; }
+    if ((e = joint_accelerations(k, qb, vb, &ub, b)) < 0) return e;
+    for (int i = 0; i < 3; i++) { qc[i] = q[i] + hh * vb[i]; vc[i] = qd[i] + hh * b[i]; }
+    if ((e = joint_accelerations(k, qc, vc, &ub, c)) < 0) return e;
+    for (int i = 0; i < 3; i++) { qe[i] = q[i] + h * vc[i]; ve[i] = qd[i] + h * c[i]; }
+    if ((e = joint_accelerations(k, qe, ve, &ue, d)) < 0) return e;
+    double h6 = h / 6.0;
+    for (int i = 0; i < 3; i++) {
+        double qn = q[i] + h6 * (qd[i] + 2.0 * (vb[i] + vc[i]) + ve[i]);
+        double vn = qd[i] + h6 * (a[i] + 2.0 * (b[i] + c[i]) + d[i]);
+        q[i] = qn;
+        qd[i] = vn;
+        ia[i] = ue.current[i];
     }
     return 0;
 }

@@ -33,6 +33,10 @@ class ArmParameters:
         means point masses at the distal ends (the SPEC's model).
     inertia_kgm2 : each link's rotational inertia about its centre of mass (kg.m2), >= 0.
     kt_nm_per_a : motor torque constant Kt (N.m/A), > 0.
+    tau_a_s : time constant of the actuator lag (s), >= 0: the motor current i_a follows the
+        commanded current I through di_a/dt = (I - i_a) / tau_a_s, and the motor torque is
+        Kt i_a. 0 (the default) is the ideal current source: the torque is Kt I, and the
+        state is (q, qd) alone (see integrate.advance_lagged for tau_a_s > 0).
     """
 
     lengths_m: Triple = (0.25, 0.2236, 0.2)
@@ -41,6 +45,7 @@ class ArmParameters:
     com_m: Triple | None = None
     inertia_kgm2: Triple = (0.0, 0.0, 0.0)
     kt_nm_per_a: float = 0.263
+    tau_a_s: float = 0.0
     _coeffs: "InertiaCoefficients" = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -68,7 +73,7 @@ def uniform_rods(**overrides) -> ArmParameters:
         lengths_m=base.lengths_m, masses_kg=base.masses_kg, payload_kg=base.payload_kg,
         com_m=tuple(l / 2 for l in base.lengths_m),
         inertia_kgm2=tuple(m * l * l / 12 for m, l in zip(base.masses_kg, base.lengths_m)),
-        kt_nm_per_a=base.kt_nm_per_a,
+        kt_nm_per_a=base.kt_nm_per_a, tau_a_s=base.tau_a_s,
     )
 
 
@@ -98,6 +103,7 @@ def validate(arm: ArmParameters) -> None:
     _check("m_payload", arm.payload_kg, nonnegative=True)
     _check("inertia", arm.inertia_kgm2, nonnegative=True)
     _check("Kt", arm.kt_nm_per_a, positive=True)
+    _check("tau_a", arm.tau_a_s, nonnegative=True)
     if arm.com_m is not None:
         if len(arm.com_m) != 3:
             raise ParameterError(f"com_m needs 3 values, got {arm.com_m!r}")
