@@ -4,7 +4,7 @@ import math
 from fmus.framework import Choices, FmuModel, NonFiniteInputs, ParameterError, StepRejected, Var
 from plant import PAPER_ARM, ArmParameters, Inputs
 from plant.integrate import (MAX_EVALUATIONS, SOLVERS, IntegrationError, SolverUnavailable,
-                             advance, joint_accelerations, require_solver)
+                             advance, advance_lagged, joint_accelerations, require_solver)
 from plant.kinematics import start_configuration, tip_terms
 from plant.params import ParameterError as ArmParameterError
 
@@ -18,15 +18,21 @@ SOLVER = Choices("Solver", (
 ), "ODE solver used inside each communication step")
 assert tuple(n for n, _ in SOLVER.items) == SOLVERS
 ARM_PARAMETERS = ("l", "m", "m_payload", "Kt")
+ZERO_A = (0.0, 0.0, 0.0)  # the motor current at the start with the actuator lag (A)
 
 
 class ThreeLinkArm(FmuModel):
     MODEL_NAME = "ThreeLinkArm"
     VERSION = VERSION
     DESCRIPTION = ("Rigid three-link horizontal planar arm, point masses at the distal link "
-                   "ends, current-driven motors; inputs held constant over a step.")
+                   "ends, current-driven motors (optionally with a first-order current lag); "
+                   "inputs held constant over a step.")
     USER_ERRORS = FmuModel.USER_ERRORS + (ArmParameterError,)
     EAGER_OUTPUTS = True  # a master reads q, qd and the tip after every step
+    # The ModelStructure is static, the same for every parameter value: qdd and tau are
+    # declared to depend directly on I, true for tau_a = 0 (tau = Kt I). With tau_a > 0 they
+    # depend on I only through the state (the actual current i_a), so the declared
+    # dependencies are a superset there (allowed: FMI 2.0 lists dependencies that may exist).
     VARIABLES = (
         Var("I", "input", "armature current of the joint motor", declared_type="Current",
             start=0.0, size=3),
@@ -40,10 +46,10 @@ class ThreeLinkArm(FmuModel):
             init_depends_on=("qd0",), elementwise=True),
         Var("qdd", "output", "joint acceleration (accelerometer)",
             declared_type="AngularAcceleration", size=3, depends_on=INPUTS,
-            init_depends_on=INPUTS + ARM_PARAMETERS + ("q0", "qd0")),
-        Var("tau", "output", "applied motor torque Kt*I (torque sensor)",
-            declared_type="Torque", size=3, depends_on=("I",), elementwise=True,
-            init_depends_on=("I", "Kt")),
+            init_depends_on=INPUTS + ARM_PARAMETERS + ("q0", "qd0", "tau_a")),
+        Var("tau", "output", "applied motor torque Kt*i_a (torque sensor; the actual current "
+            "i_a is I when tau_a = 0)", declared_type="Torque", size=3, depends_on=("I",),
+            elementwise=True, init_depends_on=("I", "Kt", "tau_a")),
         Var("x", "output", "tip position x", declared_type="Length",
             init_depends_on=("l", "q0")),
         Var("y", "output", "tip position y", declared_type="Length",
@@ -75,6 +81,10 @@ class ThreeLinkArm(FmuModel):
             "most right-hand-side evaluations of an adaptive solver in one communication "
             "step (beyond: the step is discarded)", type="Integer", start=MAX_EVALUATIONS,
             min=1),
+        # last of the Reals: the value references of the variables before it stay as they were
+        Var("tau_a", "parameter", "time constant of the actuator lag: the motor current "
+            "follows I through di_a/dt = (I - i_a)/tau_a from i_a = 0 at the start; 0 = an "
+            "ideal current source (i_a = I)", declared_type="Time", start=0.0, min=0.0),
     )
 
     def __init__(self, **kwargs):
@@ -89,6 +99,8 @@ class ThreeLinkArm(FmuModel):
     def clear_state(self):
         self.arm = PAPER_ARM
         self.q, self.qd = Q0, (0.0, 0.0, 0.0)
+        self.i_a = ZERO_A  # the actual motor current (A): the state with tau_a > 0
+        self.lagged = False  # tau_a > 0 (set from the parameters by _configure)
         self._shown = self._shown_qd = None  # the (q, qd) whose outputs are in the buffer
         self._held = (None, None)  # the last input values read and their Inputs
 
@@ -96,7 +108,8 @@ class ThreeLinkArm(FmuModel):
         """Validate the parameters and build the arm and solver settings from them."""
         v = self.value
         self.arm = ArmParameters(lengths_m=v("l"), masses_kg=v("m"), payload_kg=v("m_payload"),
-                                 kt_nm_per_a=v("Kt"))
+                                 kt_nm_per_a=v("Kt"), tau_a_s=v("tau_a"))
+        self.lagged = self.arm.tau_a_s > 0
         for name in ("q0", "qd0"):
             for i, x in enumerate(v(name), start=1):
                 if not math.isfinite(x):
@@ -118,6 +131,7 @@ class ThreeLinkArm(FmuModel):
     def initialize(self):
         self._configure()
         self.q, self.qd = self.value("q0"), self.value("qd0")
+        self.i_a = ZERO_A  # with the lag, the motors start at rest (see the README)
 
     def _inputs(self) -> Inputs:
         """The inputs held; NonFiniteInputs if any is not finite."""
@@ -142,6 +156,8 @@ class ThreeLinkArm(FmuModel):
 
     def _write(self, u: Inputs):
         arm, q, qd = self.arm, self.q, self.qd
+        if self.lagged:  # the torque of the actual current
+            u = Inputs(self.i_a, u.tau_d, u.f_tip)
         kt, i = arm.kt_nm_per_a, u.current
         qdd_tau = joint_accelerations(arm, q, qd, u) + (kt * i[0], kt * i[1], kt * i[2])
         if self._shown is q and self._shown_qd is qd:
@@ -157,19 +173,27 @@ class ThreeLinkArm(FmuModel):
         except NonFiniteInputs as e:
             raise self.reject_step(e, t, h) from None
         try:
-            self.q, self.qd = advance(self.arm, self.q, self.qd, inputs, h, self.solver,
-                                      **self.solver_options)
+            if self.lagged:
+                self.q, self.qd, self.i_a = advance_lagged(
+                    self.arm, self.q, self.qd, self.i_a, inputs, h, self.solver,
+                    **self.solver_options)
+            else:
+                self.q, self.qd = advance(self.arm, self.q, self.qd, inputs, h, self.solver,
+                                          **self.solver_options)
         except IntegrationError as e:
             raise StepRejected(f"{e.cause}, at t = {t + e.at_s:.9g} s (in the step from "
                                f"{t:.9g} s to {t + h:.9g} s)") from None
 
     def internal_state(self):
-        return {"q": self.q, "qd": self.qd}
+        # i_a: the actual motor current (A), part of the state with tau_a > 0 (with tau_a = 0
+        # it stays 0 and is not used)
+        return {"q": self.q, "qd": self.qd, "i_a": self.i_a}
 
     def restore_internal_state(self, state):
         if self.mode in ("initialization", "step", "terminated"):
             self._configure()
         self.q, self.qd = tuple(state["q"]), tuple(state["qd"])
+        self.i_a = tuple(state["i_a"])
 
 
 
