@@ -71,6 +71,13 @@ class Scenario:
                 raise ScenarioError(f"start = 'on_path' sets q0 and qd0 from the reference; "
                                     f"remove {', '.join(given)} from plant_parameters or use "
                                     "start = 'rest'")
+        if "tau_a" in self.plant_parameters:  # the actuator lag's time constant (s)
+            tau_a = self.plant_parameters["tau_a"]
+            if not (isinstance(tau_a, (int, float)) and not isinstance(tau_a, bool)
+                    and math.isfinite(tau_a) and tau_a >= 0):
+                raise ScenarioError(f"plant_parameters.tau_a = {tau_a!r} must be a finite "
+                                    "number >= 0 s (the actuator lag's time constant; 0 = "
+                                    "an ideal current source)")
         if self.settle_s is not None and not (
                 isinstance(self.settle_s, (int, float)) and not isinstance(self.settle_s, bool)
                 and 0 <= self.settle_s < self.t_end_s):
