@@ -86,6 +86,8 @@ def test_forward_dynamics_inverts_rnea_with_external_loads():
     (dict(payload_kg=float("nan")), "m_payload = nan is not finite"),
     (dict(kt_nm_per_a=0.0), "Kt = 0.0 must be > 0"),
     (dict(inertia_kgm2=(0, -1, 0)), r"inertia\[2\] = -1.0 must be >= 0"),
+    (dict(tau_a_s=-1e-4), "tau_a = -0.0001 must be >= 0"),
+    (dict(tau_a_s=float("inf")), "tau_a = inf is not finite"),
 ])
 def test_bad_parameters_are_named(kwargs, match):
     with pytest.raises(ParameterError, match=match):

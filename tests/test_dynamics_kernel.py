@@ -11,7 +11,9 @@ import pytest
 
 from plant import PAPER_ARM, ArmParameters, Inputs
 from plant import integrate
-from plant.integrate import advance, joint_accelerations, joint_accelerations_py, step_rk4
+from plant.integrate import (advance, advance_lagged, joint_accelerations,
+                             joint_accelerations_py, lag_decays, python_definition, step_rk4,
+                             step_rk4_lag)
 
 kernel = integrate._kernel
 RNG = np.random.default_rng(17)
@@ -53,6 +55,38 @@ def test_rk4_steps_are_bit_identical(arm):
         assert got == want
 
 
+@pytest.mark.parametrize("arm", ARMS, ids=("paper", "other"))
+def test_rk4_steps_with_the_actuator_lag_are_bit_identical(arm):
+    """dynamics_core.h's step_rk4_lag (and its lag_decays) against integrate.step_rk4_lag:
+    the same doubles, for time constants from far below to far above the step."""
+    from dataclasses import replace
+    for _ in range(300):
+        q, qd, u = random_case()
+        i_a = tuple(RNG.normal(size=3).tolist())
+        tau_a = float(10.0 ** RNG.uniform(-7, -1))
+        h, n = float(RNG.uniform(1e-5, 1e-3)), int(RNG.integers(1, 12))
+        want = (q, qd, i_a)
+        for _ in range(n):
+            want = step_rk4_lag(replace(arm, tau_a_s=tau_a), *want[:2], want[2], u, h,
+                                *lag_decays(tau_a, h))
+        got = kernel.advance_rk4_lag(arm.coeffs, arm.kt_nm_per_a, q, qd, *u, h, n, i_a, tau_a)
+        assert got == want
+
+
+def test_advance_lagged_is_the_python_definition_bit_for_bit():
+    from dataclasses import replace
+    arm = replace(PAPER_ARM, tau_a_s=3e-4)
+    q, qd, u = random_case()
+    i_a = (0.2, -0.1, 0.4)
+    got = advance_lagged(arm, q, qd, i_a, u, 0.05, max_substep_s=1e-4)   # 500 sub-steps
+    with python_definition():
+        assert advance_lagged(arm, q, qd, i_a, u, 0.05, max_substep_s=1e-4) == got
+    want = (q, qd, i_a)
+    for _ in range(500):
+        want = step_rk4_lag(arm, *want[:2], want[2], u, 0.05 / 500, *lag_decays(3e-4, 1e-4))
+    assert got == want
+
+
 def test_advance_uses_the_kernel_for_rk4_and_matches_a_long_python_run():
     q, qd, u = random_case()
     got = advance(PAPER_ARM, q, qd, u, 0.05, max_substep_s=1e-4)     # 500 sub-steps
@@ -77,3 +111,11 @@ def test_errors_are_pythons():
         kernel.accelerations(arm.coeffs, 1.0, (0.0, 0.0), (0.0,) * 3, *u)
     with pytest.raises(TypeError, match="7 arguments"):
         kernel.accelerations(arm.coeffs, 1.0)
+    with pytest.raises(TypeError, match="11 arguments"):
+        kernel.advance_rk4_lag(arm.coeffs, 1.0, (0.0,) * 3, (0.0,) * 3, *u, 1e-4, 1)
+    with pytest.raises(ValueError, match="i_a: expected 3 values, got 2"):
+        kernel.advance_rk4_lag(arm.coeffs, 1.0, (0.0,) * 3, (0.0,) * 3, *u, 1e-4, 1,
+                               (0.0, 0.0), 1e-3)
+    with pytest.raises(ValueError, match="math domain error"):
+        kernel.advance_rk4_lag(arm.coeffs, 1.0, (0.0, math.inf, 0.0), (0.0,) * 3, *u, 1e-4, 1,
+                               (0.0,) * 3, 1e-3)

@@ -47,6 +47,19 @@ def test_adaptive_solvers_agree_with_rk4():
         np.testing.assert_allclose(np.r_[q, qd], ref, atol=1e-7)
 
 
+@pytest.mark.parametrize("solver", ["rk4", "dop853", "lsoda"])
+def test_tau_a_zero_is_the_ideal_current_source_of_before(solver):
+    """tau_a = 0 (the default) is the arm of before the actuator lag: the same parameters,
+    and advance the same code (the numbers of before: test_regression.py)."""
+    from dataclasses import replace
+    from plant import ArmParameters
+    arm = replace(PAPER_ARM, tau_a_s=0.0)
+    assert arm == PAPER_ARM == ArmParameters(tau_a_s=0)
+    u = Inputs(current=(0.4, -0.2, 0.1), tau_d=(0.01, 0, -0.02), f_tip=(0.5, -0.3))
+    assert advance(arm, Q0_, QD0_, u, 1e-3, solver) == advance(PAPER_ARM, Q0_, QD0_, u, 1e-3,
+                                                                 solver)
+
+
 def test_unknown_solver():
     with pytest.raises(ValueError, match="unknown solver"):
         advance(PAPER_ARM, tuple(Q0), tuple(QD0), Inputs(), 1e-3, solver="euler")

@@ -24,7 +24,8 @@ CONTRACT = {
     "parameter": {"l[1]", "l[2]", "l[3]", "m[1]", "m[2]", "m[3]", "m_payload", "Kt",
                   "q0[1]", "q0[2]", "q0[3]", "qd0[1]", "qd0[2]", "qd0[3]",
                   # integrator settings
-                  "solver", "max_substep", "rtol", "atol", "max_evaluations"},
+                  "solver", "max_substep", "rtol", "atol", "max_evaluations",
+                  "tau_a"},  # the actuator lag (issue 14)
 }
 
 
@@ -119,7 +120,21 @@ def test_model_structure_dependencies(plant_fmu):
     deps = load(plant_fmu).direct_dependencies()
     assert deps["q[1]"] == [] and deps["x"] == [] and deps["yd"] == []
     assert sorted(deps["qdd[2]"]) == sorted(INPUTS)
-    assert deps["tau[2]"] == ["I[2]"]
+    assert deps["tau[2]"] == ["I[2]"]  # true for tau_a = 0; a superset with the lag
+
+
+def test_initial_unknowns_name_tau_a(plant_fmu):
+    """tau and qdd at initialization depend on tau_a (tau = Kt I with tau_a = 0, Kt i_a(0) =
+    0 with the lag)."""
+    from fmpy import read_model_description
+    md = read_model_description(str(plant_fmu))
+    initial = {u.variable.name: sorted(d.name for d in u.dependencies)
+               for u in md.initialUnknowns}
+    assert initial["tau[2]"] == sorted(["I[2]", "Kt", "tau_a"])
+    assert "tau_a" in initial["qdd[1]"] and "tau_a" not in initial["q[1]"]
+    tau_a = md.modelVariables[[v.name for v in md.modelVariables].index("tau_a")]
+    assert (tau_a.causality, tau_a.variability, tau_a.declaredType.name, tau_a.unit,
+            tau_a.min, tau_a.start) == ("parameter", "fixed", "Time", "s", "0.0", "0.0")
 
 
 def test_fmpy_validate_finds_no_problems(plant_fmu):
@@ -138,6 +153,8 @@ def _error_text(instance):
     ("q0[3]", float("nan"), "q0[3] = nan is not finite"),
     ("max_substep", 0.0, "max_substep = 0.0 must be positive"),
     ("solver", 7, "solver = 7 is not a valid Solver"),
+    ("tau_a", -1e-3, "tau_a = -0.001 must be >= 0"),
+    ("tau_a", float("inf"), "tau_a = inf is not finite"),
 ])
 def test_bad_parameter_is_fmi2Error_naming_it(plant_fmu, name, value, text):
     with Instance(plant_fmu, "arm") as arm:
