@@ -25,7 +25,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from harness.fmu import FmuError, Instance
+from harness.engine.fmu import FmuError, Instance
 from plant import PAPER_ARM, SOLVERS, Inputs, advance
 from plant.integrate import (IntegrationError, advance_lagged, lag_decays, lagged_current,
                              python_definition, step_rk4_lag)
@@ -357,7 +357,7 @@ def test_bad_tau_a_is_fmi2Error_naming_it(plant_fmu, value, text):
 
 @pytest.mark.parametrize("value", [-1e-3, float("nan"), float("inf"), "1 ms", True])
 def test_bad_tau_a_in_a_scenario_is_refused_naming_the_field(value):
-    from harness.scenario import Scenario, ScenarioError
+    from harness.experiment.scenario import Scenario, ScenarioError
     with pytest.raises(ScenarioError, match=r"^plant_parameters.tau_a = .* must be a finite "
                                             r"number >= 0 s") as e:
         Scenario(plant_parameters={"tau_a": value})
@@ -367,7 +367,7 @@ def test_bad_tau_a_in_a_scenario_is_refused_naming_the_field(value):
 
 
 def test_bad_tau_a_in_a_campaign_file_stops_the_cli_before_any_run(tmp_path):
-    from harness.scenario import PAPER_CAMPAIGN
+    from harness.experiment.scenario import PAPER_CAMPAIGN
     text = PAPER_CAMPAIGN.read_text().replace(
         "controller_parameters = { Kp = 800.0, Kd = 600.0 }",
         "controller_parameters = { Kp = 800.0, Kd = 600.0 }\nplant_parameters = { tau_a = -1e-4 }")
@@ -391,10 +391,10 @@ def test_bad_tau_a_in_a_campaign_file_stops_the_cli_before_any_run(tmp_path):
 def test_closed_loop_runs_with_a_lag(coupling):
     """A short AFCAFL run with tau_a = 1 ms: the master's loop solver copes with the loop
     that the lag breaks (strong: tau and qdd no longer move with I within the point)."""
-    from harness.runner import run_scenario
-    from harness.scenario import Scenario
+    from harness.experiment.runner import run_scenario
+    from harness.experiment.scenario import Scenario
     controller = "afcafl" if coupling == "strong" else "afcafl_full"
-    s = Scenario(disturbance="pulse", controller=controller, coupling=coupling, t_end_s=0.05,
+    s = Scenario(disturbance="pulse", mode=controller, coupling=coupling, t_end_s=0.05,
                  plant_parameters={"tau_a": 1e-3})
     _, r = run_scenario(s)
     assert not r.diverged
