@@ -87,22 +87,32 @@ static PyObject *py_accelerations(PyObject *self, PyObject *const *args, Py_ssiz
     return triple(out);
 }
 
+/* the arguments both advance functions start with: (coeffs, kt, q, qd, current, tau_d,
+ * f_tip, h, n) */
+static int parse_advance(PyObject *const *args, Coeffs *k, double q[3], double qd[3], Load *u,
+                         double *h, long *n)
+{
+    if (parse(args, k, q, qd, u) < 0) return -1;
+    *h = PyFloat_AsDouble(args[7]);
+    if (*h == -1.0 && PyErr_Occurred()) return -1;
+    *n = PyLong_AsLong(args[8]);
+    if (*n == -1 && PyErr_Occurred()) return -1;
+    return 0;
+}
+
 static PyObject *py_advance_rk4(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)self;
     Coeffs k;
     Load u;
-    double q[3], qd[3];
+    double q[3], qd[3], h;
+    long n;
     if (nargs != 9) {
         PyErr_SetString(PyExc_TypeError, "advance_rk4(coeffs, kt, q, qd, current, tau_d, "
                                          "f_tip, h, n) takes 9 arguments");
         return NULL;
     }
-    if (parse(args, &k, q, qd, &u) < 0) return NULL;
-    double h = PyFloat_AsDouble(args[7]);
-    if (h == -1.0 && PyErr_Occurred()) return NULL;
-    long n = PyLong_AsLong(args[8]);
-    if (n == -1 && PyErr_Occurred()) return NULL;
+    if (parse_advance(args, &k, q, qd, &u, &h, &n) < 0) return NULL;
     for (long i = 0; i < n; i++) {
         int e = step_rk4(&k, q, qd, &u, h);
         if (e < 0) return raise_for(e), NULL;
@@ -117,17 +127,14 @@ static PyObject *py_advance_rk4_lag(PyObject *self, PyObject *const *args, Py_ss
     (void)self;
     Coeffs k;
     Load u;
-    double q[3], qd[3], ia[3];
+    double q[3], qd[3], ia[3], h;
+    long n;
     if (nargs != 11) {
         PyErr_SetString(PyExc_TypeError, "advance_rk4_lag(coeffs, kt, q, qd, current, tau_d, "
                                          "f_tip, h, n, i_a, tau_a) takes 11 arguments");
         return NULL;
     }
-    if (parse(args, &k, q, qd, &u) < 0) return NULL;
-    double h = PyFloat_AsDouble(args[7]);
-    if (h == -1.0 && PyErr_Occurred()) return NULL;
-    long n = PyLong_AsLong(args[8]);
-    if (n == -1 && PyErr_Occurred()) return NULL;
+    if (parse_advance(args, &k, q, qd, &u, &h, &n) < 0) return NULL;
     if (floats(args[9], ia, 3, "i_a") < 0) return NULL;
     double tau_a = PyFloat_AsDouble(args[10]);
     if (tau_a == -1.0 && PyErr_Occurred()) return NULL;

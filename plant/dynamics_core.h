@@ -126,19 +126,21 @@ static int joint_accelerations(const Coeffs *k, const double q[3], const double 
     return accelerations(k, q, qd, tau, out);
 }
 
-/* one classical Runge-Kutta step, as integrate.step_rk4 */
-static int step_rk4(const Coeffs *k, double q[3], double qd[3], const Load *u, double h)
+/* the RK4 step with the loads of its stages at 0 (ua), h/2 (ub, two stages) and h (ue), as
+ * integrate._rk4 */
+static int rk4(const Coeffs *k, double q[3], double qd[3], const Load *ua, const Load *ub,
+               const Load *ue, double h)
 {
     double a[3], b[3], c[3], d[3], qb[3], vb[3], qc[3], vc[3], qe[3], ve[3];
     double hh = 0.5 * h;
     int e;
-    if ((e = joint_accelerations(k, q, qd, u, a)) < 0) return e;
+    if ((e = joint_accelerations(k, q, qd, ua, a)) < 0) return e;
     for (int i = 0; i < 3; i++) { qb[i] = q[i] + hh * qd[i]; vb[i] = qd[i] + hh * a[i]; }
-    if ((e = joint_accelerations(k, qb, vb, u, b)) < 0) return e;
+    if ((e = joint_accelerations(k, qb, vb, ub, b)) < 0) return e;
     for (int i = 0; i < 3; i++) { qc[i] = q[i] + hh * vb[i]; vc[i] = qd[i] + hh * b[i]; }
-    if ((e = joint_accelerations(k, qc, vc, u, c)) < 0) return e;
+    if ((e = joint_accelerations(k, qc, vc, ub, c)) < 0) return e;
     for (int i = 0; i < 3; i++) { qe[i] = q[i] + h * vc[i]; ve[i] = qd[i] + h * c[i]; }
-    if ((e = joint_accelerations(k, qe, ve, u, d)) < 0) return e;
+    if ((e = joint_accelerations(k, qe, ve, ue, d)) < 0) return e;
     double h6 = h / 6.0;
     for (int i = 0; i < 3; i++) {
         double qn = q[i] + h6 * (qd[i] + 2.0 * (vb[i] + vc[i]) + ve[i]);
@@ -147,6 +149,12 @@ static int step_rk4(const Coeffs *k, double q[3], double qd[3], const Load *u, d
         qd[i] = vn;
     }
     return 0;
+}
+
+/* one classical Runge-Kutta step, as integrate.step_rk4 */
+static int step_rk4(const Coeffs *k, double q[3], double qd[3], const Load *u, double h)
+{
+    return rk4(k, q, qd, u, u, u, h);
 }
 
 /* The actuator lag: the motor current i_a follows the commanded current I (u->current) through
@@ -166,31 +174,16 @@ static void lag_decays(double tau_a, double h, double *decay_half, double *decay
 static int step_rk4_lag(const Coeffs *k, double q[3], double qd[3], double ia[3], const Load *u,
                         double h, double decay_half, double decay)
 {
-    double a[3], b[3], c[3], d[3], qb[3], vb[3], qc[3], vc[3], qe[3], ve[3];
     Load ua = *u, ub = *u, ue = *u;  /* the loads at the stage times: the actual current */
-    double hh = 0.5 * h;
-    int e;
     for (int i = 0; i < 3; i++) {
         double gap = ia[i] - u->current[i];
         ua.current[i] = ia[i];
         ub.current[i] = u->current[i] + gap * decay_half;
         ue.current[i] = u->current[i] + gap * decay;
     }
-    if ((e = joint_accelerations(k, q, qd, &ua, a)) < 0) return e;
-    for (int i = 0; i < 3; i++) { qb[i] = q[i] + hh * qd[i]; vb[i] = qd[i] + hh * a[i]; }
-    if ((e = joint_accelerations(k, qb, vb, &ub, b)) < 0) return e;
-    for (int i = 0; i < 3; i++) { qc[i] = q[i] + hh * vb[i]; vc[i] = qd[i] + hh * b[i]; }
-    if ((e = joint_accelerations(k, qc, vc, &ub, c)) < 0) return e;
-    for (int i = 0; i < 3; i++) { qe[i] = q[i] + h * vc[i]; ve[i] = qd[i] + h * c[i]; }
-    if ((e = joint_accelerations(k, qe, ve, &ue, d)) < 0) return e;
-    double h6 = h / 6.0;
-    for (int i = 0; i < 3; i++) {
-        double qn = q[i] + h6 * (qd[i] + 2.0 * (vb[i] + vc[i]) + ve[i]);
-        double vn = qd[i] + h6 * (a[i] + 2.0 * (b[i] + c[i]) + d[i]);
-        q[i] = qn;
-        qd[i] = vn;
-        ia[i] = ue.current[i];
-    }
+    int e = rk4(k, q, qd, &ua, &ub, &ue, h);
+    if (e < 0) return e;
+    for (int i = 0; i < 3; i++) ia[i] = ue.current[i];
     return 0;
 }
 

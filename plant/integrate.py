@@ -128,20 +128,26 @@ def step_rk4(arm: ArmParameters, q, qd, inputs: Inputs, h: float):
 
     Written out per joint: this is the inner loop of every plant step (the definition; the
     compiled kernel repeats it operation for operation)."""
+    return _rk4(arm, q, qd, inputs, inputs, inputs, h)
+
+
+def _rk4(arm: ArmParameters, q, qd, ua: Inputs, ub: Inputs, ue: Inputs, h: float):
+    """The RK4 step with the inputs of its stages at 0 (ua), h/2 (ub, two stages) and h
+    (ue): all the same for an ideal current source, the lagged current's otherwise."""
     f = joint_accelerations_py
     q0, q1, q2 = q
     v0, v1, v2 = qd
-    a = f(arm, q, qd, inputs)
+    a = f(arm, q, qd, ua)
     hh = 0.5 * h
     qb = (q0 + hh * v0, q1 + hh * v1, q2 + hh * v2)
     vb = (v0 + hh * a[0], v1 + hh * a[1], v2 + hh * a[2])
-    b = f(arm, qb, vb, inputs)
+    b = f(arm, qb, vb, ub)
     qc = (q0 + hh * vb[0], q1 + hh * vb[1], q2 + hh * vb[2])
     vc = (v0 + hh * b[0], v1 + hh * b[1], v2 + hh * b[2])
-    c = f(arm, qc, vc, inputs)
+    c = f(arm, qc, vc, ub)
     qe = (q0 + h * vc[0], q1 + h * vc[1], q2 + h * vc[2])
     ve = (v0 + h * c[0], v1 + h * c[1], v2 + h * c[2])
-    d = f(arm, qe, ve, inputs)
+    d = f(arm, qe, ve, ue)
     h6 = h / 6.0
     return ((q0 + h6 * (v0 + 2.0 * (vb[0] + vc[0]) + ve[0]),
              q1 + h6 * (v1 + 2.0 * (vb[1] + vc[1]) + ve[1]),
@@ -165,34 +171,14 @@ def step_rk4_lag(arm: ArmParameters, q, qd, i_a, inputs: Inputs, h: float,
     step, (decay_half, decay) = ``lag_decays(arm.tau_a_s, h)``. The arm's stages see the
     actual current at their times (0, h/2, h/2, h), from its closed form; otherwise the
     operations of ``step_rk4``."""
-    f = joint_accelerations_py
     cmd, tau_d, f_tip = inputs
     g0, g1, g2 = i_a[0] - cmd[0], i_a[1] - cmd[1], i_a[2] - cmd[2]
     ua = Inputs((i_a[0], i_a[1], i_a[2]), tau_d, f_tip)
     ub = Inputs((cmd[0] + g0 * decay_half, cmd[1] + g1 * decay_half, cmd[2] + g2 * decay_half),
                 tau_d, f_tip)
     ue = Inputs((cmd[0] + g0 * decay, cmd[1] + g1 * decay, cmd[2] + g2 * decay), tau_d, f_tip)
-    q0, q1, q2 = q
-    v0, v1, v2 = qd
-    a = f(arm, q, qd, ua)
-    hh = 0.5 * h
-    qb = (q0 + hh * v0, q1 + hh * v1, q2 + hh * v2)
-    vb = (v0 + hh * a[0], v1 + hh * a[1], v2 + hh * a[2])
-    b = f(arm, qb, vb, ub)
-    qc = (q0 + hh * vb[0], q1 + hh * vb[1], q2 + hh * vb[2])
-    vc = (v0 + hh * b[0], v1 + hh * b[1], v2 + hh * b[2])
-    c = f(arm, qc, vc, ub)
-    qe = (q0 + h * vc[0], q1 + h * vc[1], q2 + h * vc[2])
-    ve = (v0 + h * c[0], v1 + h * c[1], v2 + h * c[2])
-    d = f(arm, qe, ve, ue)
-    h6 = h / 6.0
-    return ((q0 + h6 * (v0 + 2.0 * (vb[0] + vc[0]) + ve[0]),
-             q1 + h6 * (v1 + 2.0 * (vb[1] + vc[1]) + ve[1]),
-             q2 + h6 * (v2 + 2.0 * (vb[2] + vc[2]) + ve[2])),
-            (v0 + h6 * (a[0] + 2.0 * (b[0] + c[0]) + d[0]),
-             v1 + h6 * (a[1] + 2.0 * (b[1] + c[1]) + d[1]),
-             v2 + h6 * (a[2] + 2.0 * (b[2] + c[2]) + d[2])),
-            ue.current)
+    q_new, qd_new = _rk4(arm, q, qd, ua, ub, ue, h)
+    return q_new, qd_new, ue.current
 
 
 def lagged_current(i_a, command, tau_a_s: float, t: float) -> Vec3:

@@ -16,9 +16,25 @@ import concurrent.futures
 import json
 import os
 import sys
+import threading
 
 import fmpy
+import fmpy.fmi1
 import fmpy.validation
+
+# FMPy changes the process's working directory while it loads an FMU's library (fmi1.py
+# _FMU.__init__, on every platform) and changes it back to what it saw before: from several
+# threads at once one thread can "restore" another's extraction folder, which FMPy then
+# deletes, and every later os.getcwd() fails. That is FMPy's race, not the FMU's: the threads
+# case holds this lock around the library load alone, everything else runs concurrently.
+_LOAD_LOCK = threading.Lock()
+_load = fmpy.fmi1._FMU.__init__
+
+
+def _locked_load(self, *args, **kwargs):
+    with _LOAD_LOCK:
+        _load(self, *args, **kwargs)
+
 
 PLANT_START = {"I[1]": 0.4, "I[2]": -0.2, "I[3]": 0.1, "F_tip[1]": 1.0}
 CONTROLLER_START = {"mode": 3, "qdd[1]": 0.5, "tau[2]": 0.01, "xd_ref": 0.0, "yd_ref": 0.2}
@@ -57,8 +73,12 @@ def threads(plant, controller):
             failures.append(f"{os.path.basename(args[0])}: {e}")
             return None
 
-    with concurrent.futures.ThreadPoolExecutor(4) as pool:
-        threaded = list(pool.map(job, jobs))
+    fmpy.fmi1._FMU.__init__ = _locked_load
+    try:
+        with concurrent.futures.ThreadPoolExecutor(4) as pool:
+            threaded = list(pool.map(job, jobs))
+    finally:
+        fmpy.fmi1._FMU.__init__ = _load
     sequential = [_run(*args) for args in jobs]
     return {"runs": len(jobs), "failures": failures,
             "identical": all(a == b for a, b in zip(threaded, sequential))}
