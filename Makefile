@@ -23,6 +23,7 @@ bench: $(FMUS)
 venv: $(STAMP)
 
 $(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics_core.h controller/_fuzzy_kernel.c \
+          controller/native/fuzzy_eval.c controller/native/fuzzy_eval.h \
           harness/_fmi_calls.c
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
