@@ -33,5 +33,10 @@ $(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics
 $(FMUS) &: $(STAMP) $(FMU_SOURCES)
 	$(BIN)/python -m fmus.build
 
+# the shipped fuzzy systems built into the C controller (the file is committed too)
+controller/native/builtin_systems.c: controller/native/gen_builtin.py controller/data/in_diagonal.fuzzy.json \
+                                     controller/data/in_full.fuzzy.json
+	$(PYTHON) controller/native/gen_builtin.py
+
 clean:
 	rm -rf fmus/build results

@@ -136,19 +136,31 @@ static const char *repr_str(Ctx *c, const char *s, size_t n) {
 
 static const char *repr(Ctx *c, const char *s) { return repr_str(c, s, strlen(s)); }
 
-/* repr(float): the shortest of %.1g .. %.17g that reads back, '.0' when integral */
-static void float_text(double v, char *out, size_t size) {
+/* Python's repr(float): the shortest digits that read back, fixed notation for decimal
+ * exponents -4 to 15, else d.ddde+XX */
+void fzs_repr_float(double v, char *out, size_t size) {
     if (isnan(v)) { snprintf(out, size, "nan"); return; }
     if (isinf(v)) { snprintf(out, size, v > 0 ? "inf" : "-inf"); return; }
-    for (int p = 1; p <= 17; p++) {
-        snprintf(out, size, "%.*g", p, v);
-        if (strtod(out, NULL) == v) break;
+    char e[40];
+    int p = 0;
+    for (; p < 17; p++) {
+        snprintf(e, sizeof e, "%.*e", p, v);
+        if (strtod(e, NULL) == v) break;
     }
-    if (!strpbrk(out, ".en")) {
-        size_t n = strlen(out);
-        if (n + 2 < size) memcpy(out + n, ".0", 3);
+    int exp = atoi(strchr(e, 'e') + 1);
+    if (exp >= -4 && exp < 16) {
+        int decimals = p - exp > 0 ? p - exp : 0;
+        snprintf(out, size, "%.*f", decimals, v);
+        if (!strchr(out, '.')) {
+            size_t n = strlen(out);
+            if (n + 2 < size) memcpy(out + n, ".0", 3);
+        }
+    } else {
+        snprintf(out, size, "%s", e);       /* C writes at least two exponent digits too */
     }
 }
+
+static void float_text(double v, char *out, size_t size) { fzs_repr_float(v, out, size); }
 
 static const char *repr_float(Ctx *c, double v) {
     char t[40];
@@ -211,7 +223,7 @@ typedef struct {
     long long points;
     Term *terms; int n_terms;
     int line;                               /* where the variable starts */
-    int name_line;
+    int name_line, range_line, points_line;
     const char *title;                      /* .fis: its section, "[Input1]" */
 } Var;
 
@@ -280,21 +292,21 @@ static void validate_variable(Ctx *c, const Var *v, const char *role) {
     Buf wb = {0};
     buf_fmt(c, &wb, "%s %s", role, repr(c, v->name));
     const char *where = done(c, &wb);
-    if (!isfinite(v->lo)) fail(c, v->line, "%s: lo must be finite, got %s", where,
+    if (!isfinite(v->lo)) fail(c, v->range_line, "%s: lo must be finite, got %s", where,
                                repr_float(c, v->lo));
-    if (!isfinite(v->hi)) fail(c, v->line, "%s: hi must be finite, got %s", where,
+    if (!isfinite(v->hi)) fail(c, v->range_line, "%s: hi must be finite, got %s", where,
                                repr_float(c, v->hi));
     if (!(v->lo < v->hi))
-        fail(c, v->line, "%s: range [%s, %s] is empty: lo must be less than hi", where,
+        fail(c, v->range_line, "%s: range [%s, %s] is empty: lo must be less than hi", where,
              num(c, v->lo), num(c, v->hi));
     if (v->points < 2 || v->points > MAX_POINTS)
-        fail(c, v->line, "%s: points must be an integer >= 2%s, got %lld", where,
+        fail(c, v->points_line, "%s: points must be an integer >= 2%s, got %lld", where,
              v->points > MAX_POINTS ? " (at most 16777215)" : "", v->points);
     double *u = alloc(c, (size_t)v->points * sizeof(double));
     linspace(v->lo, v->hi, v->points, u);
     for (long long i = 0; i + 1 < v->points; i++)
         if (!(u[i + 1] - u[i] > 0))
-            fail(c, v->line, "%s: %lld points on [%s, %s] repeat values; use fewer points or "
+            fail(c, v->points_line, "%s: %lld points on [%s, %s] repeat values; use fewer points or "
                  "a wider range", where, v->points, num(c, v->lo), num(c, v->hi));
     if (v->n_terms == 0) fail(c, v->line, "%s has no terms", where);
     for (int i = 0; i < v->n_terms; i++) {
@@ -1009,14 +1021,15 @@ static void variable_from(Ctx *c, const JVal *data, const char *where0, Var *var
     var->line = data->line;
     var->name = fstring(&f, "name", NULL, &var->name_len, &var->name_line);
     f.where = where_of(c, "%s (%s)", where0, repr_str(c, var->name, var->name_len));
-    int n, line;
-    double *range = fnumbers(&f, "range", 2, &n, &line);
+    int n;
+    double *range = fnumbers(&f, "range", 2, &n, &var->range_line);
     var->lo = range[0]; var->hi = range[1];
     const JVal *points = fget(&f, "points", 1);
     if (points->type != J_NUMBER || !points->is_int)
         fail(c, points->line, "%s: 'points' must be an integer, got %s", f.where,
              jtype(c, points));
     var->points = points->int_ok ? points->integer : LLONG_MAX;
+    var->points_line = points->line;
     const JVal *terms = flist(&f, "terms");
     var->n_terms = terms->count;
     var->terms = alloc(c, (size_t)(terms->count + 1) * sizeof(Term));
@@ -1581,6 +1594,7 @@ static void fis_variable(Ctx *c, Section *s, Var *var) {
     double *bounds = fis_numbers(c, line, "Range", range, &nb);
     if (nb != 2) fail(c, line, "Range must be [lo hi], got %s", range);
     var->lo = bounds[0]; var->hi = bounds[1];
+    var->range_line = line;
     v = svalue(c, s, "NumMFs", NULL, &line);
     long long count = fis_integer(c, line, v, "NumMFs");
     if (count > 100000) fail(c, line, "NumMFs=%lld: too many terms", count);
@@ -1622,6 +1636,7 @@ static void fis_variable(Ctx *c, Section *s, Var *var) {
         }
     }
     var->points = s->has_points ? s->points : DEFAULT_POINTS;
+    var->points_line = s->has_points ? s->points_line : s->line;
 }
 
 /* fis._rule */

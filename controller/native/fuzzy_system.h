@@ -63,6 +63,9 @@ void fzs_inertia(const fzs_estimator *e, const double q[3], double inertia[6], v
 
 void fzs_free(fzs_estimator *e);
 
+/* Python's repr of a float (for messages): 0.1, 800.0, 1e-05, 1e+16, inf, nan */
+void fzs_repr_float(double v, char *out, size_t size);
+
 /* the built-in JSON texts (builtin_systems.c) */
 extern const char fzs_builtin_diagonal_json[];
 extern const size_t fzs_builtin_diagonal_json_size;

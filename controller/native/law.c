@@ -35,23 +35,9 @@ void afc_config_default(afc_config *c) {
     c->jacobian_damping = 1e-2;
 }
 
-/* Python's repr of a float, near enough for messages: the shortest %g that reads back */
-static void float_repr(double v, char *out, size_t size) {
-    if (isnan(v)) { snprintf(out, size, "nan"); return; }
-    if (isinf(v)) { snprintf(out, size, v > 0 ? "inf" : "-inf"); return; }
-    for (int p = 1; p <= 17; p++) {
-        snprintf(out, size, "%.*g", p, v);
-        if (strtod(out, NULL) == v) break;
-    }
-    if (!strpbrk(out, ".e")) {
-        size_t n = strlen(out);
-        if (n + 2 < size) memcpy(out + n, ".0", 3);
-    }
-}
-
 static int bad(char *err, size_t size, const char *name, double v, const char *what) {
     char r[40];
-    float_repr(v, r, sizeof r);
+    fzs_repr_float(v, r, sizeof r);
     if (err && size) snprintf(err, size, "%s = %s %s", name, r, what);
     return AFC_BAD_CONFIG;
 }
@@ -289,7 +275,7 @@ int afc_control(afc_controller *c, const afc_state *s, double t, const afc_input
                 afc_output *out) {
     const afc_config *g = &c->config;
     const double *v = (const double *)(const void *)in;
-    for (int i = 0; i < 16; i++)
+    for (size_t i = 0; i < sizeof *in / sizeof(double); i++)
         if (!isfinite(v[i])) {
             double *o = (double *)(void *)out;
             for (size_t k = 0; k < offsetof(afc_output, damped) / sizeof(double); k++)

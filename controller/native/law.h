@@ -61,7 +61,7 @@ typedef struct {
     double next_sample;             /* when the sampler evaluates IN again (s) */
 } afc_state;
 
-/* the 16 controller inputs, in the FMU's order (also readable as double[16]) */
+/* the 18 controller inputs, in the FMU's order (also readable as double[18]) */
 typedef struct {
     double q[3], qd[3], qdd[3], tau[3];
     double x_ref, y_ref, xd_ref, yd_ref, xdd_ref, ydd_ref;
