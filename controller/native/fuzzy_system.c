@@ -689,7 +689,7 @@ static const char *jstring(JParser *p, size_t *len) {
         }
         unsigned char ch = (unsigned char)p->s[p->at];
         if (ch == '"') { p->at++; break; }
-        if (ch < 0x20) jfail(p, "Invalid control character in a string");
+        if (ch < 0x20) jfail(p, "Invalid control character at");
         if (ch != '\\') {
             size_t run = p->at;
             while (run < p->n && p->s[run] != '"' && p->s[run] != '\\'
@@ -1425,24 +1425,22 @@ static void fis_meta(Ctx *c, int number, const char *text, size_t len, Section *
                  repr_str(c, key, v->key_lens[i]), s->title,
                  s->kind == 0 ? "format, description" : "points, unit, description");
         Buf d = {0};
+        if (item->type == J_STRING) buf_str(c, &d, repr_str(c, item->text, item->len));
+        else jdump(c, &d, item);
+        const char *shown = done(c, &d);
         if (!strcmp(key, "format")
             && !(item->type == J_STRING && strcmp(item->text, FORMAT) == 0)) {
-            fail(c, number, "format %s is not '" FORMAT "'",
-                 item->type == J_STRING ? repr(c, item->text) : (jdump(c, &d, item), done(c, &d)));
+            fail(c, number, "format %s is not '" FORMAT "'", shown);
         }
         if (!strcmp(key, "points")) {
-            if (item->type != J_NUMBER || !item->is_int) {
-                jdump(c, &d, item);
-                fail(c, number, "points must be an integer, got %s", done(c, &d));
-            }
+            if (item->type != J_NUMBER || !item->is_int)
+                fail(c, number, "points must be an integer, got %s", shown);
             s->has_points = 1;
             s->points = item->int_ok ? item->integer : LLONG_MAX;
             s->points_line = number;
         }
-        if ((!strcmp(key, "unit") || !strcmp(key, "description")) && item->type != J_STRING) {
-            jdump(c, &d, item);
-            fail(c, number, "%s must be a string, got %s", key, done(c, &d));
-        }
+        if ((!strcmp(key, "unit") || !strcmp(key, "description")) && item->type != J_STRING)
+            fail(c, number, "%s must be a string, got %s", key, shown);
     }
 }
 
@@ -1485,6 +1483,8 @@ static Section *fis_sections(Ctx *c, const char *text, size_t len, int *n_sectio
     const char *raw;
     while ((raw = next_line(text, len, &at, &raw_len)) != NULL) {
         number++;
+        if (memchr(raw, 0, raw_len))   /* C strings end there: refused (Python reads on) */
+            fail(c, number, "a NUL character in the line");
         char *line = strip_copy(c, raw, raw_len);
         if (raw_len >= strlen(COMMENT) && memcmp(raw, COMMENT, strlen(COMMENT)) == 0) {
             if (!n) fail(c, number, "%%afcafl comment before [System]");
