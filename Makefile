@@ -23,6 +23,7 @@ bench: $(FMUS)
 venv: $(STAMP)
 
 $(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics_core.h controller/_fuzzy_kernel.c \
+          controller/native/fuzzy_eval.c controller/native/fuzzy_eval.h \
           harness/engine/_fmi_calls.c
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
@@ -32,6 +33,11 @@ $(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics
 $(FMUS) &: $(STAMP) $(FMU_SOURCES)
 	$(BIN)/python -m fmus.build
 	$(BIN)/python -m harness.conformance.crosscheck
+
+# the shipped fuzzy systems built into the C controller (the file is committed too)
+controller/native/builtin_systems.c: controller/native/gen_builtin.py controller/data/in_diagonal.fuzzy.json \
+                                     controller/data/in_full.fuzzy.json
+	$(PYTHON) controller/native/gen_builtin.py
 
 clean:
 	rm -rf fmus/build results

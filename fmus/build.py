@@ -141,12 +141,19 @@ def relative_imports(source: str, depth: int, own: set, where: str) -> str:
     return "".join(lines)
 
 
+#: what a Python FMU does not use: C sources (its compiled kernels ship built; the C code of
+#: the standalone FMUs, controller/native/), the tests' reference engine, the rule-base
+#: generator, caches
+NOT_SHIPPED = ("__pycache__", "*.pyc", "*.c", "*.h", "native", "fuzzy_reference.py",
+               "design.py")
+
+
 def _stage(spec: FmuSpec, staging: Path) -> list:
     """Copy the packages the FMU carries (sources only) and the shared glue."""
     files = []
     for pkg in spec.packages:
         dest = staging / pkg
-        shutil.copytree(ROOT / pkg, dest, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        shutil.copytree(ROOT / pkg, dest, ignore=shutil.ignore_patterns(*NOT_SHIPPED))
         files.append(dest)
     glue = staging / "fmus"
     glue.mkdir()
