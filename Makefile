@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/data/* fmus/*.py fmus/native/*.c fmus/native/*.h) harness/conformance/crosscheck.py
+FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/fuzzy/*.py controller/data/* fmus/*.py fmus/native/*.c fmus/native/*.h) harness/conformance/crosscheck.py
 FMUS   := fmus/build/ThreeLinkArm.fmu fmus/build/AfcaflController.fmu
 
 .PHONY: run test fmus bench clean venv
@@ -22,7 +22,7 @@ bench: $(FMUS)
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics_core.h controller/_fuzzy_kernel.c \
+$(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics_core.h controller/fuzzy/_kernel.c \
           controller/native/fuzzy_eval.c controller/native/fuzzy_eval.h \
           harness/engine/_fmi_calls.c
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)

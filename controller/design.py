@@ -162,7 +162,7 @@ def full_system(arm: ArmParameters = PAPER_ARM, trajectory=Circle(), nodes: int 
 
 def main() -> int:
     from .estimators import FuzzyInertia
-    from .fis import write_fis
+    from .fuzzy.fis import write_fis
 
     DATA.mkdir(exist_ok=True)
     for system in (diagonal_system(), full_system()):

@@ -2,7 +2,7 @@
 
 - ``FuzzyInertia`` evaluates a Mamdani fuzzy system of (q1, q2, q3): the paper's diagonal
   IN (outputs IN1, IN2, IN3) or our full symmetric IN (outputs IN11, IN12, IN13, IN22,
-  IN23, IN33). The system is data (controller/data/*.fuzzy.json); the fast evaluator
+  IN23, IN33). The system is data (controller/data/*.fuzzy.json); the compiled evaluator
   computes it, skfuzzy is the reference the tests hold it against.
 - ``ModelInertia`` is IN = H(q) from the plant model: what a perfect estimator gives.
 """
@@ -16,9 +16,7 @@ from plant.dynamics import inertia_terms
 from plant.params import ArmParameters
 
 from .afc import Sym3
-from .fuzzy import FuzzyFileError, FuzzySystem, load_system
-from .fuzzy_compiled import fastest_evaluator
-from .fuzzy_fast import FastEvaluator
+from .fuzzy import CompiledEvaluator, FuzzyFileError, FuzzySystem, load_system
 
 DATA = Path(__file__).resolve().parent / "data"
 DIAGONAL_FILE = DATA / "in_diagonal.fuzzy.json"
@@ -46,8 +44,7 @@ _LOADED: dict = {}   # (file name, sha256 of its bytes) -> FuzzyInertia
 class FuzzyInertia:
     """IN from a fuzzy system with inputs (q1, q2, q3) and diagonal or full outputs."""
 
-    def __init__(self, system: FuzzySystem, compiled: bool = True):
-        """``compiled=False`` uses the numpy FastEvaluator even when the kernel is built."""
+    def __init__(self, system: FuzzySystem):
         names_in = tuple(v.name for v in system.inputs)
         names_out = tuple(v.name for v in system.outputs)
         if names_in != INPUT_NAMES:
@@ -61,13 +58,13 @@ class FuzzyInertia:
                                  f"IN) or {FULL_OUTPUTS} (full IN), got {names_out}")
         self.system = system
         self._order = [names_out.index(n) for n in wanted]
-        self.evaluator = fastest_evaluator(system) if compiled else FastEvaluator(system)
+        self.evaluator = CompiledEvaluator(system)
         self._evaluate = self.evaluator.evaluate
         if self._order == list(range(len(wanted))):
             self.outputs = self._evaluate  # already in our order: no reordering per call
 
     def __reduce__(self):  # the compiled kernel does not pickle; its system does
-        return (FuzzyInertia, (self.system, self.evaluator.backend == "compiled"))
+        return (FuzzyInertia, (self.system,))
 
     @classmethod
     def from_file(cls, path) -> "FuzzyInertia":

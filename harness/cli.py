@@ -113,7 +113,7 @@ def cmd_bench(args) -> int:
                            ("loose", "(b) FMUs + master, loose coupling "),
                            ("direct", "(c) libraries in one loop, loose  "),
                            ("direct_strong", "    libraries in one loop, strong "),
-                           ("direct_python", "    (c) with the Python definitions")):
+                           ("direct_python", "    (c) with the plant's Python definition")):
             print(f"  {label} {u[key]['median']:7.1f} us/step [{u[key]['min']:.1f}-"
                   f"{u[key]['max']:.1f}]  real-time factor {r['rtf'][key]:.2f}")
         q = {k: f"{v['median']:.2f} [{v['min']:.2f}-{v['max']:.2f}]"

@@ -5,8 +5,8 @@ libc and libm only) and driven through ctypes:
 - the law (law.c) against controller.law in all four modes, along the paper's circle and at
   200 random states, with the Td* filter and the IN sampler on and off: 1e-12 relative
   (measured: the same doubles);
-- the readers (fuzzy_system.c) against controller.fuzzy / controller.fis: the same tables
-  as fuzzy_compiled._tables for the shipped files, the built-in systems and random systems
+- the readers (fuzzy_system.c) against controller.fuzzy (system.py, fis.py): the same tables
+  as controller.fuzzy.compiled._tables for the shipped files, the built-in systems and random systems
   written both ways, the same IN at 1000 random q, and one-line errors naming file, line and
   field for bad files.
 """
@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from controller import fuzzy_compiled
+from controller.fuzzy import compiled as fuzzy_compiled
 from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelInertia
-from controller.fis import read_fis
+from controller.fuzzy.fis import read_fis
 from controller.fuzzy import FuzzyFileError, load_system, save_system
-from controller.fuzzy_compiled import CompiledEvaluator
+from controller.fuzzy import CompiledEvaluator
 from controller.law import ControllerConfig, ControllerState, Measurement, Mode, advance, control
 from controller.rmac import PDGains
 from controller.trajectory import Circle, Sample

@@ -186,10 +186,9 @@ def test_the_fmu_evaluates_its_fuzzy_system_compiled(controller_fmu):
         inst.get(["IN[1]"])
         copies = [m for name, m in sys.modules.items()
                   if name.startswith("_afcafl_fmu_AfcaflController")
-                  and name.endswith(".controller.fuzzy_compiled")]
-    assert copies and all(m.AVAILABLE for m in copies)
-    assert all("/resources/afcafl/controller/_fuzzy_kernel." in m._fuzzy_kernel.__file__
-               for m in copies)
+                  and name.endswith(".controller.fuzzy.compiled")]
+    assert copies and all("/resources/afcafl/controller/fuzzy/_kernel." in m._kernel.__file__
+                          for m in copies)
 
 
 def get_with_status(instance, names):

@@ -2,10 +2,10 @@
 import numpy as np
 import pytest
 
-from controller.fis import DEFAULT_POINTS, from_fis_text, read_fis, to_fis_text, write_fis
+from controller.fuzzy.fis import DEFAULT_POINTS, from_fis_text, read_fis, to_fis_text, write_fis
 from controller.fuzzy import FuzzyFileError, load_system, save_system
-from controller.fuzzy_fast import FastEvaluator
-from controller.fuzzy_reference import SkfuzzyEvaluator
+from fuzzy_fast import FastEvaluator
+from fuzzy_reference import SkfuzzyEvaluator
 from test_fuzzy import system_a, system_b, system_c
 
 # As MATLAB's writefis writes it (quoting, spacing, %.15g numbers), AND rules only.

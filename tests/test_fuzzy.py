@@ -1,5 +1,5 @@
-"""controller.fuzzy (data model, validation, JSON files); fuzzy_fast and fuzzy_compiled (two
-algorithms) held to fuzzy_reference (skfuzzy) and to each other.
+"""controller.fuzzy (data model, validation, JSON files) and its compiled evaluator, held to
+skfuzzy (tests/fuzzy_reference.py) and to a second algorithm in numpy (tests/fuzzy_fast.py).
 
 The agreement tests run skfuzzy (the reference, slow) on 1000 random inputs for systems (a)
 and (c) and on 300 for the big system (b), about 15 s in all.
@@ -15,10 +15,10 @@ import pytest
 from controller.fuzzy import (FORMAT, FuzzyFileError, FuzzySystem, MembershipFunction, Rule,
                               Variable, load_system, save_system, system_from_dict,
                               system_to_dict, validate)
-from controller import fuzzy_compiled
-from controller.fuzzy_compiled import CompiledEvaluator, fastest_evaluator
-from controller.fuzzy_fast import FastEvaluator
-from controller.fuzzy_reference import SkfuzzyEvaluator, benchmark, skfuzzy_system
+from controller.fuzzy import compiled as fuzzy_compiled
+from controller.fuzzy import CompiledEvaluator
+from fuzzy_fast import FastEvaluator
+from fuzzy_reference import SkfuzzyEvaluator, benchmark, skfuzzy_system
 
 TOLERANCE = 1e-9
 EVALUATORS = (FastEvaluator, CompiledEvaluator)
@@ -310,15 +310,15 @@ def test_the_two_algorithms_agree_to_round_off():
 
 
 def test_compiled_kernel_is_built_and_used():
-    # pip install builds it; without it everything falls back to the slower numpy evaluator
-    assert fuzzy_compiled.AVAILABLE
-    assert isinstance(fastest_evaluator(system_c()), CompiledEvaluator)
+    # pip install builds it, and the estimators use nothing else (no silent fallback)
+    from controller.estimators import DIAGONAL_FILE, FuzzyInertia
+    assert isinstance(FuzzyInertia(load_system(DIAGONAL_FILE)).evaluator, CompiledEvaluator)
 
 
 def test_compiled_kernel_rejects_inconsistent_tables():
     ints, reals = fuzzy_compiled._tables(system_c())
     names = system_c().input_names
-    Kernel = fuzzy_compiled._fuzzy_kernel.Kernel
+    Kernel = fuzzy_compiled._kernel.Kernel
     Kernel(ints, reals, names).evaluate([1.0, 0.0])            # the tables as built work
     for bad_ints, bad_reals, message in (
             (ints[:-1], reals, "integer table too short"),

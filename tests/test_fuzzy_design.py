@@ -74,6 +74,6 @@ def test_full_in_approximates_h(full):
 
 
 def test_shipped_matlab_exports_match_the_systems():
-    from controller.fis import read_fis
+    from controller.fuzzy.fis import read_fis
     for path in (DIAGONAL_FILE, FULL_FILE):
         assert read_fis(path.with_name(path.name.replace(".fuzzy.json", ".fis"))) == load_system(path)

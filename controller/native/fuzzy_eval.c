@@ -1,7 +1,7 @@
-/* The fuzzy evaluator's core: see fuzzy_eval.h. Moved here from controller/_fuzzy_kernel.c
+/* The fuzzy evaluator's core: see fuzzy_eval.h. Moved here from controller/fuzzy/_kernel.c
  * unchanged in its arithmetic (the same operations in the same order).
  *
- * Same semantics as controller/fuzzy_fast.py (and so skfuzzy's, see controller/fuzzy.py):
+ * Same semantics as tests/fuzzy_fast.py (and so skfuzzy's, see controller/fuzzy/system.py):
  * inputs clipped to their universe and interpolated on the sampled terms, rule firing
  * min(memberships) * weight, a term's cut the max over its rules, each output's universe
  * upsampled with the crossing points of its cut terms, aggregate max(min(cut, mf)), trapezoid

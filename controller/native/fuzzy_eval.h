@@ -1,8 +1,8 @@
 /* The fuzzy evaluator's core in plain C99 (libc + libm, no Python): a Mamdani system held
- * as tables, evaluated with the semantics of controller/fuzzy.py (skfuzzy's).
+ * as tables, evaluated with the semantics of controller/fuzzy/system.py (skfuzzy's).
  *
- * Used by the Python extension controller/_fuzzy_kernel.c (the tables come from
- * controller/fuzzy_compiled.py `_tables`) and by the C controller (controller/native/law.c,
+ * Used by the Python extension controller/fuzzy/_kernel.c (the tables come from
+ * controller/fuzzy/compiled.py `_tables`) and by the C controller (controller/native/law.c,
  * the tables from the C readers in fuzzy_system.c, which build them the same way). One
  * algorithm, one piece of code: both give the same doubles.
  *

@@ -1,9 +1,9 @@
 /* Readers of fuzzy systems in plain C99: see fuzzy_system.h.
  *
  * A file is read into a small model (variables, terms, rules, with the line each came
- * from), validated with the rules and the messages of controller/fuzzy.py `validate` (and
+ * from), validated with the rules and the messages of controller/fuzzy/system.py `validate` (and
  * fis.py's for .fis), then sampled into the evaluator's tables exactly as
- * controller/fuzzy_compiled.py `_tables` does (numpy.linspace universes, skfuzzy's
+ * controller/fuzzy/compiled.py `_tables` does (numpy.linspace universes, skfuzzy's
  * membership functions, numpy.interp slopes, each used output term's positive support and
  * peak). The JSON reader is written here for this format: strict RFC 8259 (as Python's
  * json.loads, which this mirrors: NaN and Infinity refused, duplicate keys refused).
@@ -438,7 +438,7 @@ static void validate(Ctx *c, Model *m) {
     }
 }
 
-/* --- the evaluator's tables, as fuzzy_compiled._tables ---------------------------------- */
+/* --- the evaluator's tables, as compiled._tables ---------------------------------- */
 
 typedef struct { int64_t *p; size_t n, cap; } Ints;
 typedef struct { double *p; size_t n, cap; } Reals;
@@ -475,7 +475,7 @@ static double *sampled(Ctx *c, const Var *v, double *grid) {
     return mf;
 }
 
-/* fuzzy_compiled._slopes: numpy.interp's slope of each cell (0 after the last point) */
+/* compiled._slopes: numpy.interp's slope of each cell (0 after the last point) */
 static double slope_at(const double *grid, const double *m, size_t n, size_t j) {
     return j + 1 < n ? (m[j + 1] - m[j]) / (grid[j + 1] - grid[j]) : 0.0;
 }
@@ -532,7 +532,7 @@ static void build(Ctx *c, const Model *m, fzs_estimator *e) {
                 int_add(c, &ints, -1); int_add(c, &ints, -1); int_add(c, &ints, -1);
                 continue;
             }
-            /* fuzzy_fast.unimodal_peak */
+            /* compiled.unimodal_peak */
             size_t peak = 0;
             for (size_t j = 1; j < n; j++) if (y[j] > y[peak]) peak = j;
             for (size_t j = 0; j < n - 1; j++)
@@ -1239,7 +1239,7 @@ int fzs_read_json(fzs_estimator *e, const char *text, size_t len, const char *or
     return end(&c, e, failed);
 }
 
-/* --- MATLAB .fis (controller/fis.py) --------------------------------------------------- */
+/* --- MATLAB .fis (controller/fuzzy/fis.py) --------------------------------------------------- */
 
 #define COMMENT "%afcafl "
 

@@ -119,12 +119,10 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR)
         return run
 
     def direct(coupling, compiled=True):
-        est = estimator if compiled else FuzzyInertia(estimator.system, compiled=False)
-
-        def run():
+        def run():  # (the fuzzy evaluator is always compiled; the plant's Python definition)
             with contextlib.nullcontext() if compiled else python_definition():
                 t0 = time.perf_counter()
-                n = len(run_direct(config, est, TipPulse(), h_s=1e-4, t_end_s=t_end_s,
+                n = len(run_direct(config, estimator, TipPulse(), h_s=1e-4, t_end_s=t_end_s,
                                    coupling=coupling).t) - 1
                 return n, time.perf_counter() - t0, 0.0
         return run
@@ -178,12 +176,23 @@ def campaign_wall(fmu_dir: Path = FMU_DIR) -> Dict:
 
 
 def fuzzy_evaluation(stock_calls: int = 10) -> Dict[str, dict]:
-    """One fuzzy evaluation of each shipped system: the fast evaluator against skfuzzy's
-    ControlSystemSimulation as skfuzzy ships it, and against our rule-order-cached skfuzzy
-    (the tests' reference), in the same call."""
+    """One fuzzy evaluation of each shipped system: the compiled evaluator against skfuzzy's
+    ControlSystemSimulation as skfuzzy ships it, and against the tests' rule-order-cached
+    skfuzzy and numpy algorithm, in the same call. skfuzzy is a test dependency and the
+    reference lives with the tests (tests/fuzzy_reference.py): this needs a checkout with
+    the test extra installed (`make` installs it)."""
+    import sys
+
     from controller.estimators import DIAGONAL_FILE, FULL_FILE
     from controller.fuzzy import load_system
-    from controller.fuzzy_reference import benchmark
+    tests = Path(__file__).resolve().parents[2] / "tests"
+    if str(tests) not in sys.path:
+        sys.path.insert(0, str(tests))
+    try:
+        from fuzzy_reference import benchmark
+    except ImportError as e:
+        raise RuntimeError(f"the fuzzy benchmark needs the tests' skfuzzy reference ({tests}) "
+                           f"and the test extra (pip install -e '.[test]'): {e}") from None
     out = {}
     for path in (DIAGONAL_FILE, FULL_FILE):
         system = load_system(path)

@@ -1,8 +1,8 @@
-/* The fuzzy evaluator as a Python extension: controller/fuzzy_compiled.py builds the tables,
+/* The fuzzy evaluator as a Python extension: controller/fuzzy/compiled.py builds the tables,
  * the core controller/native/fuzzy_eval.c (plain C, shared with the standalone controller)
  * checks and evaluates them. This file is only the Python glue: buffers in, tuples out.
  *
- * Same semantics as controller/fuzzy_fast.py (and so skfuzzy's, see controller/fuzzy.py);
+ * Same semantics as skfuzzy's (see controller/fuzzy/system.py);
  * the table layout is in controller/native/fuzzy_eval.h.
  */
 #define PY_SSIZE_T_CLEAN
@@ -11,7 +11,7 @@
 #include <stdint.h>
 #include <string.h>
 
-#include "native/fuzzy_eval.h"
+#include "../native/fuzzy_eval.h"
 
 /* inputs and outputs are converted on the stack: evaluate runs no Python code while it
  * uses the kernel's scratch, so threads cannot interleave there */
@@ -144,7 +144,7 @@ static PyType_Slot Kernel_slots[] = {
 };
 
 static PyType_Spec Kernel_spec = {
-    "controller._fuzzy_kernel.Kernel", sizeof(Kernel), 0, Py_TPFLAGS_DEFAULT, Kernel_slots,
+    "controller.fuzzy._kernel.Kernel", sizeof(Kernel), 0, Py_TPFLAGS_DEFAULT, Kernel_slots,
 };
 
 static int module_exec(PyObject *module) {
@@ -157,9 +157,9 @@ static int module_exec(PyObject *module) {
 static PyModuleDef_Slot module_slots[] = {{Py_mod_exec, (void *)module_exec}, {0, NULL}};
 
 static struct PyModuleDef module_def = {
-    PyModuleDef_HEAD_INIT, "_fuzzy_kernel",
+    PyModuleDef_HEAD_INIT, "_kernel",
     "The fuzzy evaluator compiled (see controller/fuzzy_compiled.py).", 0, NULL, module_slots,
     NULL, NULL, NULL,
 };
 
-PyMODINIT_FUNC PyInit__fuzzy_kernel(void) { return PyModuleDef_Init(&module_def); }
+PyMODINIT_FUNC PyInit__kernel(void) { return PyModuleDef_Init(&module_def); }

@@ -1,6 +1,6 @@
 """The reference engine: a FuzzySystem evaluated by scikit-fuzzy's control API (slow).
 
-The tests hold ``fuzzy_fast.FastEvaluator`` and ``fuzzy_compiled.CompiledEvaluator`` against
+The tests hold ``fuzzy_fast.FastEvaluator`` and ``controller.fuzzy.CompiledEvaluator`` against
 ``SkfuzzyEvaluator``; ``benchmark`` times them all in one call. skfuzzy (and networkx, which it imports) are imported on first use.
 """
 from __future__ import annotations
@@ -13,8 +13,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .fuzzy import FuzzySystem, Variable, crisp_inputs, validate
-from .fuzzy_fast import FastEvaluator
+from controller.fuzzy import CompiledEvaluator, FuzzySystem, Variable, crisp_inputs, validate
+from fuzzy_fast import FastEvaluator
 
 
 def skfuzzy_system(system: FuzzySystem, fast_rule_order: bool = True):
@@ -133,17 +133,13 @@ def benchmark(system: FuzzySystem, n: int = 200, repeats: int = 5, n_skfuzzy: in
     (skfuzzy_us / fast_us), build times in ms, the largest absolute and relative differences
     of each from skfuzzy, and stock_us, ratio_stock when asked for.
     """
-    from .fuzzy_compiled import AVAILABLE, CompiledEvaluator
-
     rng = np.random.default_rng(seed)
     lo = np.array([v.lo for v in system.inputs], dtype=float)
     hi = np.array([v.hi for v in system.inputs], dtype=float)
     inputs = rng.uniform(lo, hi, size=(n, len(lo))).tolist()
     n_skfuzzy = max(1, min(n_skfuzzy, n))
 
-    makers = {"numpy": FastEvaluator}
-    if AVAILABLE:
-        makers["compiled"] = CompiledEvaluator
+    makers = {"numpy": FastEvaluator, "compiled": CompiledEvaluator}
     ours, result = {}, {"n": n, "repeats": repeats, "n_skfuzzy": n_skfuzzy}
     for name, make in makers.items():
         start = time.perf_counter()
@@ -171,7 +167,7 @@ def benchmark(system: FuzzySystem, n: int = 200, repeats: int = 5, n_skfuzzy: in
         result[f"{name}_max_abs_diff"] = float(diff.max())
         result[f"{name}_max_rel_diff"] = float((diff / np.maximum(np.abs(theirs), 1e-300)).max())
     result["skfuzzy_us"] = statistics.median(times["skfuzzy"])
-    best = "compiled" if AVAILABLE else "numpy"
+    best = "compiled"
     result["fast"] = best
     result["fast_us"] = result[f"{best}_us"]
     result["max_abs_diff"] = max(result[f"{k}_max_abs_diff"] for k in ours)

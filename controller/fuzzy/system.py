@@ -3,7 +3,7 @@
 The paper's estimator (SPEC section 3) is a Mamdani system: min AND, min implication, max
 aggregation, centroid defuzzification. Those four methods are the only ones supported.
 
-Semantics are scikit-fuzzy 0.5.0's ``skfuzzy.control`` (``SkfuzzyEvaluator`` runs it):
+Semantics are scikit-fuzzy 0.5.0's ``skfuzzy.control`` (tests/fuzzy_reference.py runs it):
 
 - every variable lives on a discrete universe ``numpy.linspace(lo, hi, points)``; membership
   functions are sampled on it with MATLAB's parameter order (trimf [a b c], trapmf [a b c d],
@@ -19,14 +19,14 @@ Semantics are scikit-fuzzy 0.5.0's ``skfuzzy.control`` (``SkfuzzyEvaluator`` run
   below 2.2e-16 (in output unit x membership) is pulled towards 0. Kept, for identical results.
 
 No activation. When no rule gives an output a cut above zero, skfuzzy (lenient, its default)
-leaves the output out of ``ControlSystemSimulation.output``; both evaluators here return the
-**midpoint of the output's range** instead, as MATLAB's evalfis does. ``FastEvaluator``
-``inactive_outputs(x)`` tells when that happens. The system itself is valid only if every
+leaves the output out of ``ControlSystemSimulation.output``; the evaluators here (the compiled
+one, and tests/fuzzy_fast.py's numpy one) return the **midpoint of the output's range**
+instead, as MATLAB's evalfis does. The system itself is valid only if every
 output is used by a rule (skfuzzy does not even know an output no rule names).
 
-FastEvaluator differs from skfuzzy only where a crossing point is a grid point: skfuzzy also
+The evaluators differ from skfuzzy only where a crossing point is a grid point: skfuzzy also
 inserts the feet of terms whose cut is 0, and finds a falling edge's crossing at the last
-sample >= the cut where FastEvaluator takes the last one > the cut. Such points change the
+sample >= the cut where they take the last one > the cut. Such points change the
 piecewise-linear aggregate by nothing or by rounding.
 """
 from __future__ import annotations
@@ -373,25 +373,15 @@ def system_from_dict(document: dict) -> FuzzySystem:
                        description=description, **method_values)
 
 
-def save_system(system: FuzzySystem, path) -> None:
-    """Write ``system`` to ``path``: JSON, or MATLAB .fis when the name ends in '.fis'."""
+def write_json(system: FuzzySystem, path) -> None:
+    """Write ``system`` to ``path`` in the JSON format."""
+    Path(path).write_text(_dumps(system_to_dict(system)), encoding="utf-8")
+
+
+def read_json(path) -> FuzzySystem:
+    """Read a system from a JSON file; every problem raises FuzzyFileError whose message
+    starts with the path."""
     path = Path(path)
-    if path.suffix.lower() == ".fis":
-        from .fis import write_fis
-        write_fis(system, path)
-        return
-    path.write_text(_dumps(system_to_dict(system)), encoding="utf-8")
-
-
-def load_system(path) -> FuzzySystem:
-    """Read a system from a JSON file (or a MATLAB .fis file, by its suffix).
-
-    Every problem raises FuzzyFileError whose message starts with the path.
-    """
-    path = Path(path)
-    if path.suffix.lower() == ".fis":
-        from .fis import read_fis
-        return read_fis(path)
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:

@@ -21,7 +21,7 @@ import json
 import re
 from pathlib import Path
 
-from .fuzzy import (FORMAT, METHODS, FuzzyFileError, FuzzySystem, MembershipFunction, Rule,
+from .system import (FORMAT, METHODS, FuzzyFileError, FuzzySystem, MembershipFunction, Rule,
                     Variable, validate, validate_variable)
 
 #: Universe points of a variable imported from a file without our comment line.

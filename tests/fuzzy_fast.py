@@ -13,7 +13,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .fuzzy import FuzzyFileError, FuzzySystem, Variable, validate
+from controller.fuzzy.compiled import unimodal_peak
+from controller.fuzzy.system import FuzzySystem, Variable, validate
 
 _TWO_EPS = 2 * np.finfo(float).eps         # twice skfuzzy's floor on the centroid's area
 
@@ -316,16 +317,6 @@ class _Cells:
         floats = np.concatenate([[0.0, 1.0, 1.0, 1.0, 0.0, 1.0], np.zeros(3 * self.width)])
         ints = np.concatenate([[cell, cell + 1, self.n_out], np.full(self.width, self.pad_term)])
         return floats, ints
-
-
-def unimodal_peak(m: np.ndarray, output: str, term: str) -> int:
-    """Index of the peak of a sampled output term, which must rise then fall (the crossing
-    search relies on it: one crossing per edge)."""
-    peak = int(np.argmax(m))
-    if np.any(np.diff(m[:peak + 1]) < 0) or np.any(np.diff(m[peak:]) > 0):
-        raise FuzzyFileError(f"output {output!r} term {term!r}: sampled membership "
-                             f"function is not unimodal")
-    return peak
 
 
 def _trapezoid_weights(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,14 +1,11 @@
-"""The fuzzy evaluator compiled: controller/_fuzzy_kernel.c, built with the package.
+"""The fuzzy evaluator: the C kernel (_kernel.c over controller/native/fuzzy_eval.c), built
+by ``pip install`` with the package and shipped inside the FMUs.
 
 ``CompiledEvaluator`` packs a FuzzySystem into the kernel's tables (the sampled terms with
 numpy.interp's slopes, the rules, each output term's positive support) and evaluates it in
-C with the semantics of controller/fuzzy.py. It is a second algorithm beside FastEvaluator:
-it walks each upsampled output universe point by point where FastEvaluator corrects
-precomputed sums; the tests hold both against skfuzzy and against each other. About 2 us a
-call against FastEvaluator's 40.
-
-``AVAILABLE`` is False when the extension was not built (a source tree without
-``pip install``); ``fastest_evaluator`` then gives FastEvaluator.
+C with the semantics of system.py, walking each upsampled output universe point by point.
+The tests hold it to skfuzzy (tests/fuzzy_reference.py) and to a second algorithm in numpy
+that corrects precomputed sums instead (tests/fuzzy_fast.py). About 2 us a call.
 """
 from __future__ import annotations
 
@@ -16,15 +13,13 @@ from typing import Sequence
 
 import numpy as np
 
-from .fuzzy import FuzzySystem, validate
-from .fuzzy_fast import FastEvaluator, unimodal_peak
+from .system import FuzzyFileError, FuzzySystem, validate
 
 try:
-    from . import _fuzzy_kernel
-except ImportError:  # not built: the numpy evaluator serves
-    _fuzzy_kernel = None
-
-AVAILABLE = _fuzzy_kernel is not None
+    from . import _kernel
+except ImportError as e:  # a source tree without `pip install -e .`
+    raise ImportError(f"controller.fuzzy._kernel is not built ({e}): install the package "
+                      "(pip install -e ., which `make` does)") from None
 
 
 class CompiledEvaluator:
@@ -33,13 +28,10 @@ class CompiledEvaluator:
     backend = "compiled"
 
     def __init__(self, system: FuzzySystem):
-        if not AVAILABLE:
-            raise RuntimeError("controller._fuzzy_kernel is not built: install the package "
-                               "(pip install -e .) or use FastEvaluator")
         validate(system)
         self.system = system
         ints, reals = _tables(system)
-        self._kernel = _fuzzy_kernel.Kernel(ints, reals, system.input_names)
+        self._kernel = _kernel.Kernel(ints, reals, system.input_names)
         #: crisp outputs (a tuple of floats, in the order of ``system.outputs``) for inputs x
         self.evaluate = self._kernel.evaluate
 
@@ -56,11 +48,6 @@ class CompiledEvaluator:
         return self
 
 
-def fastest_evaluator(system: FuzzySystem):
-    """The compiled evaluator when it is built, else FastEvaluator (the same results)."""
-    return CompiledEvaluator(system) if AVAILABLE else FastEvaluator(system)
-
-
 def _slopes(grid: np.ndarray, mf: np.ndarray) -> np.ndarray:
     """numpy.interp's slope of each cell along the last axis of mf (0 after the last point)."""
     slope = np.zeros_like(mf)
@@ -69,7 +56,7 @@ def _slopes(grid: np.ndarray, mf: np.ndarray) -> np.ndarray:
 
 
 def _tables(system: FuzzySystem) -> tuple[np.ndarray, np.ndarray]:
-    """The kernel's integer and real tables (layout in controller/_fuzzy_kernel.c)."""
+    """The kernel's integer and real tables (layout in controller/native/fuzzy_eval.h)."""
     ins, outs, rules = system.inputs, system.outputs, system.rules
     ints = [len(ins), len(outs), len(rules)]
     reals: list[np.ndarray] = []
@@ -102,3 +89,13 @@ def _tables(system: FuzzySystem) -> tuple[np.ndarray, np.ndarray]:
         reals += [grid, mf.ravel(), _slopes(grid, mf).ravel()]
     reals.append(np.array([0.5 * (v.lo + v.hi) for v in outs]))
     return np.array(ints, dtype=np.int64), np.concatenate(reals).astype(float)
+
+
+def unimodal_peak(m: np.ndarray, output: str, term: str) -> int:
+    """Index of the peak of a sampled output term, which must rise then fall (the crossing
+    search relies on it: one crossing per edge)."""
+    peak = int(np.argmax(m))
+    if np.any(np.diff(m[:peak + 1]) < 0) or np.any(np.diff(m[peak:]) > 0):
+        raise FuzzyFileError(f"output {output!r} term {term!r}: sampled membership "
+                             f"function is not unimodal")
+    return peak

@@ -1,0 +1,15 @@
+"""Mamdani fuzzy systems: the model, its validation and the JSON format (system.py), MATLAB
+.fis files (fis.py), both by suffix (files.py), and the compiled evaluator (compiled.py,
+_kernel.c over the C core controller/native/fuzzy_eval.c). The tests hold the evaluator to
+skfuzzy and to a numpy algorithm of their own (tests/fuzzy_reference.py, tests/fuzzy_fast.py).
+"""
+from .compiled import CompiledEvaluator
+from .files import load_system, save_system
+from .system import (FORMAT, METHODS, MF_PARAMETERS, FuzzyFileError, FuzzySystem,
+                     MembershipFunction, Rule, Variable, crisp_inputs, system_from_dict,
+                     system_to_dict, validate, validate_variable)
+
+__all__ = ["CompiledEvaluator", "load_system", "save_system", "FORMAT", "METHODS",
+           "MF_PARAMETERS", "FuzzyFileError", "FuzzySystem", "MembershipFunction", "Rule",
+           "Variable", "crisp_inputs", "system_from_dict", "system_to_dict", "validate",
+           "validate_variable"]
