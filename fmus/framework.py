@@ -634,6 +634,21 @@ def model_description(cls, instance: FmuModel) -> Element:
         "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
         "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
 
+    _units_and_types(root, cls)
+    cats = SubElement(root, "LogCategories")
+    for name, desc in cls.log_categories.items():
+        SubElement(cats, "Category", {"name": name, "description": desc})
+    start, stop, step = cls.DEFAULT_EXPERIMENT
+    SubElement(root, "DefaultExperiment",
+               {"startTime": _fmt(float(start)), "stopTime": _fmt(float(stop)),
+                "stepSize": _fmt(float(step))})
+    index = _model_variables(root, cls, instance)
+    _model_structure(root, cls, index)
+    return root
+
+
+def _units_and_types(root: Element, cls) -> None:
+    """UnitDefinitions and TypeDefinitions of the declared types the variables use."""
     used_types = {v.declared_type for v in cls.VARIABLES if v.type == "Real" and v.declared_type}
     used_units = sorted({REAL_TYPES[t][1] for t in used_types})
     units = SubElement(root, "UnitDefinitions")
@@ -646,16 +661,11 @@ def model_description(cls, instance: FmuModel) -> Element:
         SubElement(SubElement(types, "SimpleType", {"name": t}), "Real",
                    {"quantity": quantity, "unit": unit})
 
-    cats = SubElement(root, "LogCategories")
-    for name, desc in cls.log_categories.items():
-        SubElement(cats, "Category", {"name": name, "description": desc})
-    start, stop, step = cls.DEFAULT_EXPERIMENT
-    SubElement(root, "DefaultExperiment",
-               {"startTime": _fmt(float(start)), "stopTime": _fmt(float(stop)),
-                "stepSize": _fmt(float(step))})
 
+def _model_variables(root: Element, cls, instance) -> Dict[str, int]:
+    """ModelVariables; returns scalar name -> its 1-based ScalarVariable index."""
     slots = cls.slots()
-    index: Dict[str, int] = {}  # scalar name -> 1-based ScalarVariable index
+    index: Dict[str, int] = {}
     mv = SubElement(root, "ModelVariables")
     for s in slots.values():
         v = s.var
@@ -684,6 +694,12 @@ def model_description(cls, instance: FmuModel) -> Element:
                     raise ValueError(f"{name} needs a start value")
                 tattrs["start"] = _fmt(float(value) if v.type == "Real" else value)
             SubElement(sv, v.type, tattrs)
+    return index
+
+
+def _model_structure(root: Element, cls, index: Dict[str, int]) -> None:
+    """ModelStructure: Outputs and InitialUnknowns with their true dependencies."""
+    slots = cls.slots()
 
     def deps(v: Var, k: int, names: Sequence[str]):
         out = []
@@ -715,4 +731,3 @@ def model_description(cls, instance: FmuModel) -> Element:
     for e in list(initial):
         initial.remove(e)
     initial.extend(items)
-    return root
