@@ -14,42 +14,26 @@
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
 import tempfile
 import textwrap
 import xml.etree.ElementTree as ET
 import zipfile
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Dict, List
 
-import fmpy
 import numpy as np
 from fmpy.validation import validate_fmu
 
 from controller.law import Mode
 
-from . import crosscheck
+from . import crosscheck, hosts
+from .common import Check, build_host, extract, point_python_at, run_host
 from ..engine.fmu import FmuError, Instance, load
 from fmus.build import BUILD_DIR as FMU_DIR
 from fmus.build import CONTROLLER_FMU, PLANT_FMU
 
-HOST_SOURCE = Path(__file__).resolve().parent / "native" / "fmu_host.c"
-
-
-@dataclass
-class Check:
-    fmu: str
-    name: str
-    passed: bool
-    detail: str = ""
-    skipped: bool = False
-
-    def line(self) -> str:
-        mark = "skip" if self.skipped else "pass" if self.passed else "FAIL"
-        return f"[{mark}] {self.fmu}: {self.name}" + (f": {self.detail}" if self.detail else "")
 
 
 # --- drive profiles --------------------------------------------------------------------------
@@ -237,77 +221,39 @@ def cross_check(fmu_dir: Path) -> List[Check]:
     return out
 
 
-def build_host(out_dir: Path) -> Path:
-    out_dir.mkdir(parents=True, exist_ok=True)
-    exe = out_dir / "fmu_host"
-    headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run(["cc", "-O1", "-Wall", f"-I{headers}", str(HOST_SOURCE), "-o", str(exe),
-                    "-ldl", "-lpthread"], check=True, capture_output=True, text=True)
-    return exe
-
-
-def _extract(path: Path, into: Path) -> Path:
-    folder = into / path.stem
-    with zipfile.ZipFile(path) as z:
-        z.extractall(folder)
-    return folder
-
-
-def _host(exe: Path, folder: Path, model: str, guid: str, vr: int, scenario: str, *settings):
-    """Run the native host; ``settings`` as its "S<vr>=text" / "I<vr>=number" arguments."""
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("PYTHON", "LD_PRELOAD", "VIRTUAL_ENV"))}
-    p = subprocess.run([str(exe), str(folder), model, guid, str(vr), scenario, *settings],
-                       capture_output=True, text=True, timeout=300, env=env)
-    values = {}
-    for line in p.stdout.splitlines():
-        key, _, rest = line.partition(" ")
-        values.setdefault(key, rest)
-    return p, values
-
-
-def native_host(path: Path, work: Path, runs: int = 10) -> List[Check]:
+def nativerun_host(path: Path, work: Path, runs: int = 10) -> List[Check]:
     model = path.stem
     loaded = load(path)
     guid = loaded.model_description.guid
     vr = loaded.variable(crosscheck.MODELS[model][1][0]).valueReference
     exe = build_host(work)
-    folder = _extract(path, work)
+    folder = extract(path, work)
     out = []
     codes = []
     for _ in range(runs):
-        p, v = _host(exe, folder, model, guid, vr, "run")
+        p, v = run_host(exe, folder, model, guid, vr, "run")
         codes.append((p.returncode, v.get("end") is not None, p.stderr.strip()))
     clean = all(rc == 0 and end and not err for rc, end, err in codes)
     out.append(Check(model, f"native C host: load without LD_PRELOAD, run, exit, {runs} times",
                      clean, "all clean" if clean else f"exit codes {[c[0] for c in codes]}; "
                      f"stderr {[c[2][:80] for c in codes if c[2]][:2]}"))
-    p, v = _host(exe, folder, model, guid, vr, "errors")
+    p, v = run_host(exe, folder, model, guid, vr, "errors")
     wrong = {k: v.get(k) for k in ("doStep_before_init", "exit_before_enter", "negative_step",
                                    "zero_step", "wrong_time", "enter_again")}
     logged = sum(1 for line in p.stdout.splitlines() if line.startswith("log ") and " 3 " in line)
     ok = p.returncode == 0 and all(s == "3" for s in wrong.values()) and logged >= len(wrong)
     out.append(Check(model, "native C host: wrong calls get fmi2Error and a logged message",
                      ok, f"statuses {wrong}, {logged} error messages"))
-    p, v = _host(exe, folder, model, guid, vr, "state")
+    p, v = run_host(exe, folder, model, guid, vr, "state")
     ok = p.returncode == 0 and v.get("replay_identical") == "1" and v.get("reset") == "0" \
         and v.get("set_input") == "0"
     out.append(Check(model, "native C host: serialize/deserialize state, reset", ok,
                      f"replay identical {v.get('replay_identical')}, reset {v.get('reset')}"))
-    from . import hosts  # the checks in other hosts build on this module's
-    out.append(hosts.native_threads(path, exe, folder, vr, _host))
-    out.append(hosts.recorded_python_gone(path, exe, folder, _host))
+    out.append(hosts.native_threads(path, exe, folder, vr))
+    out.append(hosts.recorded_python_gone(path, exe, folder))
     if model == "AfcaflController":
-        out.append(hosts.native_fis(path, exe, folder, _host))
+        out.append(hosts.native_fis(path, exe, folder))
     return out
-
-
-def point_python_at(folder: Path, python: Path) -> None:
-    """Make an extracted FMU record another interpreter (resources/python.txt)."""
-    record = folder / "resources" / "python.txt"
-    lines = [f"executable={python}" if line.startswith("executable=") else line
-             for line in record.read_text().splitlines()]
-    record.write_text("\n".join(lines) + "\n")
 
 
 def missing_module(path: Path, work: Path) -> Check:
@@ -317,10 +263,10 @@ def missing_module(path: Path, work: Path) -> Check:
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(bare)], check=True,
                    capture_output=True)
     python = bare / "bin" / "python"
-    folder = _extract(path, work / "bare")
+    folder = extract(path, work / "bare")
     point_python_at(folder, python)
     loaded = load(path)
-    p, v = _host(build_host(work), folder, model, loaded.model_description.guid, 0, "run")
+    p, v = run_host(build_host(work), folder, model, loaded.model_description.guid, 0, "run")
     text = "\n".join(l for l in p.stdout.splitlines() if l.startswith("log "))
     ok = v.get("instantiate") == "null" and "numpy" in text and str(python) in text \
         and p.returncode == 4 and not p.stderr.strip()
@@ -393,10 +339,9 @@ def run_checks(fmu_dir: Path = FMU_DIR, native_runs: int = 10,
             add(state(p))
         add(cross_check(fmu_dir))
         for p in paths:
-            add(native_host(p, work / p.stem, native_runs))
+            add(nativerun_host(p, work / p.stem, native_runs))
         add(missing_module(paths[0], work / "missing"))
         add(libcosim(fmu_dir))
-        from . import hosts
         add(hosts.threaded_first_instantiation(*paths))
         add(hosts.repeated_extraction(*paths))
         add(hosts.fresh_venv(*paths))

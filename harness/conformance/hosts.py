@@ -18,9 +18,9 @@ import subprocess
 import sys
 import zipfile
 from pathlib import Path
-from typing import List, Optional
+from typing import Optional
 
-from .check import Check, point_python_at
+from .common import Check, point_python_at, run_host
 from ..engine.fmu import load
 
 HERE = Path(__file__).resolve().parent
@@ -55,8 +55,8 @@ def threaded_first_instantiation(plant: Path, controller: Path) -> list:
                   detail)]
 
 
-def native_threads(path: Path, exe: Path, folder: Path, vr: int, host):
-    p, _ = host(exe, folder, path.stem, load(path).model_description.guid, vr, "threads")
+def native_threads(path: Path, exe: Path, folder: Path, vr: int):
+    p, _ = run_host(exe, folder, path.stem, load(path).model_description.guid, vr, "threads")
     values = [line.split()[2] for line in p.stdout.splitlines()
               if line.startswith("thread_value")]
     ok = p.returncode == 0 and len(values) == 4 and len(set(values)) == 1 and \
@@ -154,26 +154,26 @@ def foreign_python(path: Path, work: Path):
                                       f"mapped: {[Path(p).name for p in out['libpython']]}")
 
 
-def recorded_python_gone(path: Path, exe: Path, folder: Path, host):
+def recorded_python_gone(path: Path, exe: Path, folder: Path):
     gone = folder.parent / f"{folder.name}-gone"
     shutil.copytree(folder, gone)
     missing = Path("/nonexistent/afcafl/venv/bin/python")
     point_python_at(gone, missing)
-    p, v = host(exe, gone, path.stem, load(path).model_description.guid, 0, "run")
+    p, v = run_host(exe, gone, path.stem, load(path).model_description.guid, 0, "run")
     text = " ".join(line for line in p.stdout.splitlines() if line.startswith("log "))
     ok = v.get("instantiate") == "null" and str(missing) in text and "not on this machine" in text
     return Check(path.stem, "native C host, recorded interpreter gone: refused naming it", ok,
                  text[text.find("fmi2Instantiate"):][:160])
 
 
-def native_fis(path: Path, exe: Path, folder: Path, host):
+def native_fis(path: Path, exe: Path, folder: Path):
     """The controller in a native host with the shipped .fis as its diagonal estimator gives
     the IN of the built-in system."""
     fmu = load(path)
     vr = {n: fmu.variable(n).valueReference for n in ("IN[1]", "fuzzy_diagonal", "mode")}
     runs = {}
     for label, extra in (("built in", []), (".fis", [f"S{vr['fuzzy_diagonal']}={SHIPPED_FIS}"])):
-        p, v = host(exe, folder, path.stem, fmu.model_description.guid, vr["IN[1]"], "run",
+        p, v = run_host(exe, folder, path.stem, fmu.model_description.guid, vr["IN[1]"], "run",
                     f"I{vr['mode']}=2", *extra)
         runs[label] = v.get("value") if v.get("steps") == "ok" else None
     ok = runs["built in"] is not None and runs[".fis"] is not None and \
