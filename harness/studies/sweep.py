@@ -115,8 +115,10 @@ def set_path(scenario: Scenario, path: str, value) -> Scenario:
     name, key, index = m["field"], m["key"], m["index"]
     if key is None and index is None:
         # another mode is another controller: the run is named after the mode, not after
-        # the base run's controller entry
-        extra = {"controller_name": ""} if name == "mode" else {}
+        # the base run's controller entry;
+        # and another disturbance is named after its kind, not after the base run's entry
+        extra = {"controller_name": ""} if name == "mode" else \
+            {"disturbance_name": ""} if name == "disturbance" else {}
         try:
             return replace(scenario, **{name: value}, **extra)
         except (ScenarioError, TypeError, ValueError) as e:
