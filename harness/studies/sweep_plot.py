@@ -156,6 +156,11 @@ def plot_study(study: Study, table: Path, metrics: Sequence[str] = ()) -> List[P
     out = Path(table).parent
     metrics = list(metrics) or [m for m in reversed(PLOTTED) if m in study.metrics]
     paths = []
+    if any(n == "disturbance" for n, _ in study.grid):
+        # a conditions study: its combinations against the paper (conditions.py); a heat map
+        # over its first two axes would show one of many combinations per cell
+        from .conditions import plot_ranking
+        return [plot_ranking(table)]
     for metric in metrics:
         if study.draws:
             paths.append(monte_carlo(study, rows, out, metric))
