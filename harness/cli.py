@@ -31,6 +31,17 @@ def cmd_campaign(args) -> int:
           f"{Path(args.out) / 'report.md'}")
     for t in summary["targets"]:
         print(f"  [{'met' if t['met'] else 'NOT MET'}] {t['target']}: {t['measured']}")
+    from .studies import conditions
+    found = summary.get("conditions")
+    if found and found["top"]:
+        best = found["top"][0]
+        print(f"nearest the paper of {found['combinations']} conditions ({found['table']}): "
+              + ", ".join(f"{k} = {v}" for k, v in best["values"].items()) + ": "
+              + " / ".join("div" if v is None else f"{v:.3g}" for v in best["errors_mm"].values())
+              + " mm against " + " / ".join(f"{v:g}" for v in found["paper_mm"].values())
+              + f" mm, distance {best['distance']:.3f}")
+    else:
+        print(f"no conditions study result at {conditions.TABLE}: `{conditions.HOW_TO}` makes it")
     return 0
 
 
@@ -197,6 +208,17 @@ def cmd_sweep(args) -> int:
                       progress=not args.quiet, limit=args.limit)
     plots = plot_study(study, table)
     print(f"table: {table}" + "".join(f"\nplot: {p}" for p in plots))
+    from .studies import conditions
+    if conditions.DISTURBANCE_AXIS in study.axes:  # a conditions study: nearest the paper
+        print(conditions.ranking_text(conditions.rank_table(table)))
+    return 0
+
+
+def cmd_conditions(args) -> int:
+    from .studies import conditions
+    if not args.table.exists():
+        raise SystemExit(f"error: no study result at {args.table}: `{conditions.HOW_TO}` makes it")
+    print(conditions.ranking_text(conditions.rank_table(args.table), args.top))
     return 0
 
 
@@ -291,6 +313,18 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=cmd_sweep)
+
+    cd = sub.add_parser("conditions", help="rank a conditions study's combinations by "
+                        "their distance to the paper's max errors",
+                        description="Read a finished (or partial) conditions study "
+                        "(harness/studies/paper_conditions.toml) and print its combinations "
+                        "nearest the paper's Table 2 first: the RMS of ln(ours / paper) over "
+                        "the four disturbances.")
+    cd.add_argument("table", type=Path, nargs="?",
+                    default=Path("results/sweeps/paper_conditions/runs.csv"),
+                    help="the study's runs.csv (default results/sweeps/paper_conditions/runs.csv)")
+    cd.add_argument("--top", type=int, default=10, help="how many combinations to print")
+    cd.set_defaults(func=cmd_conditions)
 
     ch = sub.add_parser("check", help="the FMI conformance suite on the built FMUs",
                         description="fmpy validation, model description completeness, call "

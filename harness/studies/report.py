@@ -18,7 +18,7 @@ from controller.modes import BY_LABEL, Mode  # noqa: E402
 from controller.rmac import DEFAULT_GAINS  # noqa: E402
 from plant.params import PAPER_ARM  # noqa: E402
 
-from . import paper  # noqa: E402
+from . import conditions, paper  # noqa: E402
 from .analysis import afc_spectral_radius, analyse, path_configurations, static_torque_error_m  # noqa: E402
 from ..experiment.runner import scenario_start_q  # noqa: E402
 from ..experiment.scenario import Scenario  # noqa: E402
@@ -352,7 +352,8 @@ def markdown(summary: dict) -> str:
                    else f"stable, max {r['max_error_mm']:.3g} mm")
             lines.append(f"| {p['run_id']} | {p['predicted']} | {p['why']} | {did} | "
                          f"{'yes' if p['agree'] else '**no**'} |")
-    lines += ["", "## Targets", "", "| target | met | measured |", "|---|---|---|"]
+    lines += [""] + conditions.report_lines(summary.get("conditions"))
+    lines += ["## Targets", "", "| target | met | measured |", "|---|---|---|"]
     for t in summary.get("targets", []):
         lines.append(f"| {t['target']} | {'yes' if t['met'] else '**no**'} | {t['measured']} |")
     diverged = [r for r in runs if r["diverged"]]
@@ -367,8 +368,11 @@ def markdown(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def write_report(summary: dict, scenarios: Sequence[Scenario], out_dir: Path) -> dict:
-    """Analysis, targets, plots and report.md; returns the summary with them added."""
+def write_report(summary: dict, scenarios: Sequence[Scenario], out_dir: Path,
+                 conditions_table: Optional[Path] = conditions.TABLE) -> dict:
+    """Analysis, targets, plots and report.md; returns the summary with them added.
+    ``conditions_table``: a conditions study's runs.csv (``paper_conditions.toml``); its
+    nearest combinations go into the report when it exists (None: not looked for)."""
     out_dir = Path(out_dir)
     ests = estimators()
     params = scenarios[0].controller_parameters if scenarios else {}
@@ -384,6 +388,7 @@ def write_report(summary: dict, scenarios: Sequence[Scenario], out_dir: Path) ->
     summary["paper"] = {"max_error_mm": paper.MAX_ERROR_MM,
                         "IN_ranges": {k: [list(r) for r in v] for k, v in paper.IN_RANGES.items()}}
     summary["targets"] = targets(summary)
+    summary["conditions"] = conditions.summary(conditions_table) if conditions_table else None
     for s in sorted({r["scenario"] for r in summary["runs"]}):
         plot_scenario(out_dir, s, summary["runs"])
     plot_spectral_radius(out_dir, ests)
