@@ -124,3 +124,14 @@ def test_report_section_with_and_without_a_study_result(tmp_path):
     assert "| | **paper** | 0.24 | 0.22 | 0.88 | 0.98 | | |" in text
     assert "| 2 | mode = afcafl, step = 1 ms | 0.652 | 0.598 | 2.39 | 2.66 | 1.000 | 2.72x |" in text
     json.dumps(result)  # it goes into summary.json
+
+
+def test_cli_conditions_prints_the_ranking(tmp_path, capsys):
+    from harness.cli import main
+    table = _write_study(tmp_path / "cond", _rows())
+    assert main(["conditions", str(table), "--top", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "4 combinations" in out and "| 2 | mode = afcafl, step = 1 ms |" in out
+    assert "| 3 |" not in out
+    with pytest.raises(SystemExit, match="paper_conditions.toml"):
+        main(["conditions", str(tmp_path / "none" / "runs.csv")])
