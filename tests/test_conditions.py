@@ -118,10 +118,15 @@ def test_report_section_with_and_without_a_study_result(tmp_path):
     result = conditions.summary(_write_study(tmp_path / "cond", _rows()))
     assert result["combinations"] == 4 and result["complete"] == 2 and result["runs"] == 15
     text = markdown(_summary(result))
-    assert conditions.HOW_TO not in text
+    assert "No conditions study result" not in text
     assert ("Nearest: **mode = afcafl, step = 0.1 ms**: 0.24 / 0.22 / 0.88 / 0.98 mm against "
             "the paper's 0.24 / 0.22 / 0.88 / 0.98 mm") in text
     assert "| | **paper** | 0.24 | 0.22 | 0.88 | 0.98 | | |" in text
+    assert "No combination gets close" not in text  # the nearest is the paper itself
+    far = conditions.summary(_write_study(tmp_path / "far", [
+        r for r in _rows() if r["step_s"] == 1e-3 and r["mode"] == "afcafl"]))
+    assert ("**No combination gets close**: even the nearest is more than 1.5 times off in "
+            "none (0.652 mm against 0.24), torque") in markdown(_summary(far))
     assert "| 2 | mode = afcafl, step = 1 ms | 0.652 | 0.598 | 2.39 | 2.66 | 1.000 | 2.72x |" in text
     json.dumps(result)  # it goes into summary.json
 

@@ -176,7 +176,7 @@ def report_lines(result: Optional[dict]) -> List[str]:
                         "runs over 0 to pi s), then `afcafl campaign` again (or `afcafl "
                         "conditions` for the ranking alone).", ""]
     best = result["top"][0] if result["top"] else None
-    lines += [f"From `{result['table']}` ({result['runs']} of {result['runs_expected']} runs, "
+    lines += [f"From `{result['table']}` (`{HOW_TO}`; {result['runs']} of {result['runs_expected']} runs, "
               f"{result['combinations']} combinations, {result['complete']} with all four runs "
               f"stable). Distance: {result['distance']}, so 0.1 is about 10 % off; worst "
               "factor: the largest of the four ratios ours/paper or paper/ours.", ""]
@@ -189,6 +189,14 @@ def report_lines(result: Optional[dict]) -> List[str]:
             + " / ".join(f"{v:g}" for v in result["paper_mm"].values())
             + f" mm (none / torque / pulse / spring), distance {best['distance']:.3f}, worst "
             f"factor {best['worst_factor']:.2f}x.", ""]
+        factors = {d: max(best["errors_mm"][d] / p, p / best["errors_mm"][d])
+                   for d, p in result["paper_mm"].items()}
+        far = [d for d, f in factors.items() if f > 1.5]
+        if far:
+            lines += ["**No combination gets close**: even the nearest is more than 1.5 times "
+                      "off in " + ", ".join(f"{d} ({best['errors_mm'][d]:.3g} mm against "
+                                            f"{result['paper_mm'][d]:g})" for d in far)
+                      + ".", ""]
     return lines + table_lines(result["top"], result["paper_mm"]) + [""]
 
 
