@@ -140,3 +140,4 @@ def test_cli_conditions_prints_the_ranking(tmp_path, capsys):
     assert "| 3 |" not in out
     with pytest.raises(SystemExit, match="paper_conditions.toml"):
         main(["conditions", str(tmp_path / "none" / "runs.csv")])
+

@@ -160,3 +160,14 @@ def test_study_disturbance_error_against_one_baseline_per_key(tmp_path, client, 
     plots = plot_study(study, tmp_path / "out" / "runs.csv")
     assert [p.name for p in plots] == ["line_disturbance_error_mm.png",
                                        "line_settled_max_error_mm.png", "line_max_error_mm.png"]
+
+
+def test_heat_map_over_a_text_axis(tmp_path):
+    """A grid axis of words (start = ["rest", "on_path"]) gets its words as tick labels."""
+    from harness.studies.sweep import Study
+    from harness.studies.sweep_plot import heat_maps
+    from harness.experiment.scenario import Scenario
+    study = Study("t", Scenario(), grid=(("start", ("rest", "on_path")), ("step_s", (1e-4, 1e-3))))
+    rows = [{"start": s, "step_s": h, "max_error_mm": 0.3, "diverged": False, "error": None}
+            for s in ("rest", "on_path") for h in (1e-4, 1e-3)]
+    assert heat_maps(study, rows, tmp_path).stat().st_size > 5_000

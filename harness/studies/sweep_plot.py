@@ -71,8 +71,8 @@ def heat_maps(study: Study, rows: List[dict], out: Path, metric: str = "max_erro
                             fontsize=8)
                 elif np.isnan(z[i, j]):
                     ax.text(j + 0.5, i + 0.5, "err", ha="center", va="center", fontsize=8)
-        ax.set_xticks(np.arange(len(xv)) + 0.5, [f"{v:g}" for v in xv], rotation=45)
-        ax.set_yticks(np.arange(len(yv)) + 0.5, [f"{v:g}" for v in yv])
+        ax.set_xticks(np.arange(len(xv)) + 0.5, [_tick(v) for v in xv], rotation=45)
+        ax.set_yticks(np.arange(len(yv)) + 0.5, [_tick(v) for v in yv])
         ax.set_xlabel(xa)
         ax.set_ylabel(ya)
         ax.set_title(_label(study, key), fontsize=9)
@@ -85,6 +85,11 @@ def heat_maps(study: Study, rows: List[dict], out: Path, metric: str = "max_erro
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def _tick(v) -> str:
+    """A grid value as a tick label: numbers compact, others (start = "rest" ...) as they are."""
+    return f"{v:g}" if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v)
 
 
 def _match(values, v):
