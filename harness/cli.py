@@ -100,89 +100,18 @@ def cmd_analyze(args) -> int:
 
 def cmd_bench(args) -> int:
     from .studies import bench
-    figures = {}
     if args.profile:
         print(bench.profile(args.profile, fmu_dir=args.fmu_dir))
         return 0
     if args.sections:
-        parts = bench.loop_sections(repeats=args.repeats, fmu_dir=args.fmu_dir)
-        print(f"one loose-coupling step of the benchmark run, by part (median of "
-              f"{args.repeats} repeats, us per step):")
-        direct = parts.pop("(c) the direct loop, whole step")
-        for name, us in parts.items():
-            print(f"  {name:55s} {us:6.2f}")
-        print(f"  {'total':55s} {sum(parts.values()):6.2f}")
-        print(f"  {'(c) the direct loop, whole step':55s} {direct:6.2f}")
+        _bench_sections(bench, args)
         return 0
+    figures = {}
     everything = not (args.plant or args.fuzzy or args.loop or args.campaign or args.sweep)
-    if args.loop or everything:
-        r = bench.closed_loop(repeats=args.repeats, fmu_dir=args.fmu_dir)
-        u = r["us_per_step"]
-        print(f"pulse scenario, AFCAFL full fuzzy IN, {r['step_s'] * 1e3:g} ms step, "
-              f"{r['steps']} steps, median [min-max] of {args.repeats} repeats:")
-        for key, label in (("strong", "(a) FMUs + master, strong coupling"),
-                           ("loose", "(b) FMUs + master, loose coupling "),
-                           ("direct", "(c) libraries in one loop, loose  "),
-                           ("direct_strong", "    libraries in one loop, strong "),
-                           ("direct_python", "    (c) with the plant's Python definition")):
-            print(f"  {label} {u[key]['median']:7.1f} us/step [{u[key]['min']:.1f}-"
-                  f"{u[key]['max']:.1f}]  real-time factor {r['rtf'][key]:.2f}")
-        q = {k: f"{v['median']:.2f} [{v['min']:.2f}-{v['max']:.2f}]"
-             for k, v in r["ratios"].items()}
-        print(f"  ratios in each repeat, median [min-max]: (a)/(c) {q['strong_over_direct']} "
-              f"(against the strong direct loop {q['strong_over_direct_strong']}), "
-              f"(b)/(c) {q['loose_over_direct']}")
-        o = r["overhead_us"]
-        print(f"  FMI + master overhead per step: loose {o['loose']:.1f} us over (c), strong "
-              f"{o['strong']:.1f} us over the strong direct loop; the compiled kernels make (c) "
-              f"{r['kernels_speedup']:.2f}x faster than the Python definitions")
-        su, w = r["setup_ms"], r["us_per_step_with_setup"]
-        print(f"  before the first step, per run: strong {su['strong']['median']:.0f} ms, loose "
-              f"{su['loose']['median']:.0f} ms (FMUs instantiated, initialized); spread over "
-              f"these {r['steps']}-step runs: strong {w['strong']:.1f}, loose {w['loose']:.1f} "
-              f"us/step")
-        figures.update(setup_ms_strong=su["strong"]["median"],
-                       setup_ms_loose=su["loose"]["median"],
-                       us_per_step_with_setup_strong=w["strong"],
-                       us_per_step_with_setup_loose=w["loose"])
-        figures.update(us_per_step_strong=u["strong"]["median"],
-                       us_per_step_loose=u["loose"]["median"],
-                       us_per_step_direct=u["direct"]["median"],
-                       us_per_step_direct_strong=u["direct_strong"]["median"],
-                       rtf_strong=r["rtf"]["strong"], rtf_loose=r["rtf"]["loose"],
-                       ratio_strong_direct=r["strong_over_direct"],
-                       ratio_loose_direct=r["loose_over_direct"],
-                       ratio_strong_direct_strong=r["strong_over_direct_strong"],
-                       us_per_step_direct_python=u["direct_python"]["median"],
-                       overhead_us_loose=o["loose"], overhead_us_strong=o["strong"],
-                       kernels_speedup_direct=r["kernels_speedup"])
-    if args.fuzzy or everything:
-        for name, b in bench.fuzzy_evaluation().items():
-            compiled = (f"compiled {b['compiled_us']:.2f} us per call, "
-                        if "compiled_us" in b else "compiled: not built, ")
-            print(f"(d) fuzzy {name} ({b['n']} inputs, median of {b['repeats']} rounds): "
-                  f"{compiled}numpy {b['numpy_us']:.1f} us; skfuzzy as shipped "
-                  f"{b['stock_us']:.0f} us ({b['ratio_stock']:.0f}x the {b['fast']}); "
-                  f"skfuzzy with its rule order cached {b['skfuzzy_us']:.0f} us "
-                  f"({b['ratio']:.0f}x); max difference from skfuzzy {b['max_abs_diff']:.1e} "
-                  f"abs, {b['max_rel_diff']:.1e} rel")
-            figures[f"fuzzy_{name}"] = b
-        b = figures["fuzzy_in_diagonal"]
-        figures.update(fuzzy_us_fast=b["fast_us"], fuzzy_us_numpy=b["numpy_us"],
-                       fuzzy_us_skfuzzy=b["stock_us"], fuzzy_us_skfuzzy_cached=b["skfuzzy_us"])
-    if args.plant or everything:
-        p = bench.plant_step(fmu_dir=args.fmu_dir)
-        fmu, fast, lib = (p["plant_fmu_step_us"], p["plant_stepper_step_us"],
-                          p["plant_library_step_us"])
-        print(f"plant, one {p['h_s'] * 1e3:g} ms step (RK4, 0.1 ms sub-steps): through the FMU "
-              f"with fmpy's doStep {fmu['median']:.1f} us [{fmu['min']:.1f}-{fmu['max']:.1f}], "
-              f"with the master's stepper {fast['median']:.1f} us [{fast['min']:.1f}-"
-              f"{fast['max']:.1f}], library call {lib['median']:.1f} us [{lib['min']:.1f}-"
-              f"{lib['max']:.1f}]; ratios to the library {p['plant_fmu_over_library']:.2f} and "
-              f"{p['plant_stepper_over_library']:.2f}")
-        figures.update(plant_fmu_step_1ms_us=fmu["median"],
-                       plant_stepper_step_1ms_us=fast["median"],
-                       plant_library_step_1ms_us=lib["median"])
+    for asked, part in ((args.loop, _bench_loop), (args.fuzzy, _bench_fuzzy),
+                        (args.plant, _bench_plant)):
+        if asked or everything:
+            figures.update(part(bench, args))
     if args.campaign or everything:
         c = bench.campaign_wall(args.fmu_dir)
         print(f"(e) the full paper campaign: {c['runs']} runs in {c['campaign_wall_s']:.1f} s wall "
@@ -197,6 +126,100 @@ def cmd_bench(args) -> int:
                                           "sweep_speedup_2_over_1")})
     print(f"written to {bench.write_json(figures)}")
     return 0
+
+
+def _bench_sections(bench, args) -> None:
+    parts = bench.loop_sections(repeats=args.repeats, fmu_dir=args.fmu_dir)
+    print(f"one loose-coupling step of the benchmark run, by part (median of "
+          f"{args.repeats} repeats, us per step):")
+    direct = parts.pop("(c) the direct loop, whole step")
+    for name, us in parts.items():
+        print(f"  {name:55s} {us:6.2f}")
+    print(f"  {'total':55s} {sum(parts.values()):6.2f}")
+    print(f"  {'(c) the direct loop, whole step':55s} {direct:6.2f}")
+
+
+def _bench_loop(bench, args) -> dict:
+    """(a)-(c): the closed loop through the FMUs and in one loop; its figures."""
+    figures = {}
+    r = bench.closed_loop(repeats=args.repeats, fmu_dir=args.fmu_dir)
+    u = r["us_per_step"]
+    print(f"pulse scenario, AFCAFL full fuzzy IN, {r['step_s'] * 1e3:g} ms step, "
+          f"{r['steps']} steps, median [min-max] of {args.repeats} repeats:")
+    for key, label in (("strong", "(a) FMUs + master, strong coupling"),
+                       ("loose", "(b) FMUs + master, loose coupling "),
+                       ("direct", "(c) libraries in one loop, loose  "),
+                       ("direct_strong", "    libraries in one loop, strong "),
+                       ("direct_python", "    (c) with the plant's Python definition")):
+        print(f"  {label} {u[key]['median']:7.1f} us/step [{u[key]['min']:.1f}-"
+              f"{u[key]['max']:.1f}]  real-time factor {r['rtf'][key]:.2f}")
+    q = {k: f"{v['median']:.2f} [{v['min']:.2f}-{v['max']:.2f}]"
+         for k, v in r["ratios"].items()}
+    print(f"  ratios in each repeat, median [min-max]: (a)/(c) {q['strong_over_direct']} "
+          f"(against the strong direct loop {q['strong_over_direct_strong']}), "
+          f"(b)/(c) {q['loose_over_direct']}")
+    o = r["overhead_us"]
+    print(f"  FMI + master overhead per step: loose {o['loose']:.1f} us over (c), strong "
+          f"{o['strong']:.1f} us over the strong direct loop; the compiled kernels make (c) "
+          f"{r['kernels_speedup']:.2f}x faster than the Python definitions")
+    su, w = r["setup_ms"], r["us_per_step_with_setup"]
+    print(f"  before the first step, per run: strong {su['strong']['median']:.0f} ms, loose "
+          f"{su['loose']['median']:.0f} ms (FMUs instantiated, initialized); spread over "
+          f"these {r['steps']}-step runs: strong {w['strong']:.1f}, loose {w['loose']:.1f} "
+          f"us/step")
+    figures.update(setup_ms_strong=su["strong"]["median"],
+                   setup_ms_loose=su["loose"]["median"],
+                   us_per_step_with_setup_strong=w["strong"],
+                   us_per_step_with_setup_loose=w["loose"])
+    figures.update(us_per_step_strong=u["strong"]["median"],
+                   us_per_step_loose=u["loose"]["median"],
+                   us_per_step_direct=u["direct"]["median"],
+                   us_per_step_direct_strong=u["direct_strong"]["median"],
+                   rtf_strong=r["rtf"]["strong"], rtf_loose=r["rtf"]["loose"],
+                   ratio_strong_direct=r["strong_over_direct"],
+                   ratio_loose_direct=r["loose_over_direct"],
+                   ratio_strong_direct_strong=r["strong_over_direct_strong"],
+                   us_per_step_direct_python=u["direct_python"]["median"],
+                   overhead_us_loose=o["loose"], overhead_us_strong=o["strong"],
+                   kernels_speedup_direct=r["kernels_speedup"])
+    return figures
+
+
+def _bench_fuzzy(bench, args) -> dict:
+    """(d): one fuzzy evaluation against skfuzzy; its figures."""
+    figures = {}
+    for name, b in bench.fuzzy_evaluation().items():
+        compiled = (f"compiled {b['compiled_us']:.2f} us per call, "
+                    if "compiled_us" in b else "compiled: not built, ")
+        print(f"(d) fuzzy {name} ({b['n']} inputs, median of {b['repeats']} rounds): "
+              f"{compiled}numpy {b['numpy_us']:.1f} us; skfuzzy as shipped "
+              f"{b['stock_us']:.0f} us ({b['ratio_stock']:.0f}x the {b['fast']}); "
+              f"skfuzzy with its rule order cached {b['skfuzzy_us']:.0f} us "
+              f"({b['ratio']:.0f}x); max difference from skfuzzy {b['max_abs_diff']:.1e} "
+              f"abs, {b['max_rel_diff']:.1e} rel")
+        figures[f"fuzzy_{name}"] = b
+    b = figures["fuzzy_in_diagonal"]
+    figures.update(fuzzy_us_fast=b["fast_us"], fuzzy_us_numpy=b["numpy_us"],
+                   fuzzy_us_skfuzzy=b["stock_us"], fuzzy_us_skfuzzy_cached=b["skfuzzy_us"])
+    return figures
+
+
+def _bench_plant(bench, args) -> dict:
+    """One plant step through the FMU, the master's stepper and the library; its figures."""
+    figures = {}
+    p = bench.plant_step(fmu_dir=args.fmu_dir)
+    fmu, fast, lib = (p["plant_fmu_step_us"], p["plant_stepper_step_us"],
+                      p["plant_library_step_us"])
+    print(f"plant, one {p['h_s'] * 1e3:g} ms step (RK4, 0.1 ms sub-steps): through the FMU "
+          f"with fmpy's doStep {fmu['median']:.1f} us [{fmu['min']:.1f}-{fmu['max']:.1f}], "
+          f"with the master's stepper {fast['median']:.1f} us [{fast['min']:.1f}-"
+          f"{fast['max']:.1f}], library call {lib['median']:.1f} us [{lib['min']:.1f}-"
+          f"{lib['max']:.1f}]; ratios to the library {p['plant_fmu_over_library']:.2f} and "
+          f"{p['plant_stepper_over_library']:.2f}")
+    figures.update(plant_fmu_step_1ms_us=fmu["median"],
+                   plant_stepper_step_1ms_us=fast["median"],
+                   plant_library_step_1ms_us=lib["median"])
+    return figures
 
 
 def cmd_sweep(args) -> int:

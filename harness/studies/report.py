@@ -287,19 +287,34 @@ def _scenarios(runs: List[dict]) -> List[str]:
 
 
 def markdown(summary: dict) -> str:
+    """report.md: the header, Tables 2 and 3, the loop analysis, the conditions study, the
+    targets, the diverged runs, the figures and the versions."""
     runs = summary["runs"]
-    scen = _scenarios(runs)
-    keys = _keys(runs)
-    by = {(r["scenario"], _key(r)): r for r in runs}
+    lines = _header(summary)
+    lines += _table2(runs)
+    lines += _table3(runs)
+    lines += _analysis_section(summary.get("analysis", {}), runs)
+    lines += [""] + conditions.report_lines(summary.get("conditions"))
+    lines += _closing(summary)
+    return "\n".join(lines)
+
+
+def _header(summary: dict) -> List[str]:
+    runs = summary["runs"]
     steps = sorted({r["step_s"] for r in runs})
-    a = summary.get("analysis", {})
-    lines = [f"# AFCAFL campaign: {summary['campaign'].get('name', '')}", "",
-             summary["campaign"].get("description", ""), "",
-             f"{len(runs)} runs, communication step {', '.join(f'{h * 1e3:g} ms' for h in steps)}, "
-             f"0 to {max(r['step_s'] * r['steps'] for r in runs):.4g} s; wall time "
-             f"{summary['wall_s']:.1f} s on {summary['workers']} worker(s). Produced by "
-             "`afcafl campaign`; every number below comes from `summary.json` beside this file.",
-             "", "## Table 2: trajectory track error (mm)", ""]
+    return [f"# AFCAFL campaign: {summary['campaign'].get('name', '')}", "",
+            summary["campaign"].get("description", ""), "",
+            f"{len(runs)} runs, communication step {', '.join(f'{h * 1e3:g} ms' for h in steps)}, "
+            f"0 to {max(r['step_s'] * r['steps'] for r in runs):.4g} s; wall time "
+            f"{summary['wall_s']:.1f} s on {summary['workers']} worker(s). Produced by "
+            "`afcafl campaign`; every number below comes from `summary.json` beside this file."]
+
+
+def _table2(runs: List[dict]) -> List[str]:
+    """Table 2: max, settled and disturbance error of every run, by disturbance."""
+    scen, keys = _scenarios(runs), _keys(runs)
+    by = {(r["scenario"], _key(r)): r for r in runs}
+    lines = ["", "## Table 2: trajectory track error (mm)", ""]
     settle = ", ".join(f"{t:g}" for t in _settle_times(runs)) or "-"
     starts = ", ".join(sorted({r.get("start", "rest") for r in runs}))
     lines += [f"Start: {starts}. **max**: max |tip - reference| over the run (the paper's "
@@ -320,10 +335,17 @@ def markdown(summary: dict) -> str:
                          f"{_fmt_mm(r)} | {_fmt_metric(r, 'settled_max_error_mm')} | "
                          f"{_fmt_metric(r, 'disturbance_error_mm')} |")
             first = False
+    return lines
+
+
+def _table3(runs: List[dict]) -> List[str]:
+    """Table 3: the IN ranges of the paper's controller beside the paper's."""
+    by = {(r["scenario"], _key(r)): r for r in runs}
+    lines = []
     lines += ["", "## Table 3: IN ranges (kg m2), paper vs ours (AFCAFL diagonal fuzzy IN, "
               "loop solved)", "", "| disturbance | IN1 paper | IN1 ours | IN2 paper | IN2 ours "
               "| IN3 paper | IN3 ours |", "|---|---|---|---|---|---|---|"]
-    for s in scen:
+    for s in _scenarios(runs):
         r = by.get((s, _reference_key(runs)))
         cells = []
         for i in range(3):
@@ -332,6 +354,12 @@ def markdown(summary: dict) -> str:
             cells.append(f"{r['IN_min'][i]:.5g}-{r['IN_max'][i]:.5g}"
                          if r and r["IN_min"][i] is not None else "-")
         lines.append(f"| {s} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def _analysis_section(a: dict, runs: List[dict]) -> List[str]:
+    """The loop analysis' limits and spectral radii, and each run's prediction beside it."""
+    lines: List[str] = []
     if a:
         lines += ["", "## Loop analysis (python-control) and what the runs did", "",
                   f"- Sampled RMAC-PD loop, gains Kp = {a['kp']:g}, Kd = {a['kd']:g}: with the "
@@ -352,7 +380,12 @@ def markdown(summary: dict) -> str:
                    else f"stable, max {r['max_error_mm']:.3g} mm")
             lines.append(f"| {p['run_id']} | {p['predicted']} | {p['why']} | {did} | "
                          f"{'yes' if p['agree'] else '**no**'} |")
-    lines += [""] + conditions.report_lines(summary.get("conditions"))
+    return lines
+
+
+def _closing(summary: dict) -> List[str]:
+    """Targets, diverged runs, figures, versions."""
+    runs, lines = summary["runs"], []
     lines += ["## Targets", "", "| target | met | measured |", "|---|---|---|"]
     for t in summary.get("targets", []):
         lines.append(f"| {t['target']} | {'yes' if t['met'] else '**no**'} | {t['measured']} |")
@@ -361,11 +394,11 @@ def markdown(summary: dict) -> str:
         lines += ["", "## Diverged runs", ""]
         lines += [f"- `{r['run_id']}` at {r['diverged_at_s']} s: {r['reason']}" for r in diverged]
     lines += ["", "## Figures", ""]
-    lines += [f"![{s}](fig_{s}.png)" for s in scen]
+    lines += [f"![{s}](fig_{s}.png)" for s in _scenarios(runs)]
     lines += ["", "![spectral radius](fig_spectral_radius.png)", "", "## Versions", "", "```"]
     lines += [f"{k}: {v}" for k, v in summary.get("versions", {}).items()]
     lines += ["```", ""]
-    return "\n".join(lines)
+    return lines
 
 
 def write_report(summary: dict, scenarios: Sequence[Scenario], out_dir: Path,
