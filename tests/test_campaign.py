@@ -6,7 +6,8 @@ import pytest
 from harness import cli
 from harness.studies.analysis import pd_step_limit
 from harness.studies.campaign import paper_scenarios, run_campaign
-from harness.experiment.scenario import PAPER_CAMPAIGN, Scenario, ScenarioError, load_campaign
+from harness.experiment.scenario import PAPER_CAMPAIGN, Scenario, ScenarioError
+from harness.studies.campaign import load_campaign
 
 RUN_KEYS = {"scenario", "controller", "coupling", "step_s", "max_error_mm", "rms_error_mm",
             "diverged", "diverged_at_s", "IN_min", "IN_max"}

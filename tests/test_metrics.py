@@ -13,7 +13,8 @@ from harness.studies.campaign import _baseline_jobs, run_campaign
 from harness.experiment.disturbances import Clock
 from harness.experiment.runner import (TipTrack, TrackingMonitor, apply_baseline, build_master,
                             disturbance_error_m, on_path_start, run_tracked, settle_step)
-from harness.experiment.scenario import Scenario, ScenarioError, load_campaign
+from harness.experiment.scenario import Scenario, ScenarioError
+from harness.studies.campaign import load_campaign
 from harness.studies.sweep import StudyError, load_study
 from plant.kinematics import tip_position, tip_velocity
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from harness.experiment.runner import run_scenario
-from harness.experiment.scenario import load_campaign
+from harness.studies.campaign import load_campaign
 
 GOLDEN = json.loads((Path(__file__).parent / "data" / "golden_runs.json").read_text())
 SCENARIOS = {s.run_id: replace(s, t_end_s=GOLDEN["t_end_s"]) for s in load_campaign()[1]

@@ -11,7 +11,7 @@ import math
 import tomllib
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Dict, List, Mapping, Optional, Tuple
+from typing import Mapping, Optional
 
 from controller.law import Mode
 from controller.trajectory import TRAJECTORIES
@@ -169,33 +169,3 @@ def read_toml(path: Path, what: str, error=None) -> dict:
         return tomllib.loads(Path(path).read_text())
     except (OSError, tomllib.TOMLDecodeError) as e:
         raise (error or ScenarioError)(f"cannot read {what} {path}: {e}") from None
-
-
-def load_campaign(path: Path = PAPER_CAMPAIGN) -> Tuple[dict, List[Scenario]]:
-    """Read a campaign file: [campaign] settings, [defaults] for every run, [disturbances.X]
-    tables and [[controllers]] entries; every disturbance runs with every controller."""
-    path = Path(path)
-    doc = read_toml(path, "campaign")
-    meta = dict(doc.get("campaign", {}))
-    defaults = _scenario_fields(doc.get("defaults", {}), f"{path} [defaults]")
-    dists: Dict[str, dict] = doc.get("disturbances", {})
-    ctrls: List[dict] = doc.get("controllers", [])
-    if not dists or not ctrls:
-        raise ScenarioError(f"{path}: needs [disturbances.NAME] tables and [[controllers]]")
-    runs = []
-    for dname, dtable in dists.items():
-        dtable = dict(dtable)
-        kind = dtable.pop("kind", dname)
-        for i, c in enumerate(ctrls, start=1):
-            c = _scenario_fields(c, f"{path} controllers #{i}")
-            fields = {**defaults, **{k: v for k, v in c.items() if k not in ("name", "mode")}}
-            fields.update(disturbance=kind, disturbance_params=dtable,
-                          mode=c.get("mode", c.get("name")),
-                          controller_name=c.get("name", c.get("mode", "")),
-                          disturbance_name=dname)
-            try:
-                runs.append(Scenario(**fields))
-            except (ScenarioError, TypeError) as e:
-                raise ScenarioError(f"{path}: disturbance {dname!r}, controller "
-                                    f"{c.get('name')!r}: {e}") from None
-    return meta, runs

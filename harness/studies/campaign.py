@@ -16,17 +16,68 @@ import os
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 from tqdm import tqdm
 
 from ..experiment.runner import (FMU_DIR, RunSummary, TipTrack, apply_baseline, run_tracked, save_run,
                      versions)
-from ..experiment.scenario import PAPER_CAMPAIGN, Scenario, load_campaign
+from ..experiment.scenario import (PAPER_CAMPAIGN, Scenario, ScenarioError, _scenario_fields,
+                                   read_toml)
+from .study import Study, StudyError, apply
 from .executor import completed, dask_client
 
 RESULTS = Path("results") / "paper"
+
+
+def campaign_study(path: Path = PAPER_CAMPAIGN) -> Tuple[dict, Study]:
+    """A campaign file as a study: [defaults] the base scenario, its [disturbances.NAME]
+    tables and its [[controllers]] entries two variant axes (every disturbance runs with
+    every controller)."""
+    path = Path(path)
+    doc = read_toml(path, "campaign")
+    meta = dict(doc.get("campaign", {}))
+    defaults = _scenario_fields(doc.get("defaults", {}), f"{path} [defaults]")
+    dists: Dict[str, dict] = doc.get("disturbances", {})
+    ctrls: List[dict] = doc.get("controllers", [])
+    if not dists or not ctrls:
+        raise ScenarioError(f"{path}: needs [disturbances.NAME] tables and [[controllers]]")
+    disturbances = []
+    for name, table in dists.items():
+        table = dict(table)
+        kind = table.pop("kind", name)
+        disturbances.append({"disturbance": kind, "disturbance_params": table,
+                             "disturbance_name": name})
+    controllers = []
+    for i, entry in enumerate(ctrls, start=1):
+        entry = _scenario_fields(entry, f"{path} controllers #{i}")
+        fields = {k: v for k, v in entry.items() if k not in ("name", "mode")}
+        controllers.append({"mode": entry.get("mode", entry.get("name")),
+                            "controller_name": entry.get("name", entry.get("mode", "")),
+                            **fields})
+    try:
+        base = Scenario(**defaults)
+    except (ScenarioError, TypeError) as e:
+        raise ScenarioError(f"{path} [defaults]: {e}") from None
+    return meta, Study(meta.get("name", path.stem), base, tuple(controllers),
+                       variant_axes=(tuple(disturbances),),
+                       description=meta.get("description", ""))
+
+
+def load_campaign(path: Path = PAPER_CAMPAIGN) -> Tuple[dict, List[Scenario]]:
+    """The campaign's runs: its study expanded, disturbance by disturbance; a bad entry is
+    a ScenarioError naming the file, the disturbance and the controller."""
+    meta, study = campaign_study(path)
+    runs = []
+    for dist in study.variant_axes[0]:
+        for ctrl in study.variants:
+            try:
+                runs.append(apply(study.base, {**dist, **ctrl}))
+            except (StudyError, ScenarioError, TypeError) as e:
+                raise ScenarioError(f"{path}: disturbance {dist['disturbance_name']!r}, "
+                                    f"controller {ctrl['controller_name']!r}: {e}") from None
+    return meta, runs
 
 
 def _run_one(args):

@@ -108,7 +108,7 @@ def rank(rows: Sequence[Mapping], axes: Sequence[str], metric: str = METRIC,
 
 def rank_table(table: Path = TABLE, metric: str = METRIC) -> List[Combination]:
     """The ranking of a finished (or partial) study: its runs.csv and the study.json beside it."""
-    from .sweep import read_table  # the sweep machinery (dask, the runner) only when needed
+    from .study import read_table
     table = Path(table)
     meta = json.loads((table.parent / "study.json").read_text())
     return rank(read_table(table), meta["axes"], metric)

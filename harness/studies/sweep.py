@@ -2,10 +2,8 @@
 
 A study file (TOML) names a base scenario (a run of a campaign file, plus overrides),
 variants (sets of fields that go together, e.g. mode and coupling), grid axes
-(values) and drawn axes (distributions with a seed). Axis names address scenario fields:
-``step_s``, ``mode``, ``controller_parameters.IN_scale``,
-``disturbance_params.force_n[0]``, ``plant_parameters.m_payload``, ``noise.qdd``,
-``noise_seed`` ...
+(values) and drawn axes (distributions with a seed): a Study (study.py), whose axis names
+address scenario fields.
 
 Runs go to a dask.distributed cluster (a LocalCluster of worker processes by default, or
 ``scheduler="tcp://HOST:PORT"``). Each run is a small picklable ``RunSpec``; local workers
@@ -21,130 +19,27 @@ interrupted study; a run that fails, or kills its worker, is recorded with its e
 """
 from __future__ import annotations
 
-import copy
 import csv
 import hashlib
 import json
 import math
 import os
-import random
-import re
 import tempfile
 import time
-from dataclasses import dataclass, field, replace
-from itertools import product
 from pathlib import Path
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Dict, List, Mapping, Optional, Sequence
 
 from tqdm import tqdm
 
 from ..experiment.runner import CONTROLLER_FMU, FMU_DIR, PLANT_FMU
+from ..experiment.scenario import PAPER_CAMPAIGN, Scenario, read_toml
+from .campaign import load_campaign
 from .executor import completed, dask_client
-from ..experiment.scenario import PAPER_CAMPAIGN, Scenario, ScenarioError, load_campaign, read_toml
+from .study import DEFAULT_METRICS, METRICS, Draw, RunSpec, Study, StudyError  # noqa: F401
+from .study import _set_table, expand, read_table, set_path  # noqa: F401  (public here too)
 
 STUDIES = Path(__file__).resolve().parent
-DEFAULT_METRICS = ("max_error_mm", "settled_max_error_mm", "disturbance_error_mm",
-                   "rms_error_mm", "diverged", "diverged_at_s", "wall_s")
-METRICS = DEFAULT_METRICS + ("steps", "reason", "IN_min", "IN_max", "loop_iterations",
-                             "settle_s", "start", "baseline_diverged")
-_PATH = re.compile(r"^(?P<field>[a-z_]+)(\.(?P<key>[A-Za-z_][\w\[\]]*?))?(\[(?P<index>\d+)\])?$")
-
-
-class StudyError(ValueError):
-    pass
-
-
-@dataclass(frozen=True)
-class Draw:
-    """A random axis: ``uniform = [low, high]``, ``normal = [mean, sd]``, ``choice = [...]``,
-    ``integers = [low, high]`` (inclusive); ``step`` rounds a draw to multiples of it."""
-
-    kind: str
-    args: Tuple
-    step: Optional[float] = None
-
-    def sample(self, rng: random.Random):
-        if self.kind == "uniform":
-            v = rng.uniform(*self.args)
-        elif self.kind == "normal":
-            v = rng.gauss(*self.args)
-        elif self.kind == "integers":
-            return rng.randint(*self.args)
-        else:
-            return rng.choice(self.args)
-        return round(v / self.step) * self.step if self.step else v
-
-
-@dataclass(frozen=True)
-class Study:
-    name: str
-    base: Scenario
-    variants: Tuple[Mapping[str, object], ...] = ({},)
-    grid: Tuple[Tuple[str, Tuple], ...] = ()
-    draws: Tuple[Tuple[str, Draw], ...] = ()
-    samples: int = 0
-    seed: int = 0
-    metrics: Tuple[str, ...] = DEFAULT_METRICS
-    description: str = ""
-
-    @property
-    def axes(self) -> List[str]:
-        names = []
-        for v in self.variants:
-            names += [k for k in v if k not in names]
-        return names + [n for n, _ in self.grid] + [n for n, _ in self.draws]
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """One run of a study: small and picklable, sent to a worker."""
-
-    index: int
-    scenario: Scenario
-    values: Mapping[str, object] = field(default_factory=dict)
-
-
 # --- study files -----------------------------------------------------------------------------
-
-def set_path(scenario: Scenario, path: str, value) -> Scenario:
-    """A copy of the scenario with the field at ``path`` set (see the module docstring)."""
-    m = _PATH.match(path)
-    if not m or m["field"] not in Scenario.__dataclass_fields__:
-        raise StudyError(f"axis {path!r} does not name a scenario field; fields are "
-                         f"{sorted(Scenario.__dataclass_fields__)}")
-    name, key, index = m["field"], m["key"], m["index"]
-    if key is None and index is None:
-        # another mode is another controller: the run is named after the mode, not after
-        # the base run's controller entry;
-        # and another disturbance is named after its kind, not after the base run's entry
-        extra = {"controller_name": ""} if name == "mode" else \
-            {"disturbance_name": ""} if name == "disturbance" else {}
-        try:
-            return replace(scenario, **{name: value}, **extra)
-        except (ScenarioError, TypeError, ValueError) as e:
-            raise StudyError(f"axis {path!r} = {value!r}: {e}") from None
-    current = copy.deepcopy(getattr(scenario, name))
-    if key is None:
-        current = list(current)
-        current[int(index)] = value
-    elif not isinstance(current, Mapping):
-        raise StudyError(f"axis {path!r}: {name} has no keys")
-    else:
-        current = dict(current)
-        if index is not None:
-            item = list(current.get(key, []))
-            if int(index) >= len(item):
-                raise StudyError(f"axis {path!r}: {name}.{key} has no element {index} "
-                                 f"(it is {item!r}; set it in [base] first)")
-            item[int(index)] = value
-            current[key] = item
-        else:
-            current[key] = value
-    try:
-        return replace(scenario, **{name: current})
-    except (ScenarioError, TypeError, ValueError) as e:
-        raise StudyError(f"axis {path!r} = {value!r}: {e}") from None
-
 
 def _draw(path: str, spec) -> Draw:
     if not isinstance(spec, Mapping):
@@ -195,32 +90,6 @@ def load_study(path: Path) -> Study:
                   int(meta.get("seed", 0)), metrics, meta.get("description", ""))
     expand(study)  # every combination must make a valid scenario: fail now, not on a worker
     return study
-
-
-def _set_table(scenario: Scenario, key: str, value) -> Scenario:
-    if isinstance(value, Mapping) and key in Scenario.__dataclass_fields__:
-        for k, v in value.items():
-            scenario = set_path(scenario, f"{key}.{k}", v)
-        return scenario
-    return set_path(scenario, key, value)
-
-
-def expand(study: Study) -> List[RunSpec]:
-    """Every run of the study, numbered: variants x grid (x draws, seeded)."""
-    runs = []
-    grid_names = [n for n, _ in study.grid]
-    rng = random.Random(study.seed)
-    draws = [[(n, d.sample(rng)) for n, d in study.draws] for _ in range(study.samples)] \
-        if study.draws else [[]]
-    for variant in study.variants:
-        for combo in product(*(values for _, values in study.grid)):
-            for drawn in draws:
-                values = {**variant, **dict(zip(grid_names, combo)), **dict(drawn)}
-                s = study.base
-                for k, v in values.items():
-                    s = set_path(s, k, v)
-                runs.append(RunSpec(len(runs), s, values))
-    return runs
 
 
 # --- running ---------------------------------------------------------------------------------
@@ -358,21 +227,6 @@ def run_study(study: Study, out_dir: Path, fmu_dir: Path = FMU_DIR,
                 bar.set_postfix(failed=failed)
                 bar.update()
     return table
-
-
-def read_table(table: Path) -> List[dict]:
-    """The rows of runs.csv with numbers as floats, flags as bools, empty cells as None."""
-    def convert(v):
-        if v in ("", None):
-            return None
-        if v in ("True", "False"):
-            return v == "True"
-        try:
-            return float(v)
-        except ValueError:
-            return v
-    with Path(table).open(newline="") as f:
-        return [{k: convert(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
 def finite(x) -> bool:
