@@ -152,6 +152,20 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
         if key == main_key:
             for i, ax in enumerate(ax_in):
                 ax.plot(d["time"], d[f"controller.IN[{i + 1}]"], color=color, lw=1, label=label)
+    _label_panels(scenario, list(by.values()), drawn, ax_xy, ax_err, ax_leg, ax_dist, ax_in)
+    fig.suptitle(f"{paper.DISTURBANCE_TITLES.get(scenario, scenario)}: step "
+                 f"{main['step_s'] * 1e3:g} ms, start {main.get('start', 'rest')}")
+    fig.tight_layout()
+    path = out_dir / f"fig_{scenario}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _label_panels(scenario: str, runs: List[dict], drawn: int, ax_xy, ax_err, ax_leg, ax_dist,
+                  ax_in) -> None:
+    """Titles, units, the paper's IN ranges, the settle time and the legends of a
+    scenario's figure."""
     for i, ax in enumerate(ax_in):
         lo, hi = paper.IN_RANGES[scenario][i] if scenario in paper.IN_RANGES else (None, None)
         if lo is not None:
@@ -166,7 +180,7 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
     ax_xy.set_ylabel("y (m)")
     ax_xy.set_aspect("equal", adjustable="datalim")
     ax_xy.legend(fontsize=7)
-    for settle in _settle_times(list(by.values())):
+    for settle in _settle_times(runs):
         for ax in (ax_err, ax_dist):
             ax.axvline(settle, color="0.4", lw=0.8, ls=":",
                        label=f"settle time {settle:g} s (settled error: t >= it)")
@@ -183,13 +197,6 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
     ax_leg.axis("off")
     ax_leg.legend(handles, labels, fontsize=7, loc="center", title=f"(b), (c); values below "
                   f"{FLOOR_MM:g} mm drawn at it", title_fontsize=7)
-    fig.suptitle(f"{paper.DISTURBANCE_TITLES.get(scenario, scenario)}: step "
-                 f"{main['step_s'] * 1e3:g} ms, start {main.get('start', 'rest')}")
-    fig.tight_layout()
-    path = out_dir / f"fig_{scenario}.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def plot_spectral_radius(out_dir: Path, ests: dict) -> Path:
