@@ -1048,6 +1048,17 @@ static void variable_from(Ctx *c, const JVal *data, const char *where0, Var *var
     fdone(&f);
 }
 
+/* the variables of the list ``key`` ("inputs" or "outputs"), its line and their count */
+static Var *variables_from(Ctx *c, Fields *doc, const char *key, int *line, int *count) {
+    const JVal *list = flist(doc, key);
+    *line = list->line;
+    *count = list->count;
+    Var *vars = alloc(c, (size_t)(list->count + 1) * sizeof(Var));
+    for (int i = 0; i < list->count; i++)
+        variable_from(c, list->items[i], where_of(c, "%s[%d]", key, i), &vars[i]);
+    return vars;
+}
+
 static const char *var_names(Ctx *c, const Var *v, int n) {
     Buf b = {0};
     for (int i = 0; i < n; i++) { if (i) buf_str(c, &b, ", "); buf_str(c, &b, v[i].name); }
@@ -1125,18 +1136,8 @@ static void model_from_json(Ctx *c, const JVal *doc_v, Model *m) {
     const JVal *methods_v = has_key(doc_v, "methods") ? fget(&doc, "methods", 1) : NULL;
     Fields methods = {0};
     if (methods_v) methods = fields(c, methods_v, "methods");
-    const JVal *inputs = flist(&doc, "inputs");
-    m->in_line = inputs->line;
-    m->n_in = inputs->count;
-    m->in = alloc(c, (size_t)(inputs->count + 1) * sizeof(Var));
-    for (int i = 0; i < inputs->count; i++)
-        variable_from(c, inputs->items[i], where_of(c, "inputs[%d]", i), &m->in[i]);
-    const JVal *outputs = flist(&doc, "outputs");
-    m->out_line = outputs->line;
-    m->n_out = outputs->count;
-    m->out = alloc(c, (size_t)(outputs->count + 1) * sizeof(Var));
-    for (int i = 0; i < outputs->count; i++)
-        variable_from(c, outputs->items[i], where_of(c, "outputs[%d]", i), &m->out[i]);
+    m->in = variables_from(c, &doc, "inputs", &m->in_line, &m->n_in);
+    m->out = variables_from(c, &doc, "outputs", &m->out_line, &m->n_out);
     const JVal *rules = flist(&doc, "rules");
     m->rules_line = rules->line;
     m->n_rules = rules->count;
