@@ -22,7 +22,7 @@ import struct
 import traceback
 import uuid
 from dataclasses import dataclass
-from typing import Dict, Optional, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 from xml.etree.ElementTree import Element, SubElement
 
 import numpy as np
@@ -373,26 +373,28 @@ class FmuModel(Fmi2Slave):
         return cls._real_start_values
 
     @classmethod
+    def element_dependencies(cls, v: Var, k: int, names: Sequence[str]) -> List[str]:
+        """The scalars that element k of ``v`` depends on, of the variables ``names`` (with
+        ``elementwise``, the same element of each vector of v's size): the ModelStructure's
+        dependencies, for the model description and for the outputs an input reaches."""
+        slots, out = cls.slots(), []
+        for dep in names:
+            ds = slots[dep].var
+            elems = ds.element_names()
+            out += [elems[k]] if (v.elementwise and ds.size == v.size) else elems
+        return out
+
+    @classmethod
     def _fed_by(cls, inputs: frozenset) -> np.ndarray:
         """Buffer indices of the Real outputs that depend directly on any of the named scalar
         inputs while stepping (the ModelStructure's Outputs)."""
         if "_fed_cache" not in cls.__dict__:
             cls._fed_cache = {}
         if inputs not in cls._fed_cache:
-            slots = cls.slots()
-            out = []
-            for s in slots.values():
-                v = s.var
-                if v.causality != "output" or s.kind != "real":
-                    continue
-                for k in range(v.size):
-                    for dep in v.depends_on:
-                        elems = slots[dep].var.element_names()
-                        if v.elementwise and len(elems) == v.size:
-                            elems = [elems[k]]
-                        if inputs.intersection(elems):
-                            out.append(s.first + k)
-                            break
+            out = [s.first + k for s in cls.slots().values()
+                   if s.var.causality == "output" and s.kind == "real"
+                   for k in range(s.var.size)
+                   if inputs.intersection(cls.element_dependencies(s.var, k, s.var.depends_on))]
             cls._fed_cache[inputs] = np.array(out, dtype=np.intp)
         return cls._fed_cache[inputs]
 
@@ -702,12 +704,8 @@ def _model_structure(root: Element, cls, index: Dict[str, int]) -> None:
     slots = cls.slots()
 
     def deps(v: Var, k: int, names: Sequence[str]):
-        out = []
-        for dep in names:
-            ds = slots[dep].var
-            elems = ds.element_names()
-            out += [elems[k]] if (v.elementwise and ds.size == v.size) else elems
-        return " ".join(str(i) for i in sorted(index[n] for n in out))
+        return " ".join(str(i) for i in sorted(index[n] for n in cls.element_dependencies(
+            v, k, names)))
 
     structure = SubElement(root, "ModelStructure")
     outputs = SubElement(structure, "Outputs")
