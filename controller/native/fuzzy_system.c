@@ -1271,15 +1271,22 @@ static char *strip_copy(Ctx *c, const char *s, size_t n) {
     return out;
 }
 
-/* Python's float(text) for decimal text (sign, digits, '.', exponent; inf, nan) */
-static int py_float(const char *text, double *out) {
+/* text without Python's leading and trailing white space into buf (of cap bytes): its
+ * length, or 0 when it is empty or does not fit */
+static size_t py_stripped(const char *text, char *buf, size_t cap) {
     size_t n = strlen(text);
     while (n && py_space((unsigned char)*text)) { text++; n--; }
     while (n && py_space((unsigned char)text[n - 1])) n--;
-    if (!n || n > 400) return 0;
-    char buf[404];
+    if (!n || n >= cap) return 0;
     memcpy(buf, text, n);
     buf[n] = 0;
+    return n;
+}
+
+/* Python's float(text) for decimal text (sign, digits, '.', exponent; inf, nan) */
+static int py_float(const char *text, double *out) {
+    char buf[401];
+    if (!py_stripped(text, buf, sizeof buf)) return 0;
     const char *s = buf;
     if (*s == '+' || *s == '-') s++;
     static const char *words[] = {"inf", "infinity", "nan"};
@@ -1312,13 +1319,8 @@ static int py_float(const char *text, double *out) {
 
 /* Python's int(text) for decimal text (sign, digits) that fits a long long */
 static int py_int(const char *text, long long *out) {
-    size_t n = strlen(text);
-    while (n && py_space((unsigned char)*text)) { text++; n--; }
-    while (n && py_space((unsigned char)text[n - 1])) n--;
-    if (!n || n > 30) return 0;
-    char buf[32];
-    memcpy(buf, text, n);
-    buf[n] = 0;
+    char buf[31];
+    if (!py_stripped(text, buf, sizeof buf)) return 0;
     const char *s = buf;
     if (*s == '+' || *s == '-') s++;
     if (!*s) return 0;
