@@ -1,0 +1,127 @@
+/*
+ * The project's one FMI 2.0 Co-Simulation layer, shared by every FMU it builds (in the spirit
+ * of the Reference-FMUs' src/fmi2Functions.c): the fmi2* functions, the state machine and
+ * call-sequence checks, logging (errors and warnings reach the host with debug logging off),
+ * the fixed/tunable parameter rules (from per-variable access masks), lazy outputs, FMU state
+ * get/set/free/serialize with a registry of live states and an owner-GUID check, fmi2Reset.
+ *
+ * A model is a set of hooks (FmiModelHooks) linked into the same binary:
+ *   - fmus/native/pyfmi2.c: the bridge to a Python model (fmus/framework.py's FmuModel);
+ *   - fmus/native/standalone_*.c: the standalone C models (plant/, controller/native/).
+ * The layer owns no model data: the model hands it its value buffers and their access masks
+ * at instantiation and keeps everything else in its own per-instance object. Everything is
+ * per instance; the only process-wide data is the registry of live FMU states (locked).
+ */
+#ifndef AFCAFL_FMI2_LAYER_H
+#define AFCAFL_FMI2_LAYER_H
+
+#include <stddef.h>
+
+#include "fmi2Functions.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Bits of a variable's access mask (the same numbers as fmus/framework.py): settable in
+ * which state, and two facts from the ModelStructure that let a get skip refreshing. */
+#define FMI_SET_INSTANTIATED 1
+#define FMI_SET_INIT 2
+#define FMI_SET_STEP 4
+#define FMI_IS_INPUT 8         /* a new value stales only the outputs with feedthrough */
+#define FMI_NO_FEEDTHROUGH 16  /* does not depend on the inputs while stepping */
+
+typedef struct FmiInstance FmiInstance; /* the layer's per-instance object (opaque) */
+
+/* What a model tells the layer at instantiation. The arrays belong to the model and must stay
+ * valid (and in place) until free_model; the values are read and written by the layer
+ * directly (fmi2Get/SetReal are copies into and out of `reals`). */
+typedef struct {
+    double *reals;                       /* Real values, indexed by value reference */
+    size_t nReals;
+    const unsigned char *realAccess;     /* nReals access masks */
+    const char *const *realNames;        /* nReals names, for messages ("q[1]") */
+    fmi2Integer *ints;
+    size_t nInts;
+    const unsigned char *intAccess;
+    const char *const *intNames;
+    size_t nStrings;                     /* String values live in the model (hooks below) */
+    const unsigned char *stringAccess;
+    const char *const *stringNames;
+    size_t nBooleans;                    /* none today; the hooks may be NULL when 0 */
+    const unsigned char *booleanAccess;
+    const char *const *booleanNames;
+    const char *const *logCategories;    /* the model description's categories, NULL-ended */
+    int eagerOutputs;                    /* do_step leaves the outputs of the new state in
+                                            `reals`: no refresh before the next get */
+} FmiModelInfo;
+
+/* The model's hooks. Each returns an FMI status and logs why when it is not fmi2OK (with
+ * fmi_log); the layer changes the FMI state from the status. A NULL hook is "nothing to do"
+ * (for the optional ones marked so). `m` is what instantiate returned. */
+typedef struct {
+    /* Create the model for an instance: fill *info, return the model, or NULL after logging
+     * why. `resources` is the decoded path of fmuResourceLocation. */
+    void *(*instantiate)(FmiInstance *inst, const char *resources, FmiModelInfo *info);
+    void (*free_model)(void *m);
+
+    fmi2Status (*setup_experiment)(void *m, double start, int stopDefined, double stop,
+                                   int toleranceDefined, double tolerance); /* optional */
+    /* validate the parameters (fmi2Error with one line naming the parameter) and set the
+     * state from them; called on entering and on exiting initialization mode */
+    fmi2Status (*enter_initialization)(void *m);
+    fmi2Status (*exit_initialization)(void *m);
+    /* write the outputs of the current state, inputs and parameters into the buffers (in
+     * initialization mode the parameters may have changed: re-validate them) */
+    fmi2Status (*refresh)(void *m);
+    /* advance from t by h with the inputs held; fmi2Discard keeps the state (a rejected step) */
+    fmi2Status (*do_step)(void *m, double t, double h);
+    fmi2Status (*terminate)(void *m);                                       /* optional */
+    /* back to a new instance's values (start values in the buffers, state cleared) */
+    fmi2Status (*reset)(void *m);
+
+    /* Strings and Booleans: the layer has checked the value references and (for sets) that
+     * each may be set now; get_strings' pointers stay valid until the next call. */
+    fmi2Status (*get_strings)(void *m, const fmi2ValueReference vr[], size_t n,
+                              fmi2String value[]);
+    fmi2Status (*set_strings)(void *m, const fmi2ValueReference vr[], size_t n,
+                              const fmi2String value[]);
+    fmi2Status (*get_booleans)(void *m, const fmi2ValueReference vr[], size_t n,
+                               fmi2Boolean value[]);                       /* optional */
+    fmi2Status (*set_booleans)(void *m, const fmi2ValueReference vr[], size_t n,
+                               const fmi2Boolean value[]);                 /* optional */
+
+    /* FMU state. save: a new snapshot of everything (buffers included) in *blob;
+     * restore: set it (the layer restores its own FMI state and time); the layer frees a
+     * blob with free_state. serialize: the blob as bytes (malloc'ed, freed by the layer);
+     * deserialize: a new blob from bytes (a bad one: fmi2Error, logged in one line). */
+    fmi2Status (*save_state)(void *m, void **blob);
+    fmi2Status (*restore_state)(void *m, const void *blob);
+    void (*free_state)(void *blob);
+    fmi2Status (*serialize)(void *m, const void *blob, unsigned char **bytes, size_t *size);
+    fmi2Status (*deserialize)(void *m, const unsigned char *bytes, size_t size, void **blob);
+} FmiModelHooks;
+
+/* The hooks of the model linked into this binary (one per binary). */
+extern const FmiModelHooks fmi_model_hooks;
+
+/* For the model: log through the host's logger. fmi2OK messages reach the host only when
+ * debug logging is on for `category` (NULL: by status: logEvents, logStatusWarning, ...);
+ * others always. A '%' in the text is made safe for every host (common.h). */
+void fmi_log(const FmiInstance *inst, fmi2Status status, const char *category,
+             const char *fmt, ...)
+#ifdef __GNUC__
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+double fmi_time(const FmiInstance *inst);          /* the FMU's current time (s) */
+const char *fmi_instance_name(const FmiInstance *inst);
+const char *fmi_guid(const FmiInstance *inst);
+/* 1 in initialization mode (a refresh must re-validate the parameters) */
+int fmi_in_initialization(const FmiInstance *inst);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif
