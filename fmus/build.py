@@ -142,10 +142,10 @@ def relative_imports(source: str, depth: int, own: set, where: str) -> str:
 
 
 #: what a Python FMU does not use: C sources (its compiled kernels ship built; the C code of
-#: the standalone FMUs, controller/native/), the tests' reference engine, the rule-base
-#: generator, caches
+#: the standalone FMUs, controller/native/), the tests' reference engine and numpy definition,
+#: the rule-base generator, caches
 NOT_SHIPPED = ("__pycache__", "*.pyc", "*.c", "*.h", "native", "fuzzy_reference.py",
-               "design.py")
+               "design.py", "definition.py")
 
 
 def _stage(spec: FmuSpec, staging: Path) -> list:

@@ -1,7 +1,7 @@
 """The reference engine: a FuzzySystem evaluated by scikit-fuzzy's control API (slow).
 
-The tests hold ``fuzzy_fast.FastEvaluator`` and ``controller.fuzzy.CompiledEvaluator`` against
-``SkfuzzyEvaluator``; ``benchmark`` times them all in one call. skfuzzy (and networkx, which it imports) are imported on first use.
+The tests hold ``controller.fuzzy.definition.NumpyDefinition`` and
+``controller.fuzzy.CompiledEvaluator`` against ``SkfuzzyEvaluator``; ``benchmark`` times them all in one call. skfuzzy (and networkx, which it imports) are imported on first use.
 """
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ from typing import Sequence
 import numpy as np
 
 from controller.fuzzy import CompiledEvaluator, FuzzySystem, Variable, crisp_inputs, validate
-from fuzzy_fast import FastEvaluator
+from controller.fuzzy.definition import NumpyDefinition
 
 
 def skfuzzy_system(system: FuzzySystem, fast_rule_order: bool = True):
@@ -128,7 +128,7 @@ def benchmark(system: FuzzySystem, n: int = 200, repeats: int = 5, n_skfuzzy: in
     evaluators' ``evaluate`` on all of them and skfuzzy on the first ``n_skfuzzy`` (its cache
     is off, so each call computes), interleaved; the medians of the rounds are reported.
     ``stock_calls`` > 0 also times stock skfuzzy (``fast_rule_order=False``: slow to build
-    and to run) on that many inputs, once. Returns numpy_us (FastEvaluator), compiled_us
+    and to run) on that many inputs, once. Returns numpy_us (NumpyDefinition), compiled_us
     (CompiledEvaluator, when built), fast_us (the one the estimators use), skfuzzy_us, ratio
     (skfuzzy_us / fast_us), build times in ms, the largest absolute and relative differences
     of each from skfuzzy, and stock_us, ratio_stock when asked for.
@@ -139,7 +139,7 @@ def benchmark(system: FuzzySystem, n: int = 200, repeats: int = 5, n_skfuzzy: in
     inputs = rng.uniform(lo, hi, size=(n, len(lo))).tolist()
     n_skfuzzy = max(1, min(n_skfuzzy, n))
 
-    makers = {"numpy": FastEvaluator, "compiled": CompiledEvaluator}
+    makers = {"numpy": NumpyDefinition, "compiled": CompiledEvaluator}
     ours, result = {}, {"n": n, "repeats": repeats, "n_skfuzzy": n_skfuzzy}
     for name, make in makers.items():
         start = time.perf_counter()

@@ -50,6 +50,17 @@ def test_fmpy_validate_finds_no_problems(controller_fmu):
     assert validate_fmu(str(controller_fmu)) == []
 
 
+def test_only_what_the_fmu_uses_is_shipped(controller_fmu):
+    # the tests' numpy definition and skfuzzy reference and the rule-base generator stay out
+    # (fmus/build.py NOT_SHIPPED); the evaluator the FMU runs is in
+    import zipfile
+    with zipfile.ZipFile(controller_fmu) as z:
+        names = z.namelist()
+    assert "resources/afcafl/controller/fuzzy/compiled.py" in names
+    assert not [n for n in names if n.rsplit("/", 1)[-1] in
+                ("definition.py", "fuzzy_reference.py", "design.py")]
+
+
 def test_dependencies(controller_fmu):
     deps = load(controller_fmu).direct_dependencies()
     assert sorted(deps["I[1]"]) == sorted(MEAS + REF)

@@ -4,7 +4,7 @@ import pytest
 
 from controller.fuzzy.fis import DEFAULT_POINTS, from_fis_text, read_fis, to_fis_text, write_fis
 from controller.fuzzy import FuzzyFileError, load_system, save_system
-from fuzzy_fast import FastEvaluator
+from controller.fuzzy.definition import NumpyDefinition
 from fuzzy_reference import SkfuzzyEvaluator
 from test_fuzzy import system_a, system_b, system_c
 
@@ -76,7 +76,7 @@ def test_matlab_file_imports_and_evaluates(tmp_path):
     assert system.inputs[0].terms[0].kind == "gaussmf"
     assert system.inputs[0].terms[0].params == (1.5, 0.0)                # [sigma c]
     assert system.rules[1].antecedent == ("good", None)
-    fast, reference = FastEvaluator(system), SkfuzzyEvaluator(system)
+    fast, reference = NumpyDefinition(system), SkfuzzyEvaluator(system)
     assert fast([5.0, 5.0])[0] == pytest.approx(15.0, abs=1e-9)        # only 'average' fires
     for x in np.random.default_rng(0).uniform(-1, 11, size=(100, 2)):
         np.testing.assert_allclose(fast(x), reference(x), rtol=1e-9, atol=1e-9)

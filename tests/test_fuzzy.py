@@ -1,5 +1,6 @@
 """controller.fuzzy (data model, validation, JSON files) and its compiled evaluator, held to
-skfuzzy (tests/fuzzy_reference.py) and to a second algorithm in numpy (tests/fuzzy_fast.py).
+skfuzzy (tests/fuzzy_reference.py) and to the definition written plainly in numpy
+(controller/fuzzy/definition.py).
 
 The agreement tests run skfuzzy (the reference, slow) on 1000 random inputs for systems (a)
 and (c) and on 300 for the big system (b), about 15 s in all.
@@ -17,11 +18,11 @@ from controller.fuzzy import (FORMAT, FuzzyFileError, FuzzySystem, MembershipFun
                               system_to_dict, validate)
 from controller.fuzzy import compiled as fuzzy_compiled
 from controller.fuzzy import CompiledEvaluator
-from fuzzy_fast import FastEvaluator
+from controller.fuzzy.definition import NumpyDefinition
 from fuzzy_reference import SkfuzzyEvaluator, benchmark, skfuzzy_system
 
 TOLERANCE = 1e-9
-EVALUATORS = (FastEvaluator, CompiledEvaluator)
+EVALUATORS = (NumpyDefinition, CompiledEvaluator)
 each_evaluator = pytest.mark.parametrize("make", EVALUATORS, ids=("numpy", "compiled"))
 
 
@@ -199,7 +200,7 @@ def test_outputs_no_rule_activates_are_the_midpoint_in_both():
     from skfuzzy import control as ctrl
 
     system = sparse_system()
-    fast, reference = FastEvaluator(system), SkfuzzyEvaluator(system)
+    fast, reference = NumpyDefinition(system), SkfuzzyEvaluator(system)
     # what skfuzzy itself does: leaves the output out of the simulation's results
     simulation = ctrl.ControlSystemSimulation(skfuzzy_system(system), cache=False)
     simulation.input["x"] = 8.0
@@ -294,19 +295,30 @@ def test_random_systems_agree_with_skfuzzy():
                                            err_msg=f"{type(evaluator).__name__}: {system} at {x}")
 
 
-def test_the_two_algorithms_agree_to_round_off():
-    # no skfuzzy here, so many more systems and inputs than above
+def test_the_kernel_agrees_with_the_definition_to_its_conditioning():
+    # no skfuzzy here, so many more systems and inputs than above. The two compute the same
+    # centroid by different algorithms; a term's membership at a crossing carries an absolute
+    # round-off of order eps (the terms are O(1)), which is eps / c relative to a cut c, and
+    # an output whose cuts are all small inherits it: measured |difference| / range ~ 0.03
+    # eps / c for c from 1e-16 to 1e-4 (1e-16: 4 %), within round-off (< 1e-14) above.
     from controller.estimators import DIAGONAL_FILE, FULL_FILE
+    eps = np.finfo(float).eps
     rng = np.random.default_rng(11)
     systems = [load_system(DIAGONAL_FILE), load_system(FULL_FILE), system_a(), system_b()]
     systems += [random_system(rng) for _ in range(300)]
+    worst_well_conditioned = 0.0
     for system in systems:
-        fast, compiled = FastEvaluator(system), CompiledEvaluator(system)
+        definition, compiled = NumpyDefinition(system), CompiledEvaluator(system)
         for x in random_inputs(system, 200, seed=int(rng.integers(1 << 30)), outside=0.2):
-            a, b = fast.evaluate(x), compiled.evaluate(x)
-            scale = [max(abs(v.lo), abs(v.hi)) for v in system.outputs]
-            assert all(abs(p - q) <= 1e-12 * s for p, q, s in zip(a, b, scale)), \
-                f"{system} at {x}: {a} vs {b}"
+            a, b, cuts = definition.evaluate(x), compiled.evaluate(x), definition.cuts(x)
+            for p, q, v, cut in zip(a, b, system.outputs, cuts):
+                scale = max(abs(v.lo), abs(v.hi))
+                smallest = min((c for c in cut.values() if c > 0), default=1.0)
+                assert abs(p - q) <= (1e-12 + eps / smallest) * scale, \
+                    f"{system} at {x}: {a} vs {b} (smallest cut {smallest:.3g})"
+                if smallest >= 1e-3:
+                    worst_well_conditioned = max(worst_well_conditioned, abs(p - q) / scale)
+    assert worst_well_conditioned <= 1e-13
 
 
 def test_compiled_kernel_is_built_and_used():
@@ -484,7 +496,7 @@ def test_evaluators_validate():
     # bypass the constructor's validation to check the evaluators' own
     broken = object.__new__(FuzzySystem)
     object.__setattr__(broken, "__dict__", {**system.__dict__, "rules": ()})
-    for make in (validate, FastEvaluator, CompiledEvaluator, SkfuzzyEvaluator):
+    for make in (validate, NumpyDefinition, CompiledEvaluator, SkfuzzyEvaluator):
         with pytest.raises(FuzzyFileError, match="the system has no rules"):
             make(broken)
 

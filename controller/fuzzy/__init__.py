@@ -1,7 +1,8 @@
 """Mamdani fuzzy systems: the model, its validation and the JSON format (system.py), MATLAB
 .fis files (fis.py), both by suffix (files.py), and the compiled evaluator (compiled.py,
 _kernel.c over the C core controller/native/fuzzy_eval.c). The tests hold the evaluator to
-skfuzzy and to a numpy algorithm of their own (tests/fuzzy_reference.py, tests/fuzzy_fast.py).
+skfuzzy (tests/fuzzy_reference.py) and to the definition in numpy (definition.py, imported by
+the tests only, not shipped in the FMUs).
 """
 from .compiled import CompiledEvaluator
 from .files import load_system, save_system

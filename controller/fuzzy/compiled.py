@@ -4,8 +4,8 @@ by ``pip install`` with the package and shipped inside the FMUs.
 ``CompiledEvaluator`` packs a FuzzySystem into the kernel's tables (the sampled terms with
 numpy.interp's slopes, the rules, each output term's positive support) and evaluates it in
 C with the semantics of system.py, walking each upsampled output universe point by point.
-The tests hold it to skfuzzy (tests/fuzzy_reference.py) and to a second algorithm in numpy
-that corrects precomputed sums instead (tests/fuzzy_fast.py). About 2 us a call.
+The tests hold it to skfuzzy (tests/fuzzy_reference.py) and to the definition written
+plainly in numpy (definition.py). About 2 us a call.
 """
 from __future__ import annotations
 

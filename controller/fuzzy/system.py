@@ -20,7 +20,7 @@ Semantics are scikit-fuzzy 0.5.0's ``skfuzzy.control`` (tests/fuzzy_reference.py
 
 No activation. When no rule gives an output a cut above zero, skfuzzy (lenient, its default)
 leaves the output out of ``ControlSystemSimulation.output``; the evaluators here (the compiled
-one, and tests/fuzzy_fast.py's numpy one) return the **midpoint of the output's range**
+one, and definition.py's numpy one) return the **midpoint of the output's range**
 instead, as MATLAB's evalfis does. The system itself is valid only if every
 output is used by a rule (skfuzzy does not even know an output no rule names).
 

@@ -1,13 +1,13 @@
 /* The fuzzy evaluator's core: see fuzzy_eval.h. Moved here from controller/fuzzy/_kernel.c
  * unchanged in its arithmetic (the same operations in the same order).
  *
- * Same semantics as tests/fuzzy_fast.py (and so skfuzzy's, see controller/fuzzy/system.py):
+ * Same semantics as controller/fuzzy/definition.py (and so skfuzzy's, see system.py):
  * inputs clipped to their universe and interpolated on the sampled terms, rule firing
  * min(memberships) * weight, a term's cut the max over its rules, each output's universe
  * upsampled with the crossing points of its cut terms, aggregate max(min(cut, mf)), trapezoid
  * centroid with skfuzzy's epsilon floor on the area, the midpoint when no rule fires.
- * Where fuzzy_fast.py adds the crossings to precomputed sums, this walks the upsampled
- * universe point by point: a second algorithm, held against the first and against skfuzzy.
+ * Where definition.py sums over the whole upsampled universe with numpy, this walks it
+ * point by point: a second algorithm, held against the first and against skfuzzy.
  */
 #include "fuzzy_eval.h"
 
@@ -198,7 +198,7 @@ static ptrdiff_t cell_of(const double *grid, ptrdiff_t n, double v) {
 }
 
 /* The aggregate at u in cell j: every cut term by numpy.interp on the cell, or the next
- * sample when u has reached it (as fuzzy_fast.py does) */
+ * sample when u has reached it */
 static double aggregate_at(const fz_output *v, const double *cut, ptrdiff_t j, double u) {
     double du = u - v->grid[j], width = v->grid[j + 1] - v->grid[j], f = 0.0;
     for (ptrdiff_t t = 0; t < v->terms; t++) {
