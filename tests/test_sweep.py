@@ -1,4 +1,6 @@
 """Batch studies on a dask LocalCluster: end to end, resume, a failing run recorded."""
+from pathlib import Path
+
 import pytest
 
 from harness.experiment.scenario import Scenario
@@ -101,13 +103,19 @@ def test_an_existing_cluster_by_address(tmp_path, plant_fmu):
     f = tmp_path / "tiny.toml"
     f.write_text(STUDY)
     study = load_study(f)
+    scratch = tmp_path / "dask"
     with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=":0",
-                      silence_logs=40) as cluster:
+                      silence_logs=40, local_directory=str(scratch)) as cluster:
         table = run_study(study, tmp_path / "out", plant_fmu.parent,
                           scheduler=cluster.scheduler_address, progress=False, limit=4)
     rows = read_table(table)
     assert len(rows) == 4 and all((r["error"] is None) == (r["controller_parameters.Kp"] > 0)
                                   for r in rows)
+    # the FMU copies went with the workers: nothing left in the temp folder or the scratch
+    import tempfile
+    left = [p for pid in {r["worker"] for r in rows}
+            for p in Path(tempfile.gettempdir()).glob(f"afcafl_sweep_fmus_{pid}_*")]
+    assert not left and not list(scratch.rglob("afcafl_sweep_fmus_*"))
 
 
 DISTURBANCE_STUDY = """

@@ -99,10 +99,16 @@ _WORKER_POOL = None
 
 
 def _materialize(fmus: Mapping[str, bytes]) -> Path:
-    """Write the scattered FMU bytes to this worker's disk once; returns their folder."""
+    """Write the scattered FMU bytes to this worker's disk once; returns their folder: in the
+    worker's local directory, which dask removes with the worker (a temp folder outlived it)."""
     digest = hashlib.sha256(b"".join(fmus[k] for k in sorted(fmus))).hexdigest()[:16]
     if digest not in _WORKER_FMUS:
-        folder = Path(tempfile.gettempdir()) / f"afcafl_sweep_fmus_{os.getpid()}_{digest}"
+        try:
+            from distributed import get_worker
+            base = Path(get_worker().local_directory)
+        except ValueError:  # not on a dask worker (a direct call)
+            base = Path(tempfile.mkdtemp(prefix="afcafl_sweep_"))
+        folder = base / f"afcafl_sweep_fmus_{digest}"
         folder.mkdir(parents=True, exist_ok=True)
         for name, data in fmus.items():
             (folder / name).write_bytes(data)
