@@ -113,7 +113,7 @@ def test_an_existing_cluster_by_address(tmp_path, plant_fmu):
                                   for r in rows)
     # the FMU copies went with the workers: nothing left in the temp folder or the scratch
     import tempfile
-    left = [p for pid in {r["worker"] for r in rows}
+    left = [p for pid in {int(r["worker"]) for r in rows}
             for p in Path(tempfile.gettempdir()).glob(f"afcafl_sweep_fmus_{pid}_*")]
     assert not left and not list(scratch.rglob("afcafl_sweep_fmus_*"))
 
