@@ -601,11 +601,14 @@ class FmuModel(Fmi2Slave):
     # --- model description -------------------------------------------------------------------
 
     @classmethod
-    def guid_text(cls) -> str:
-        """Deterministic: the same model and variables give the same GUID at build and run."""
+    def guid_text(cls, flavour: str = "") -> str:
+        """Deterministic: the same model and variables give the same GUID at build and run.
+        ``flavour`` names another build of the same model (the standalone C FMUs: their own
+        GUID); empty for this, the Python FMU."""
         sig = repr((cls.MODEL_NAME, cls.VERSION, [(v.name, v.causality, v.type, v.size,
                                                    v.declared_type) for v in cls.VARIABLES]))
-        return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "afcafl:" + sig)) + "}"
+        prefix = f"afcafl-{flavour}:" if flavour else "afcafl:"
+        return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, prefix + sig)) + "}"
 
     def to_xml(self, model_options: Dict[str, str] = dict()) -> Element:
         return model_description(type(self), self)
@@ -619,13 +622,18 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def model_description(cls, instance: FmuModel) -> Element:
-    """The complete FMI 2.0 modelDescription of an FmuModel class."""
+def model_description(cls, instance: FmuModel, guid: Optional[str] = None,
+                      generation_tool: str = GENERATION_TOOL,
+                      source_files: Sequence[str] = ()) -> Element:
+    """The complete FMI 2.0 modelDescription of an FmuModel class. Another build of the same
+    model (the standalone C FMUs, fmus/standalone.py) passes its own ``guid`` and
+    ``generation_tool`` and the C ``source_files`` (paths under sources/), listed in
+    ``<SourceFiles>`` inside ``<CoSimulation>``; the variables are the same."""
     now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     root = Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": cls.MODEL_NAME, "guid": cls.guid_text(),
+        "fmiVersion": "2.0", "modelName": cls.MODEL_NAME, "guid": guid or cls.guid_text(),
         "description": cls.DESCRIPTION, "author": cls.AUTHOR, "version": cls.VERSION,
-        "license": cls.LICENSE, "generationTool": GENERATION_TOOL,
+        "license": cls.LICENSE, "generationTool": generation_tool,
         "generationDateAndTime": now.replace("+00:00", "Z"),
         "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
     SubElement(root, "CoSimulation", {
@@ -635,6 +643,10 @@ def model_description(cls, instance: FmuModel) -> Element:
         "canBeInstantiatedOnlyOncePerProcess": "false",
         "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
         "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
+    if source_files:
+        files = SubElement(root.find("CoSimulation"), "SourceFiles")
+        for name in source_files:
+            SubElement(files, "File", {"name": name})
 
     _units_and_types(root, cls)
     cats = SubElement(root, "LogCategories")

@@ -11,7 +11,7 @@
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wunused-function"
 #endif
-#include "../../plant/dynamics_core.h"      /* inertia_terms: the model IN */
+#include "../../plant/dynamics_core.h"      /* tip_terms; inertia_terms: the model IN */
 #if defined(__GNUC__)
 #pragma GCC diagnostic pop
 #endif
@@ -153,33 +153,6 @@ void afc_state_init(afc_state *s) {
 }
 
 /* --- rmac.py --------------------------------------------------------------------------- */
-
-typedef struct { double x, y, xd, yd, jx[3], jy[3], jdqd_x, jdqd_y; } TipTerms;
-
-/* plant.kinematics.tip_terms */
-static void tip_terms(const double l[3], const double q[3], const double qd[3], TipTerms *k) {
-    double l1 = l[0], l2 = l[1], l3 = l[2];
-    double q1 = q[0], q2 = q[1], q3 = q[2];
-    double w1 = qd[0];
-    double w2 = w1 + qd[1];
-    double w3 = w2 + qd[2];
-    double a12 = q1 + q2;
-    double a123 = a12 + q3;
-    double c1 = cos(q1), s1 = sin(q1);
-    double c12 = cos(a12), s12 = sin(a12);
-    double c123 = cos(a123), s123 = sin(a123);
-    double x3 = l3 * c123, y3 = l3 * s123;
-    double x2 = l2 * c12 + x3, y2 = l2 * s12 + y3;
-    double x1 = l1 * c1 + x2, y1 = l1 * s1 + y2;
-    k->jx[0] = -y1; k->jx[1] = -y2; k->jx[2] = -y3;
-    k->jy[0] = x1; k->jy[1] = x2; k->jy[2] = x3;
-    k->x = x1;
-    k->y = y1;
-    k->xd = k->jx[0] * qd[0] + k->jx[1] * qd[1] + k->jx[2] * qd[2];
-    k->yd = k->jy[0] * qd[0] + k->jy[1] * qd[1] + k->jy[2] * qd[2];
-    k->jdqd_x = -(l1 * c1 * w1 * w1 + l2 * c12 * w2 * w2 + x3 * w3 * w3);
-    k->jdqd_y = -(l1 * s1 * w1 * w1 + l2 * s12 * w2 * w2 + y3 * w3 * w3);
-}
 
 static double det3(double a[3][3]) {
     return (a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
