@@ -1,5 +1,6 @@
 /*
- * Helpers shared by the FMU loader (loader.c) and the Python layer (pyfmi2.c).
+ * Helpers shared by the FMU loader (loader.c), the FMI layer (fmi2_layer.c) and the Python
+ * bridge (pyfmi2.c); inline, so that a file that uses some of them is warned of none.
  */
 #ifndef AFCAFL_NATIVE_COMMON_H
 #define AFCAFL_NATIVE_COMMON_H
@@ -9,7 +10,7 @@
 #include <string.h>
 
 /* Decode a file URI into a path ("file:///a%20b" -> "/a b"); NULL unless it is one. */
-static char *file_uri_to_path(const char *uri)
+static inline char *file_uri_to_path(const char *uri)
 {
     const char *p = uri;
     if (!p) return NULL;
@@ -48,7 +49,7 @@ static char *file_uri_to_path(const char *uri)
  * printf format, and some hosts format it while others (FMPy) print it as it is, so neither
  * a bare '%' nor an escaped "%%" is safe in both: a literal '%' becomes U+FF05 FULLWIDTH
  * PERCENT SIGN, which no printf reads as a conversion. The caller frees the copy. */
-static char *host_safe_text(const char *msg)
+static inline char *host_safe_text(const char *msg)
 {
     static const char pct[] = "\xef\xbc\x85"; /* U+FF05 in UTF-8 */
     size_t n = strlen(msg), extra = 0;
@@ -70,7 +71,7 @@ static char *host_safe_text(const char *msg)
 /* The value of "key=value" in resources/python.txt (written by fmus/build.py: the
  * interpreter the FMU was built with, its version and libpython, the layer's file name), or
  * NULL; the caller frees it. */
-static char *python_record(const char *resources, const char *key)
+static inline char *python_record(const char *resources, const char *key)
 {
     size_t n = strlen(resources) + 16, klen = strlen(key);
     char *path = malloc(n);

@@ -1,0 +1,986 @@
+/*
+ * The project's one FMI 2.0 Co-Simulation layer (fmi2_layer.h): the fmi2* functions over the
+ * model hooks of the binary (fmi_model_hooks). It owns the FMI state machine and the
+ * call-sequence checks, logging with debug categories, the value-reference and set-ability
+ * checks from the model's access masks, the lazy refresh of the outputs, the doStep time
+ * checks, the status functions, FMU state get/set/free/serialize with the registry of live
+ * states and the owner-GUID check, and fmi2Reset. It knows no model and no Python.
+ *
+ * Everything is per instance (FmiInstance); the registry of live FMU states is the only
+ * process-wide data (under a mutex).
+ */
+#define _GNU_SOURCE
+#include <math.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2_layer.h"
+#include "common.h"
+
+typedef enum {
+    ST_INSTANTIATED = 1 << 0,
+    ST_INIT = 1 << 1,
+    ST_STEP = 1 << 2,
+    ST_STEP_FAILED = 1 << 3,
+    ST_TERMINATED = 1 << 4,
+    ST_ERROR = 1 << 5
+} State;
+
+#define ST_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
+#define ST_GET (ST_INIT | ST_STEP | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
+#define ST_SET (ST_INSTANTIATED | ST_INIT | ST_STEP)
+
+struct FmiInstance {
+    char *instanceName;
+    char *guid;            /* the FMU's GUID: whose FMU states this instance accepts */
+    fmi2CallbackFunctions cb;
+    int loggingOn;
+    State state;
+    double time;
+    int dirty;             /* outputs in the buffers are stale */
+    int dirtyInputs;       /* only inputs changed since the last refresh (step mode): outputs
+                              marked FMI_NO_FEEDTHROUGH are still current */
+    size_t nCategories;
+    char **categories;     /* enabled debug categories; none = all */
+    void *model;           /* what the instantiate hook returned */
+    FmiModelInfo info;
+};
+
+#define HOOKS fmi_model_hooks
+
+/* ------------------------------------------------------------------------------------------ */
+/* logging                                                                                    */
+
+static const char *status_category(fmi2Status status)
+{
+    switch (status) {
+    case fmi2OK: return "logEvents";
+    case fmi2Warning: return "logStatusWarning";
+    case fmi2Discard: return "logStatusDiscard";
+    case fmi2Error: return "logStatusError";
+    case fmi2Fatal: return "logStatusFatal";
+    default: return "logAll";
+    }
+}
+
+static int category_enabled(const FmiInstance *c, const char *category)
+{
+    if (!c->loggingOn) return 0;
+    if (c->nCategories == 0) return 1;
+    for (size_t i = 0; i < c->nCategories; i++) {
+        if (strcmp(c->categories[i], "logAll") == 0) return 1;
+        if (strcmp(c->categories[i], category) == 0) return 1;
+    }
+    return 0;
+}
+
+/* Errors and warnings always reach the host; informational messages only when enabled. */
+void fmi_log(const FmiInstance *c, fmi2Status status, const char *category, const char *fmt,
+             ...)
+{
+    if (!c || !c->cb.logger) return;
+    if (!category) category = status_category(status);
+    if (status == fmi2OK && !category_enabled(c, category)) return;
+    char stack[2048], *text = stack, *heap = NULL;
+    va_list ap;
+    va_start(ap, fmt);
+    int n = vsnprintf(stack, sizeof stack, fmt, ap);
+    va_end(ap);
+    if (n < 0) return;
+    if ((size_t)n >= sizeof stack && (heap = malloc((size_t)n + 1))) { /* a long traceback */
+        va_start(ap, fmt);
+        vsnprintf(heap, (size_t)n + 1, fmt, ap);
+        va_end(ap);
+        text = heap;
+    }
+    char *safe = host_safe_text(text);
+    free(heap);
+    if (!safe) return;
+    c->cb.logger(c->cb.componentEnvironment, c->instanceName, status, category, safe);
+    free(safe);
+}
+
+#define LOG_ERROR(c, ...) fmi_log((c), fmi2Error, "logStatusError", __VA_ARGS__)
+
+double fmi_time(const FmiInstance *c) { return c->time; }
+const char *fmi_instance_name(const FmiInstance *c) { return c->instanceName; }
+const char *fmi_guid(const FmiInstance *c) { return c->guid; }
+int fmi_in_initialization(const FmiInstance *c) { return c->state == ST_INIT; }
+
+/* ------------------------------------------------------------------------------------------ */
+/* helpers                                                                                    */
+
+static const char *state_name(State s)
+{
+    switch (s) {
+    case ST_INSTANTIATED: return "instantiated";
+    case ST_INIT: return "initialization mode";
+    case ST_STEP: return "step complete";
+    case ST_STEP_FAILED: return "step failed";
+    case ST_TERMINATED: return "terminated";
+    case ST_ERROR: return "error";
+    }
+    return "unknown";
+}
+
+static int allowed(FmiInstance *c, const char *fn, int states)
+{
+    if (c->state & states) return 1;
+    LOG_ERROR(c, "%s is not allowed in state '%s'", fn, state_name(c->state));
+    return 0;
+}
+
+static fmi2Status fail(FmiInstance *c, fmi2Status s)
+{
+    if (s >= fmi2Error) c->state = ST_ERROR;
+    return s;
+}
+
+/* The variables of one type, as the model described them. */
+typedef struct {
+    const char *kind;                  /* "Real", "Integer", "String", "Boolean" */
+    size_t count;
+    const unsigned char *access;
+    const char *const *names;
+} Kind;
+
+static Kind kind_of(const FmiInstance *c, char type)
+{
+    const FmiModelInfo *i = &c->info;
+    switch (type) {
+    case 'r': return (Kind){"Real", i->nReals, i->realAccess, i->realNames};
+    case 'i': return (Kind){"Integer", i->nInts, i->intAccess, i->intNames};
+    case 's': return (Kind){"String", i->nStrings, i->stringAccess, i->stringNames};
+    default: return (Kind){"Boolean", i->nBooleans, i->booleanAccess, i->booleanNames};
+    }
+}
+
+static const char *var_name(const Kind *k, fmi2ValueReference vr, char *buf, size_t n)
+{
+    if (k->names && vr < k->count && k->names[vr]) return k->names[vr];
+    snprintf(buf, n, "the %s with value reference %u", k->kind, vr);
+    return buf;
+}
+
+static int set_bit_for_state(State s)
+{
+    switch (s) {
+    case ST_INSTANTIATED: return FMI_SET_INSTANTIATED;
+    case ST_INIT: return FMI_SET_INIT;
+    case ST_STEP: return FMI_SET_STEP;
+    default: return 0;
+    }
+}
+
+static int check_get(FmiInstance *c, const char *fn, const Kind *k,
+                     const fmi2ValueReference vr[], size_t nvr)
+{
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= k->count) {
+            LOG_ERROR(c, "%s: no %s variable has value reference %u", fn, k->kind, vr[i]);
+            return 0;
+        }
+    }
+    return 1;
+}
+
+/* Check that every value reference exists and may be set now; log the first that does not. */
+static int check_set(FmiInstance *c, const char *fn, const Kind *k,
+                     const fmi2ValueReference vr[], size_t nvr)
+{
+    if (!check_get(c, fn, k, vr, nvr)) return 0;
+    int bit = set_bit_for_state(c->state);
+    for (size_t i = 0; i < nvr; i++) {
+        if (!(k->access[vr[i]] & bit)) {
+            char buf[64];
+            LOG_ERROR(c, "%s: %s may not be set in state '%s'", fn,
+                      var_name(k, vr[i], buf, sizeof buf), state_name(c->state));
+            return 0;
+        }
+    }
+    return 1;
+}
+
+static fmi2Status refresh(FmiInstance *c)
+{
+    if (!c->dirty && !c->dirtyInputs) return fmi2OK;
+    fmi2Status s = HOOKS.refresh(c->model);
+    if (s <= fmi2Warning) c->dirty = c->dirtyInputs = 0;
+    return s;
+}
+
+/* refresh unless only inputs changed and none of these Reals depends on them */
+static fmi2Status refresh_for(FmiInstance *c, const fmi2ValueReference vr[], size_t nvr)
+{
+    if (!c->dirty) {
+        if (!c->dirtyInputs) return fmi2OK;
+        const unsigned char *access = c->info.realAccess;
+        size_t i = 0;
+        while (i < nvr && (access[vr[i]] & FMI_NO_FEEDTHROUGH)) i++;
+        if (i == nvr) return fmi2OK;
+    }
+    return refresh(c);
+}
+
+#define INST(c) ((FmiInstance *)(c))
+#define CHECK_COMP(c)                                                                         \
+    do {                                                                                      \
+        if (!(c)) return fmi2Error;                                                           \
+    } while (0)
+#define CHECK_ARRAY(c, fn, arr, n)                                                            \
+    do {                                                                                      \
+        if ((n) > 0 && !(arr)) {                                                              \
+            LOG_ERROR(INST(c), "%s: %s is NULL", fn, #arr);                                   \
+            return fmi2Error;                                                                 \
+        }                                                                                     \
+    } while (0)
+
+/* ------------------------------------------------------------------------------------------ */
+/* instances                                                                                  */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+static void free_categories(FmiInstance *c)
+{
+    for (size_t i = 0; i < c->nCategories; i++) free(c->categories[i]);
+    free(c->categories);
+    c->categories = NULL;
+    c->nCategories = 0;
+}
+
+static void free_instance(FmiInstance *c)
+{
+    if (!c) return;
+    if (c->model) HOOKS.free_model(c->model);
+    free_categories(c);
+    free(c->instanceName);
+    free(c->guid);
+    free(c);
+}
+
+/* The first hook the model must provide and lacks, or NULL. */
+static const char *missing_hook(void)
+{
+    const FmiModelHooks *h = &HOOKS;
+#define REQUIRE(name)                                                                         \
+    if (!h->name) return #name;
+    REQUIRE(instantiate) REQUIRE(free_model) REQUIRE(enter_initialization)
+    REQUIRE(exit_initialization) REQUIRE(refresh) REQUIRE(do_step) REQUIRE(reset)
+    REQUIRE(save_state) REQUIRE(restore_state) REQUIRE(free_state) REQUIRE(serialize)
+    REQUIRE(deserialize)
+#undef REQUIRE
+    return NULL;
+}
+
+/* What the model's description lacks for its variables, or NULL. */
+static const char *incomplete_info(const FmiModelInfo *i)
+{
+    if (i->nReals && (!i->reals || !i->realAccess)) return "Real buffer or access masks";
+    if (i->nInts && (!i->ints || !i->intAccess)) return "Integer buffer or access masks";
+    if (i->nStrings && (!i->stringAccess || !HOOKS.get_strings || !HOOKS.set_strings))
+        return "String access masks or hooks";
+    if (i->nBooleans && (!i->booleanAccess || !HOOKS.get_booleans || !HOOKS.set_booleans))
+        return "Boolean access masks or hooks";
+    return NULL;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    (void)visible; /* no model has a user interface */
+    /* FMI 2.0 requires a logger; without one no error could be reported */
+    if (!functions || !functions->logger) return NULL;
+    FmiInstance *c = calloc(1, sizeof *c);
+    if (!c) return NULL;
+    c->cb = *functions;
+    c->instanceName = strdup(instanceName ? instanceName : "");
+    c->guid = strdup(fmuGUID ? fmuGUID : "");
+    c->loggingOn = loggingOn == fmi2True;
+    c->state = ST_INSTANTIATED;
+    c->dirty = 1;
+    if (!c->instanceName || !c->guid) {
+        free_instance(c);
+        return NULL;
+    }
+    const char *problem = NULL, *hook = missing_hook();
+    if (!*c->instanceName) problem = "instanceName must not be empty";
+    else if (fmuType != fmi2CoSimulation) problem = "this FMU supports Co-Simulation only";
+    else if (!*c->guid) problem = "fmuGUID is empty; pass the guid of modelDescription.xml";
+    if (problem || hook) {
+        if (problem) LOG_ERROR(c, "fmi2Instantiate: %s", problem);
+        else LOG_ERROR(c, "fmi2Instantiate: the model linked into this FMU has no %s hook", hook);
+        free_instance(c);
+        return NULL;
+    }
+    char *resources = file_uri_to_path(fmuResourceLocation);
+    if (!resources) {
+        LOG_ERROR(c, "fmi2Instantiate: fmuResourceLocation must be a file URI of this machine "
+                     "(file:///...), got '%s'", fmuResourceLocation ? fmuResourceLocation
+                                                                    : "(null)");
+        free_instance(c);
+        return NULL;
+    }
+    c->model = HOOKS.instantiate(c, resources, &c->info);
+    const char *incomplete = c->model ? incomplete_info(&c->info) : NULL;
+    if (!c->model) {
+        LOG_ERROR(c, "fmi2Instantiate: the model could not be instantiated (resources: %s)",
+                  resources);
+    } else if (incomplete) {
+        LOG_ERROR(c, "fmi2Instantiate: the model gave no %s", incomplete);
+    }
+    free(resources);
+    if (!c->model || incomplete) {
+        free_instance(c);
+        return NULL;
+    }
+    return c;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    if (c) free_instance(INST(c));
+}
+
+static int known_category(const FmiInstance *c, const char *name)
+{
+    for (const char *const *k = c->info.logCategories; k && *k; k++)
+        if (strcmp(*k, name) == 0) return 1;
+    return 0;
+}
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[])
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    CHECK_ARRAY(c, "fmi2SetDebugLogging", categories, nCategories);
+    for (size_t i = 0; i < nCategories; i++) {
+        if (categories[i] && known_category(m, categories[i])) continue;
+        char known[1024] = "";
+        size_t used = 0;
+        for (const char *const *k = m->info.logCategories; k && *k && used < sizeof known;
+             k++)
+            used += (size_t)snprintf(known + used, sizeof known - used, "%s%s",
+                                     used ? ", " : "", *k);
+        LOG_ERROR(m, "fmi2SetDebugLogging: unknown log category '%s'; this FMU has %s",
+                  categories[i] ? categories[i] : "(null)", *known ? known : "none");
+        return fmi2Error;
+    }
+    char **copy = nCategories ? calloc(nCategories, sizeof(char *)) : NULL;
+    if (nCategories && !copy) return fmi2Error;
+    for (size_t i = 0; i < nCategories; i++) {
+        if (!(copy[i] = strdup(categories[i]))) {
+            while (i--) free(copy[i]);
+            free(copy);
+            return fmi2Error;
+        }
+    }
+    free_categories(m);
+    m->categories = copy;
+    m->nCategories = nCategories;
+    m->loggingOn = loggingOn == fmi2True;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!allowed(m, "fmi2SetupExperiment", ST_INSTANTIATED)) return fmi2Error;
+    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime)) ||
+        (toleranceDefined && !(tolerance > 0))) {
+        LOG_ERROR(m, "fmi2SetupExperiment: invalid arguments (start %g, stop %g, tolerance %g)",
+                  startTime, stopTimeDefined ? stopTime : NAN,
+                  toleranceDefined ? tolerance : NAN);
+        return fmi2Error;
+    }
+    fmi2Status s = !HOOKS.setup_experiment ? fmi2OK
+                   : HOOKS.setup_experiment(m->model, startTime, stopTimeDefined == fmi2True,
+                                            stopTime, toleranceDefined == fmi2True, tolerance);
+    if (s <= fmi2Warning) m->time = startTime;
+    return s;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!allowed(m, "fmi2EnterInitializationMode", ST_INSTANTIATED)) return fmi2Error;
+    fmi2Status s = HOOKS.enter_initialization(m->model);
+    m->dirty = 1;
+    if (s <= fmi2Warning) m->state = ST_INIT;
+    return fail(m, s);
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!allowed(m, "fmi2ExitInitializationMode", ST_INIT)) return fmi2Error;
+    fmi2Status s = HOOKS.exit_initialization(m->model);
+    m->dirty = 1;
+    if (s <= fmi2Warning) m->state = ST_STEP;
+    return fail(m, s);
+}
+
+fmi2Status fmi2Terminate(fmi2Component c)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!allowed(m, "fmi2Terminate", ST_STEP | ST_STEP_FAILED)) return fmi2Error;
+    fmi2Status s = HOOKS.terminate ? HOOKS.terminate(m->model) : fmi2OK;
+    if (s <= fmi2Warning) m->state = ST_TERMINATED;
+    return fail(m, s);
+}
+
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    fmi2Status s = HOOKS.reset(m->model);
+    m->dirty = 1;
+    m->dirtyInputs = 0;
+    m->time = 0.0;
+    if (s <= fmi2Warning) m->state = ST_INSTANTIATED;
+    return fail(m, s);
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* values                                                                                     */
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[])
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!allowed(m, "fmi2GetReal", ST_GET)) return fmi2Error;
+    CHECK_ARRAY(c, "fmi2GetReal", vr, nvr);
+    CHECK_ARRAY(c, "fmi2GetReal", value, nvr);
+    Kind k = kind_of(m, 'r');
+    if (!check_get(m, "fmi2GetReal", &k, vr, nvr)) return fmi2Error;
+    fmi2Status s = fmi2OK;
+    if (m->state != ST_ERROR) {
+        s = refresh_for(m, vr, nvr);
+        if (s > fmi2Warning) return fail(m, s);
+    }
+    const double *r = m->info.reals;
+    for (size_t i = 0; i < nvr; i++) value[i] = r[vr[i]];
+    return s;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[])
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!allowed(m, "fmi2GetInteger", ST_GET)) return fmi2Error;
+    CHECK_ARRAY(c, "fmi2GetInteger", vr, nvr);
+    CHECK_ARRAY(c, "fmi2GetInteger", value, nvr);
+    Kind k = kind_of(m, 'i');
+    if (!check_get(m, "fmi2GetInteger", &k, vr, nvr)) return fmi2Error;
+    fmi2Status s = fmi2OK;
+    if (m->state != ST_ERROR) {
+        s = refresh(m);
+        if (s > fmi2Warning) return fail(m, s);
+    }
+    const fmi2Integer *r = m->info.ints;
+    for (size_t i = 0; i < nvr; i++) value[i] = r[vr[i]];
+    return s;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[])
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!allowed(m, "fmi2SetReal", ST_SET)) return fmi2Error;
+    CHECK_ARRAY(c, "fmi2SetReal", vr, nvr);
+    CHECK_ARRAY(c, "fmi2SetReal", value, nvr);
+    Kind k = kind_of(m, 'r');
+    if (!check_set(m, "fmi2SetReal", &k, vr, nvr)) return fmi2Error;
+    double *r = m->info.reals;
+    const unsigned char *access = m->info.realAccess;
+    for (size_t i = 0; i < nvr; i++) {
+        if (r[vr[i]] != value[i] || isnan(value[i])) {
+            r[vr[i]] = value[i];
+            /* in step mode an input stales the feedthrough outputs alone; anything else
+             * (and anything in initialization) stales everything */
+            if (m->state == ST_STEP && (access[vr[i]] & FMI_IS_INPUT)) m->dirtyInputs = 1;
+            else m->dirty = 1;
+        }
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[])
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!allowed(m, "fmi2SetInteger", ST_SET)) return fmi2Error;
+    CHECK_ARRAY(c, "fmi2SetInteger", vr, nvr);
+    CHECK_ARRAY(c, "fmi2SetInteger", value, nvr);
+    Kind k = kind_of(m, 'i');
+    if (!check_set(m, "fmi2SetInteger", &k, vr, nvr)) return fmi2Error;
+    fmi2Integer *r = m->info.ints;
+    for (size_t i = 0; i < nvr; i++) {
+        if (r[vr[i]] != value[i]) {
+            r[vr[i]] = value[i];
+            m->dirty = 1;
+        }
+    }
+    return fmi2OK;
+}
+
+/* Strings and Booleans live in the model: checked here, read and written by its hooks. */
+static fmi2Status get_in_model(FmiInstance *m, const char *fn, char type,
+                               const fmi2ValueReference vr[], size_t nvr, void *out)
+{
+    if (!allowed(m, fn, ST_GET)) return fmi2Error;
+    Kind k = kind_of(m, type);
+    if (!check_get(m, fn, &k, vr, nvr)) return fmi2Error;
+    fmi2Status s = fmi2OK;
+    if (m->state != ST_ERROR) {
+        s = refresh(m);
+        if (s > fmi2Warning) return fail(m, s);
+    }
+    if (nvr == 0) return s;
+    fmi2Status g = type == 's' ? HOOKS.get_strings(m->model, vr, nvr, (fmi2String *)out)
+                               : HOOKS.get_booleans(m->model, vr, nvr, (fmi2Boolean *)out);
+    return g > s ? g : s;
+}
+
+static fmi2Status set_in_model(FmiInstance *m, const char *fn, char type,
+                               const fmi2ValueReference vr[], size_t nvr, const void *in)
+{
+    if (!allowed(m, fn, ST_SET)) return fmi2Error;
+    Kind k = kind_of(m, type);
+    if (!check_set(m, fn, &k, vr, nvr)) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    fmi2Status s = type == 's'
+                   ? HOOKS.set_strings(m->model, vr, nvr, (const fmi2String *)in)
+                   : HOOKS.set_booleans(m->model, vr, nvr, (const fmi2Boolean *)in);
+    m->dirty = 1;
+    return s;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[])
+{
+    CHECK_COMP(c);
+    CHECK_ARRAY(c, "fmi2GetBoolean", vr, nvr);
+    CHECK_ARRAY(c, "fmi2GetBoolean", value, nvr);
+    return get_in_model(INST(c), "fmi2GetBoolean", 'b', vr, nvr, value);
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[])
+{
+    CHECK_COMP(c);
+    CHECK_ARRAY(c, "fmi2GetString", vr, nvr);
+    CHECK_ARRAY(c, "fmi2GetString", value, nvr);
+    return get_in_model(INST(c), "fmi2GetString", 's', vr, nvr, (void *)value);
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[])
+{
+    CHECK_COMP(c);
+    CHECK_ARRAY(c, "fmi2SetBoolean", vr, nvr);
+    CHECK_ARRAY(c, "fmi2SetBoolean", value, nvr);
+    return set_in_model(INST(c), "fmi2SetBoolean", 'b', vr, nvr, value);
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[])
+{
+    CHECK_COMP(c);
+    CHECK_ARRAY(c, "fmi2SetString", vr, nvr);
+    CHECK_ARRAY(c, "fmi2SetString", value, nvr);
+    return set_in_model(INST(c), "fmi2SetString", 's', vr, nvr, value);
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* stepping and status                                                                        */
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    (void)noSetFMUStatePriorToCurrentPoint;
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!allowed(m, "fmi2DoStep", ST_STEP)) return fmi2Error;
+    if (!(communicationStepSize > 0) || !isfinite(communicationStepSize)) {
+        LOG_ERROR(m, "fmi2DoStep: the communication step size must be positive and finite, "
+                     "got %g", communicationStepSize);
+        return fmi2Error;
+    }
+    double tol = 1e-9 * fmax(1.0, fabs(m->time)) + 1e-6 * communicationStepSize;
+    if (!isfinite(currentCommunicationPoint) ||
+        fabs(currentCommunicationPoint - m->time) > tol) {
+        LOG_ERROR(m, "fmi2DoStep: currentCommunicationPoint %.17g does not match the FMU's "
+                     "time %.17g", currentCommunicationPoint, m->time);
+        return fmi2Error;
+    }
+    fmi2Status s = HOOKS.do_step(m->model, currentCommunicationPoint, communicationStepSize);
+    /* an eager model's outputs are those of the new state and the inputs held */
+    m->dirty = !(m->info.eagerOutputs && s <= fmi2Warning);
+    m->dirtyInputs = 0;
+    if (s <= fmi2Warning) {
+        m->time = currentCommunicationPoint + communicationStepSize;
+    } else if (s == fmi2Discard) {
+        m->state = ST_STEP_FAILED;
+    }
+    return fail(m, s);
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c)
+{
+    CHECK_COMP(c);
+    LOG_ERROR(INST(c), "fmi2CancelStep: doStep never runs asynchronously here");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
+{
+    CHECK_COMP(c);
+    (void)s;
+    (void)value;
+    LOG_ERROR(INST(c), "fmi2GetStatus: no asynchronous step can be pending");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
+{
+    CHECK_COMP(c);
+    if (s == fmi2LastSuccessfulTime && value) {
+        *value = INST(c)->time;
+        return fmi2OK;
+    }
+    LOG_ERROR(INST(c), "fmi2GetRealStatus: only fmi2LastSuccessfulTime is available");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
+{
+    CHECK_COMP(c);
+    (void)s;
+    (void)value;
+    LOG_ERROR(INST(c), "fmi2GetIntegerStatus: no integer status is available");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
+{
+    CHECK_COMP(c);
+    if (s == fmi2Terminated && value) {
+        *value = INST(c)->state == ST_STEP_FAILED ? fmi2True : fmi2False;
+        return fmi2OK;
+    }
+    LOG_ERROR(INST(c), "fmi2GetBooleanStatus: only fmi2Terminated is available");
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
+{
+    CHECK_COMP(c);
+    (void)s;
+    (void)value;
+    LOG_ERROR(INST(c), "fmi2GetStringStatus: no string status is available");
+    return fmi2Discard;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* FMU state                                                                                  */
+
+typedef struct SavedState {
+    unsigned magic;
+    struct SavedState *next; /* in the list of live states (g_states) */
+    char *owner;             /* GUID of the FMU that made it */
+    State state;
+    double time;
+    void *blob;              /* the model's snapshot */
+    unsigned char *bytes;    /* the model's serialization of it, made once */
+    size_t nbytes;
+} SavedState;
+
+#define STATE_MAGIC 0x41464353u /* "AFCS" */
+#define SER_VERSION 2u          /* 2: the owner's GUID follows the header */
+
+/* The FMU states alive in the process: a pointer a host hands back is looked up here before
+ * it is read, so a freed, foreign or made-up pointer is refused rather than dereferenced. */
+static SavedState *g_states;
+static pthread_mutex_t g_states_lock = PTHREAD_MUTEX_INITIALIZER;
+
+static SavedState *new_saved(const FmiInstance *m, void *blob, State state, double time)
+{
+    SavedState *st = calloc(1, sizeof *st);
+    if (st) st->owner = strdup(m->guid);
+    if (!st || !st->owner) {
+        free(st);
+        HOOKS.free_state(blob);
+        LOG_ERROR(m, "out of memory for an FMU state");
+        return NULL;
+    }
+    st->magic = STATE_MAGIC;
+    st->blob = blob;
+    st->state = state;
+    st->time = time;
+    pthread_mutex_lock(&g_states_lock);
+    st->next = g_states;
+    g_states = st;
+    pthread_mutex_unlock(&g_states_lock);
+    return st;
+}
+
+static int is_live(const SavedState *st)
+{
+    pthread_mutex_lock(&g_states_lock);
+    const SavedState *p = g_states;
+    while (p && p != st) p = p->next;
+    pthread_mutex_unlock(&g_states_lock);
+    return p != NULL;
+}
+
+static void free_saved(SavedState *st)
+{
+    pthread_mutex_lock(&g_states_lock);
+    for (SavedState **p = &g_states; *p; p = &(*p)->next) {
+        if (*p == st) {
+            *p = st->next;
+            break;
+        }
+    }
+    pthread_mutex_unlock(&g_states_lock);
+    st->magic = 0;
+    if (st->blob) HOOKS.free_state(st->blob);
+    free(st->bytes);
+    free(st->owner);
+    free(st);
+}
+
+static SavedState *as_saved(FmiInstance *m, fmi2FMUstate s, const char *fn)
+{
+    SavedState *st = (SavedState *)s;
+    if (!st || !is_live(st) || st->magic != STATE_MAGIC) {
+        LOG_ERROR(m, "%s: %p is not an FMU state made by fmi2GetFMUstate or "
+                     "fmi2DeSerializeFMUstate of this FMU (or it was freed)", fn, s);
+        return NULL;
+    }
+    if (strcmp(st->owner, m->guid) != 0) {
+        LOG_ERROR(m, "%s: the FMU state belongs to another FMU (GUID %s), not to this one "
+                     "(GUID %s)", fn, st->owner, m->guid);
+        return NULL;
+    }
+    return st;
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!allowed(m, "fmi2GetFMUstate", ST_ANY & ~ST_ERROR)) return fmi2Error;
+    CHECK_ARRAY(c, "fmi2GetFMUstate", FMUstate, 1);
+    SavedState *st = NULL;
+    if (*FMUstate && !(st = as_saved(m, *FMUstate, "fmi2GetFMUstate"))) return fmi2Error;
+    void *blob = NULL;
+    fmi2Status s = HOOKS.save_state(m->model, &blob);
+    if (s > fmi2Warning || !blob) {
+        if (blob) HOOKS.free_state(blob);
+        return fmi2Error;
+    }
+    if (!st) {
+        if (!(st = new_saved(m, blob, m->state, m->time))) return fmi2Error;
+        *FMUstate = st;
+        return s;
+    }
+    HOOKS.free_state(st->blob); /* the host reuses its state: overwrite it */
+    free(st->bytes);
+    st->bytes = NULL;
+    st->nbytes = 0;
+    st->blob = blob;
+    st->state = m->state;
+    st->time = m->time;
+    return s;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    SavedState *st = as_saved(m, FMUstate, "fmi2SetFMUstate");
+    if (!st) return fmi2Error;
+    fmi2Status s = HOOKS.restore_state(m->model, st->blob);
+    if (s <= fmi2Warning) {
+        m->state = st->state;
+        m->time = st->time;
+        m->dirty = 1;
+        m->dirtyInputs = 0;
+    }
+    return fail(m, s);
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    CHECK_COMP(c);
+    if (!FMUstate || !*FMUstate) return fmi2OK;
+    SavedState *st = as_saved(INST(c), *FMUstate, "fmi2FreeFMUstate");
+    if (!st) return fmi2Error;
+    free_saved(st);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+/* A serialized state: this header, the owner's GUID (guidLength bytes, no terminator), then
+ * the model's bytes. Native byte order: a state is read back on the machine that made it. */
+typedef struct {
+    uint32_t magic, version, state, guidLength;
+    double time;
+} SerHeader;
+
+/* The model's bytes of a state, made on first use (size, then serialize). */
+static int model_bytes(FmiInstance *m, SavedState *st)
+{
+    if (st->bytes) return 1;
+    unsigned char *bytes = NULL;
+    size_t n = 0;
+    fmi2Status s = HOOKS.serialize(m->model, st->blob, &bytes, &n);
+    if (s > fmi2Warning || (!bytes && n)) {
+        free(bytes);
+        return 0;
+    }
+    st->bytes = bytes ? bytes : malloc(1); /* 0 bytes: still "made" */
+    st->nbytes = n;
+    return st->bytes != NULL;
+}
+
+static size_t serialized_size(const SavedState *st)
+{
+    return sizeof(SerHeader) + strlen(st->owner) + st->nbytes;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    SavedState *st = as_saved(m, FMUstate, "fmi2SerializedFMUstateSize");
+    if (!st) return fmi2Error;
+    CHECK_ARRAY(c, "fmi2SerializedFMUstateSize", size, 1);
+    if (!model_bytes(m, st)) return fmi2Error;
+    *size = serialized_size(st);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[],
+                                 size_t size)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    SavedState *st = as_saved(m, FMUstate, "fmi2SerializeFMUstate");
+    if (!st) return fmi2Error;
+    CHECK_ARRAY(c, "fmi2SerializeFMUstate", serializedState, size);
+    if (!model_bytes(m, st)) return fmi2Error;
+    if (size != serialized_size(st)) {
+        LOG_ERROR(m, "fmi2SerializeFMUstate: size %zu does not match "
+                     "fmi2SerializedFMUstateSize (%zu)", size, serialized_size(st));
+        return fmi2Error;
+    }
+    size_t nguid = strlen(st->owner);
+    SerHeader h = {STATE_MAGIC, SER_VERSION, (uint32_t)st->state, (uint32_t)nguid, st->time};
+    memcpy(serializedState, &h, sizeof h);
+    memcpy(serializedState + sizeof h, st->owner, nguid);
+    if (st->nbytes) memcpy(serializedState + sizeof h + nguid, st->bytes, st->nbytes);
+    return fmi2OK;
+}
+
+static int is_state(uint32_t s)
+{
+    return s == ST_INSTANTIATED || s == ST_INIT || s == ST_STEP || s == ST_STEP_FAILED ||
+           s == ST_TERMINATED;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    CHECK_ARRAY(c, "fmi2DeSerializeFMUstate", serializedState, size);
+    CHECK_ARRAY(c, "fmi2DeSerializeFMUstate", FMUstate, 1);
+    SerHeader h;
+    if (size < sizeof h) {
+        LOG_ERROR(m, "fmi2DeSerializeFMUstate: %zu bytes are too few for a state", size);
+        return fmi2Error;
+    }
+    memcpy(&h, serializedState, sizeof h);
+    if (h.magic != STATE_MAGIC || h.version != SER_VERSION || !is_state(h.state) ||
+        !isfinite(h.time) || h.guidLength > size - sizeof h) {
+        LOG_ERROR(m, "fmi2DeSerializeFMUstate: not a serialized state of this FMU (a state of "
+                     "format version %u serialized by this FMU's layer is)", SER_VERSION);
+        return fmi2Error;
+    }
+    const char *guid = (const char *)serializedState + sizeof h;
+    if (h.guidLength != strlen(m->guid) || memcmp(guid, m->guid, h.guidLength) != 0) {
+        LOG_ERROR(m, "fmi2DeSerializeFMUstate: the FMU state belongs to another FMU (GUID "
+                     "%.*s), not to this one (GUID %s)", (int)(h.guidLength > 200 ? 200
+                                                             : h.guidLength), guid, m->guid);
+        return fmi2Error;
+    }
+    size_t offset = sizeof h + h.guidLength;
+    void *blob = NULL;
+    fmi2Status s = HOOKS.deserialize(m->model, (const unsigned char *)serializedState + offset,
+                                     size - offset, &blob);
+    if (s > fmi2Warning || !blob) {
+        if (blob) HOOKS.free_state(blob);
+        return fmi2Error;
+    }
+    if (*FMUstate && fmi2FreeFMUstate(c, FMUstate) != fmi2OK) {
+        HOOKS.free_state(blob);
+        return fmi2Error;
+    }
+    SavedState *st = new_saved(m, blob, (State)h.state, h.time);
+    if (!st) return fmi2Error;
+    *FMUstate = st;
+    return s;
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* not provided                                                                               */
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[])
+{
+    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown,
+        (void)dvUnknown;
+    CHECK_COMP(c);
+    LOG_ERROR(INST(c), "fmi2GetDirectionalDerivative: providesDirectionalDerivative is false");
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[])
+{
+    (void)vr, (void)nvr, (void)order, (void)value;
+    CHECK_COMP(c);
+    LOG_ERROR(INST(c), "fmi2SetRealInputDerivatives: canInterpolateInputs is false");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[])
+{
+    (void)vr, (void)nvr, (void)order, (void)value;
+    CHECK_COMP(c);
+    LOG_ERROR(INST(c), "fmi2GetRealOutputDerivatives: maxOutputDerivativeOrder is 0");
+    return fmi2Error;
+}
