@@ -1,0 +1,347 @@
+"""The standalone C FMUs: the same two models as the Python FMUs, no Python at run time.
+
+``fmus/build/standalone/ThreeLinkArm.fmu`` and ``AfcaflController.fmu`` are FMI 2.0
+Co-Simulation FMUs whose binary is the project's one FMI layer (native/fmi2_layer.c) plus a
+C model file (native/standalone_plant.c, native/standalone_controller.c) over the plain-C
+kernels (plant/dynamics_core.h; controller/native/), linked with libc and libm alone.
+
+One set of definitions: the variables (names, value references, causality, variability,
+units, start values, min / max, ModelStructure) are the Python models' ``Var`` records.
+At build time this module writes from them
+  - ``<Model>_variables.h``, the C tables the model file is written against (``header``):
+    value-reference constants, scalar names, access masks, start values, the meaning of the
+    Integer choices, and which Real outputs each Real input reaches (the ModelStructure's
+    Outputs dependencies, for the NaN masking of a non-finite input);
+  - the modelDescription.xml, by ``framework.model_description`` with this build's own GUID
+    (``guid_text("standalone")``), its generationTool and ``<SourceFiles>`` inside
+    ``<CoSimulation>`` (FMPy's ``build_platform_binary`` reads that list for FMI 2.0).
+The FMU carries its C sources under ``sources/`` (the generated header too), so that any
+tool can compile them; the FMI headers come from the importer. The controller ships the
+fuzzy system files at ``resources/afcafl/controller/data/`` (the Python FMU's place: a
+relative ``fuzzy_diagonal`` / ``fuzzy_full`` path means the same file in both flavours).
+
+Usage: ``python -m fmus.standalone [--out DIR]`` (``python -m fmus.build`` calls ``build``).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Dict, List, Sequence, Tuple
+
+ROOT = Path(__file__).resolve().parent.parent
+HERE = ROOT / "fmus"
+NATIVE = HERE / "native"
+BUILD_DIR = HERE / "build"
+STANDALONE_DIR = BUILD_DIR / "standalone"
+PLATFORM = "linux64"
+FLAVOUR = "standalone"
+GENERATION_TOOL = ("afcafl standalone C build (fmus/standalone.py: model description from "
+                   "the Python Var definitions, layer fmus/native/fmi2_layer.c, C model files)")
+#: how the shipped binary is compiled (the physics bit for bit with Python needs no fused
+#: multiply-adds); the FMI headers are the importer's (here: FMPy's c-code folder)
+CFLAGS = ("-O2", "-ffp-contract=off", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
+          "-Wextra", "-Werror=implicit-function-declaration")
+LAYER = ("fmus/native/fmi2_layer.c", "fmus/native/fmi2_layer.h", "fmus/native/common.h",
+         "fmus/native/standalone_common.h")
+FUZZY_DATA = ROOT / "controller" / "data"
+RESOURCE_DATA = "afcafl/controller/data"   # under resources/
+
+
+@dataclass(frozen=True)
+class StandaloneSpec:
+    model: str                  # modelIdentifier, the Python class's name
+    module: str                 # the Python module that defines its variables
+    model_file: str             # the C model file (repository path)
+    kernels: Tuple[str, ...]    # the C files and headers it needs (repository paths)
+    data: Tuple[str, ...] = ()  # files of controller/data shipped under resources/
+
+    def python_class(self):
+        import importlib
+        return getattr(importlib.import_module(self.module), self.model)
+
+    def files(self) -> List[str]:
+        """Every file of sources/ but the generated header, as paths under sources/."""
+        return [_source_name(p) for p in LAYER + (self.model_file,) + self.kernels]
+
+
+def _source_name(repo_path: str) -> str:
+    """Where a repository file goes under sources/: the layer and the model files at the
+    top (they include "plant/..." and "controller/native/..."), the kernels at their
+    repository paths (law.c includes "../../plant/dynamics_core.h")."""
+    return Path(repo_path).name if repo_path.startswith("fmus/native/") else repo_path
+
+
+CONTROLLER_C = tuple(f"controller/native/{n}" for n in (
+    "law.c", "law.h", "fuzzy_system.c", "fuzzy_system.h", "fuzzy_eval.c", "fuzzy_eval.h",
+    "builtin_systems.c"))
+SPECS = (
+    StandaloneSpec("ThreeLinkArm", "fmus.plant_fmu", "fmus/native/standalone_plant.c",
+                   ("plant/dynamics_core.h",)),
+    StandaloneSpec("AfcaflController", "fmus.controller_fmu",
+                   "fmus/native/standalone_controller.c",
+                   ("plant/dynamics_core.h",) + CONTROLLER_C,
+                   ("in_diagonal.fis", "in_diagonal.fuzzy.json", "in_full.fis",
+                    "in_full.fuzzy.json")),
+)
+#: the FMUs' file names in STANDALONE_DIR
+STANDALONE_PLANT_FMU, STANDALONE_CONTROLLER_FMU = (f"{s.model}.fmu" for s in SPECS)
+
+
+class BuildError(RuntimeError):
+    pass
+
+
+# --- the generated C header --------------------------------------------------------------
+
+def header_name(model: str) -> str:
+    return f"{model}_variables.h"
+
+
+def _c_string(text: str) -> str:
+    out = []
+    for ch in text.encode("utf-8"):
+        c = chr(ch)
+        if c in '"\\':
+            out.append("\\" + c)
+        elif 32 <= ch < 127 and c != "?":  # no trigraphs
+            out.append(c)
+        else:
+            out.append(f"\\{ch:03o}")
+    return '"' + "".join(out) + '"'
+
+
+def _c_double(x) -> str:
+    if x is None:
+        return "NAN"
+    x = float(x)
+    if math.isnan(x):
+        return "NAN"
+    if math.isinf(x):
+        return "INFINITY" if x > 0 else "-INFINITY"
+    return f"{x.hex()} /* = {x!r} */"
+
+
+def _ident(name: str) -> str:
+    return "".join(c if c.isalnum() else "_" for c in name)
+
+
+def _rows(items: Sequence[str], indent: str = "    ", numbered: bool = True) -> str:
+    """One item a line, each with its index (the value reference) in a comment."""
+    return "".join(f"{indent}{item}, /* {i} */\n" if numbered else f"{indent}{item},\n"
+                   for i, item in enumerate(items))
+
+
+def header(cls) -> str:
+    """The C tables of an FmuModel class (see the module's docstring)."""
+    slots = cls.slots()
+    counts = cls._counts
+    instance_start = _start_values(cls)
+    guard = f"AFCAFL_{_ident(cls.MODEL_NAME).upper()}_VARIABLES_H"
+    kinds = (("real", "Real"), ("int", "Integer"), ("py", "String"))
+    out = [f"/* Generated by fmus/standalone.py from the Var definitions of {cls.__module__}"
+           f".{cls.__name__}:\n * do not edit (change the Python definition and rebuild). "
+           f"Tables of the C model file.\n */\n",
+           f"#ifndef {guard}\n#define {guard}\n\n#include <math.h>\n#include <stddef.h>\n\n",
+           "#if defined(__GNUC__)\n#define AFCAFL_TABLE static const __attribute__((unused))"
+           "\n#else\n#define AFCAFL_TABLE static const\n#endif\n\n",
+           f"#define MODEL_IDENTIFIER {_c_string(cls.MODEL_NAME)}\n",
+           f"#define MODEL_GUID {_c_string(cls.guid_text(FLAVOUR))}\n",
+           f"#define N_REALS {counts['real']}\n#define N_INTEGERS {counts['int']}\n",
+           f"#define N_STRINGS {sum(s.var.size for s in slots.values() if s.var.type == 'String')}"
+           "\n#define N_BOOLEANS 0\n\n"]
+    if any(s.kind == "py" and s.var.type != "String" for s in slots.values()):
+        raise BuildError(f"{cls.MODEL_NAME}: only Real, Integer and String variables are "
+                         f"supported by the standalone build")
+    out.append("/* value references: VR_<name> is the first of a variable (element i of a "
+               "vector is VR_<name> + i - 1), SIZE_<name> its size */\n")
+    for s in slots.values():
+        n = _ident(s.var.name)
+        out.append(f"#define VR_{n} {s.first} /* {s.var.type} {s.var.causality} */\n"
+                   f"#define SIZE_{n} {s.var.size}\n")
+    for kind, label in kinds:
+        vars_ = [s for s in slots.values() if s.kind == kind]
+        if not vars_:
+            continue
+        names = [n for s in vars_ for n in s.var.element_names()]
+        masks = [str(s.var.set_mask()) for s in vars_ for _ in range(s.var.size)]
+        out.append(f"\n/* {label} variables, by value reference */\n")
+        out.append(f"AFCAFL_TABLE char *const {kind}_names[] = {{\n"
+                   f"{_rows(_c_string(n) for n in names)}}};\n")
+        out.append(f"AFCAFL_TABLE unsigned char {kind}_access[] = {{\n"
+                   f"{_rows(masks)}}};\n")
+        starts = [instance_start[n] for n in names]
+        if kind == "real":
+            rows = [_c_double(v) for v in starts]
+            out.append(f"AFCAFL_TABLE double real_starts[] = {{\n{_rows(rows)}}};\n")
+        elif kind == "int":
+            out.append(f"AFCAFL_TABLE int int_starts[] = {{\n"
+                       f"{_rows(str(0 if v is None else int(v)) for v in starts)}}};\n")
+        else:
+            out.append(f"AFCAFL_TABLE char *const py_starts[] = {{\n"
+                       f"{_rows(_c_string('' if v is None else str(v)) for v in starts)}}};\n")
+    # outputs reached by each input (the ModelStructure's Outputs), as framework._fed_by
+    real_names = [n for s in slots.values() if s.kind == "real" for n in s.var.element_names()]
+    reach = [[0] * counts["real"] for _ in range(counts["real"])]
+    for s in slots.values():
+        v = s.var
+        if v.causality != "output" or s.kind != "real":
+            continue
+        for k in range(v.size):
+            for dep in cls.element_dependencies(v, k, v.depends_on):
+                if dep in real_names:
+                    reach[real_names.index(dep)][s.first + k] = 1
+    outputs = [1 if s.var.causality == "output" else 0 for s in slots.values()
+               if s.kind == "real" for _ in range(s.var.size)]
+    out.append("\n/* real_is_output[vr]: a Real output; real_reaches[input vr][output vr]: the "
+               "output depends directly\n * on the input while stepping (the ModelStructure's "
+               "Outputs: what a non-finite input makes NaN) */\n")
+    out.append(f"#define N_REAL_OUTPUTS {sum(outputs)}\n")
+    out.append(f"AFCAFL_TABLE unsigned char real_is_output[] = {{\n"
+               f"{_rows(str(o) for o in outputs)}}};\n")
+    out.append(f"AFCAFL_TABLE unsigned char real_reaches[N_REALS][N_REALS] = {{\n"
+               + _rows("{" + ", ".join(map(str, row)) + "}" for row in reach) + "};\n")
+    for s in slots.values():
+        ch = s.var.choices
+        if ch is None:
+            continue
+        n = _ident(s.var.name)
+        out.append(f"\n/* {s.var.name}: the meaning of its values 1..{len(ch.items)} */\n"
+                   f"#define CHOICES_{n}_NAME {_c_string(ch.name)}\n"
+                   f"#define CHOICES_{n}_COUNT {len(ch.items)}\n"
+                   f"#define CHOICES_{n}_LEGEND {_c_string(ch.legend())}\n"
+                   f"AFCAFL_TABLE char *const CHOICES_{n}_ITEMS[] = {{\n"
+                   f"{_rows(_c_string(i) for i, _ in ch.items)}}};\n")
+    out.append("\n/* the model description's log categories, NULL-ended */\n"
+               "AFCAFL_TABLE char *const log_categories[] = {\n"
+               f"{_rows([_c_string(c) for c in cls.log_categories] + ['NULL'], numbered=False)}}};\n")
+    out.append(f"\n#endif\n")
+    return "".join(out)
+
+
+def _start_values(cls) -> Dict[str, object]:
+    """Scalar name -> the start value a new instance has (the choices' numbers)."""
+    out = {}
+    for s in cls.slots().values():
+        v = s.var
+        for name, start in zip(v.element_names(), v.starts()):
+            if v.choices is not None and isinstance(start, str):
+                start = v.choices.value(start)
+            out[name] = start
+    return out
+
+
+# --- model description -------------------------------------------------------------------
+
+def model_description(cls, source_files: Sequence[str]) -> bytes:
+    """The Python FMU's model description with this build's GUID, generationTool and
+    <SourceFiles>."""
+    from fmus.framework import model_description as describe
+    with tempfile.TemporaryDirectory(prefix="afcafl_md_") as tmp:
+        instance = cls(instance_name="standalone-build", resources=tmp)
+        root = describe(cls, instance, guid=cls.guid_text(FLAVOUR),
+                        generation_tool=GENERATION_TOOL, source_files=source_files)
+    ET.indent(root)
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
+
+
+# --- build -------------------------------------------------------------------------------
+
+def fmi_headers() -> Path:
+    """The FMI 2.0 headers of the importer this build is tested with (FMPy's)."""
+    import fmpy
+    return Path(fmpy.__file__).parent / "c-code"
+
+
+def compile_binary(sources: Path, c_files: Sequence[str], out: Path,
+                   cc: str = "cc") -> None:
+    """Compile the .c files under ``sources`` into the FMU's shared library ``out``."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = [cc, *CFLAGS, f"-I{sources}", f"-I{fmi_headers()}",
+           *(str(sources / f) for f in c_files), "-o", str(out),
+           "-Wl,--no-undefined", "-Wl,--as-needed", "-lm"]
+    try:
+        subprocess.run(cmd, check=True, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise BuildError(f"no C compiler {cc!r} on PATH: the standalone FMUs cannot be "
+                         "built") from None
+    except subprocess.CalledProcessError as e:
+        raise BuildError(f"compiling {out.name} failed:\n{' '.join(cmd)}\n{e.stderr}") from None
+
+
+def stage(spec: StandaloneSpec, folder: Path) -> List[str]:
+    """The FMU's tree in ``folder``: sources/ (the C files, the generated header),
+    resources/ (data files) and modelDescription.xml; returns the .c files (under
+    sources/)."""
+    cls = spec.python_class()
+    src = folder / "sources"
+    missing = [p for p in LAYER + (spec.model_file,) + spec.kernels if not (ROOT / p).exists()]
+    if missing:
+        raise BuildError(f"{spec.model}: missing C sources {missing}")
+    for repo_path in LAYER + (spec.model_file,) + spec.kernels:
+        dest = src / _source_name(repo_path)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / repo_path, dest)
+    (src / header_name(spec.model)).write_text(header(cls))
+    c_files = [f for f in spec.files() if f.endswith(".c")]
+    (folder / "modelDescription.xml").write_bytes(model_description(cls, c_files))
+    resources = folder / "resources"
+    resources.mkdir(exist_ok=True)
+    for name in spec.data:
+        dest = resources / RESOURCE_DATA / name
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(FUZZY_DATA / name, dest)
+    return c_files
+
+
+def _zip(folder: Path, fmu: Path) -> None:
+    tmp = fmu.with_suffix(".tmp")
+    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+        for path in sorted(folder.rglob("*")):
+            if path.is_file():
+                z.write(path, path.relative_to(folder).as_posix())
+    tmp.replace(fmu)
+
+
+def build_fmu(spec: StandaloneSpec, out_dir: Path = STANDALONE_DIR) -> Path:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="afcafl_standalone_") as tmp:
+        folder = Path(tmp)
+        c_files = stage(spec, folder)
+        compile_binary(folder / "sources", c_files,
+                       folder / "binaries" / PLATFORM / f"{spec.model}.so")
+        # the generated header in the build too, for reading
+        shutil.copy2(folder / "sources" / header_name(spec.model),
+                     out_dir / header_name(spec.model))
+        fmu = out_dir / f"{spec.model}.fmu"
+        _zip(folder, fmu)
+    return fmu
+
+
+def build(out_dir: Path = STANDALONE_DIR, only: Tuple[str, ...] = ()) -> List[Path]:
+    return [build_fmu(spec, out_dir) for spec in SPECS if not only or spec.model in only]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=STANDALONE_DIR, help="output folder")
+    parser.add_argument("--only", nargs="*", default=(), help="model identifiers to build")
+    args = parser.parse_args(argv)
+    try:
+        for fmu in build(args.out, tuple(args.only)):
+            print(f"built {fmu}")
+    except BuildError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
