@@ -4,8 +4,11 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
-FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/fuzzy/*.py controller/data/* fmus/*.py fmus/native/*.c fmus/native/*.h) harness/conformance/crosscheck.py
-FMUS   := fmus/build/ThreeLinkArm.fmu fmus/build/AfcaflController.fmu
+FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/fuzzy/*.py controller/data/* fmus/*.py fmus/native/*.c fmus/native/*.h) \
+               plant/dynamics_core.h $(wildcard controller/native/*.c controller/native/*.h) \
+               harness/conformance/crosscheck.py
+FMUS   := fmus/build/ThreeLinkArm.fmu fmus/build/AfcaflController.fmu \
+          fmus/build/standalone/ThreeLinkArm.fmu fmus/build/standalone/AfcaflController.fmu
 
 .PHONY: run test fmus bench clean venv
 

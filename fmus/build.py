@@ -32,6 +32,9 @@ from typing import Tuple
 
 import fmpy
 
+from fmus import standalone
+from fmus.standalone import STANDALONE_CONTROLLER_FMU, STANDALONE_PLANT_FMU, STANDALONE_SUBDIR
+
 ROOT = Path(__file__).resolve().parent.parent
 HERE = ROOT / "fmus"
 BUILD_DIR = HERE / "build"
@@ -51,6 +54,9 @@ FMUS = (
 )
 #: the built FMUs' file names, as the harness finds them in BUILD_DIR
 PLANT_FMU, CONTROLLER_FMU = (f"{spec.model}.fmu" for spec in FMUS)
+#: the standalone C FMUs (fmus/standalone.py: the same models, no Python at run time): their
+#: folder (``<out>/standalone`` of a build) and their file names in it
+STANDALONE_DIR = BUILD_DIR / STANDALONE_SUBDIR
 
 
 class BuildError(RuntimeError):
@@ -232,21 +238,32 @@ def build_fmu(spec: FmuSpec, out_dir: Path, native: Native) -> Path:
     return fmu
 
 
-def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = ()) -> list:
-    """Build every FMU (or those named in ``only``). Their cross-check material is the
-    conformance code's (``python -m harness.conformance.crosscheck``, run by `make fmus`)."""
+def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = (),
+          with_standalone: bool = True) -> list:
+    """Build every FMU (or those named in ``only``): the Python FMUs in ``out_dir``, the
+    standalone C FMUs of the same models in ``out_dir / STANDALONE_SUBDIR``. Their
+    cross-check material is the conformance code's (``python -m
+    harness.conformance.crosscheck``, run by `make fmus`)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     native = compile_native(out_dir / "native")
-    return [build_fmu(spec, out_dir, native) for spec in FMUS if not only or spec.model in only]
+    built = [build_fmu(spec, out_dir, native) for spec in FMUS if not only or spec.model in only]
+    if with_standalone:
+        try:
+            built += standalone.build(out_dir / STANDALONE_SUBDIR, only)
+        except standalone.BuildError as e:
+            raise BuildError(str(e)) from None
+    return built
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=BUILD_DIR, help="output folder")
     parser.add_argument("--only", nargs="*", default=(), help="model identifiers to build")
+    parser.add_argument("--no-standalone", action="store_true",
+                        help="only the Python FMUs, not the standalone C ones")
     args = parser.parse_args(argv)
     try:
-        for fmu in build(args.out, tuple(args.only)):
+        for fmu in build(args.out, tuple(args.only), not args.no_standalone):
             print(f"built {fmu}")
     except BuildError as e:
         print(f"error: {e}", file=sys.stderr)
