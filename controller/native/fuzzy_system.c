@@ -1876,6 +1876,30 @@ static int is_fis(const char *path) {
     return 1;
 }
 
+/* "PATH: cannot read: " and Python's str(OSError): "[Errno 2] No such file or directory:
+ * 'PATH'" (the path as repr(str)) */
+static void os_error(char *err, size_t err_size, const char *path, int code) {
+    if (!err || !err_size) return;
+    size_t n = strlen(path);
+    char *r = malloc(4 * n + 3);
+    if (!r) { snprintf(err, err_size, "%s: cannot read: %s", path, strerror(code)); return; }
+    int single = strchr(path, '\'') == NULL || strchr(path, '"') != NULL;
+    char q = single ? '\'' : '"', *o = r;
+    *o++ = q;
+    for (const unsigned char *p = (const unsigned char *)path; *p; p++) {
+        if (*p == '\\' || *p == (unsigned char)q) { *o++ = '\\'; *o++ = (char)*p; }
+        else if (*p == '\n') { *o++ = '\\'; *o++ = 'n'; }
+        else if (*p == '\r') { *o++ = '\\'; *o++ = 'r'; }
+        else if (*p == '\t') { *o++ = '\\'; *o++ = 't'; }
+        else if (*p < 0x20 || *p == 0x7f) o += sprintf(o, "\\x%02x", *p);
+        else *o++ = (char)*p;
+    }
+    *o++ = q;
+    *o = 0;
+    snprintf(err, err_size, "%s: cannot read: [Errno %d] %s: %s", path, code, strerror(code), r);
+    free(r);
+}
+
 int fzs_read_file(fzs_estimator *e, const char *path, char *err, size_t err_size) {
     memset(e, 0, sizeof *e);
     FILE *f = fopen(path, "rb");
@@ -1898,13 +1922,11 @@ int fzs_read_file(fzs_estimator *e, const char *path, char *err, size_t err_size
         fclose(f);
         if (bad) {
             free(text);
-            if (err && err_size) snprintf(err, err_size, "%s: cannot read: %s", path,
-                                          strerror(saved));
+            os_error(err, err_size, path, saved);
             return FZS_ERROR;
         }
     } else {
-        if (err && err_size) snprintf(err, err_size, "%s: cannot read: %s", path,
-                                      strerror(errno));
+        os_error(err, err_size, path, errno);
         return FZS_ERROR;
     }
     int rc = is_fis(path) ? fzs_read_fis(e, text ? text : "", len, path, err, err_size)

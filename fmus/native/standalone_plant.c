@@ -190,6 +190,8 @@ static fmi2Status compute_outputs(Plant *p, double t)
     double v[N_INPUTS];
     size_t bad[N_INPUTS];
     size_t nbad = sa_read_inputs(d->reals, VR_I, N_INPUTS, v, bad);
+    double raw[N_INPUTS];
+    memcpy(raw, v, sizeof raw);
     if (nbad) sa_substitute(VR_I, v, bad, nbad);  /* the outputs they do not reach */
     Load u;
     u.kt = d->kt;
@@ -221,7 +223,7 @@ static fmi2Status compute_outputs(Plant *p, double t)
     o[13] = kin.y;
     o[14] = kin.xd;
     o[15] = kin.yd;
-    if (nbad) return sa_mask_outputs(p->inst, d->reals, t, VR_I, v, bad, nbad);
+    if (nbad) return sa_mask_outputs(p->inst, d->reals, t, VR_I, raw, bad, nbad);
     return fmi2OK;
 }
 
