@@ -560,3 +560,19 @@ def test_eight_runs_in_four_threads_are_the_sequential_runs(model):
     for a, b in zip(sequential, threaded):
         for name in a.dtype.names:
             assert ulps(a[name], b[name]) == 0, name
+
+
+@pytest.mark.parametrize("model", list(PAIRS))
+def test_reset_gives_a_new_instance(model, path_inputs):
+    fmu = PAIRS[model][1]
+    plant = model == "ThreeLinkArm"
+    names_in, names_out = (PLANT_IN, PLANT_OUT) if plant else (CTRL_IN, CTRL_OUT)
+    params = {"tau_a": 1e-3} if plant else {"mode": 3, "Td_filter": 2e-3}
+    rows = path_inputs[0 if plant else 1][:20]
+    with Instance(fmu, "a") as a:
+        a.initialize(params)
+        first = _steps(a, names_in, names_out, rows, 0.0, 1e-3)
+        a.reset()
+        a.initialize(params)
+        again = _steps(a, names_in, names_out, rows, 0.0, 1e-3)
+    assert np.isfinite(first).all() and ulps(first, again) == 0
