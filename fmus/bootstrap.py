@@ -1,6 +1,6 @@
 """Loads an FMU's slave class from its resources folder; copied into every FMU.
 
-The native layer (native/pyfmi2.c) imports this file by path and calls ``instantiate``. The
+The native bridge (native/pyfmi2.c) imports this file by path and calls ``instantiate``. The
 FMU's Python code is the package ``resources/afcafl/`` (its imports are relative, see
 fmus/build.py), imported under a name of its own build, ``_afcafl_fmu_<model>_<digest>``:
   - never mixed with a host's modules of the same names (a Python host may have this
@@ -65,8 +65,9 @@ def slave_class(resources: Path, desc: dict):
         return registry.builds[key]
 
 
-def instantiate(instance_name, resources, resource_uri, guid, visible, logging_on, log_queue):
-    """Return the slave object, or None after logging why it cannot be made."""
+def instantiate(instance_name, resources, guid, log_queue):
+    """Return the slave object, or None after logging why it cannot be made. (Debug logging
+    is filtered by the native layer, not by the model.)"""
     res = Path(resources)
     try:
         desc = json.loads((res / DESCRIPTOR).read_text())
@@ -88,6 +89,4 @@ def instantiate(instance_name, resources, resource_uri, guid, visible, logging_o
         _log(log_queue, f"fmi2Instantiate: the FMU's code does not import in {sys.executable}"
                         f" (Python {sys.version.split()[0]}): {e}")
         return None
-    # debug logging (logging_on) is filtered by the native layer, not by the model
-    return cls(instance_name=instance_name, resources=resources, visible=visible,
-               log_queue=log_queue)
+    return cls(instance_name=instance_name, resources=resources, log_queue=log_queue)

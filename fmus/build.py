@@ -7,8 +7,9 @@ from ``FmuModel.to_xml``); this script then
     of its own build (fmu_bootstrap.py), never mixed with a host's ``plant`` or with
     another build's, and shared by every extraction folder of the same build;
   - swaps pythonfmu's binary for the project's native code, compiled here (native/): the
-    FMU's binary is a loader with no Python in it (loader.c), beside the Python layer
-    (pyfmi2.c, for this Python's version) and the process-wide guard (guard.c);
+    FMU's binary is a loader with no Python in it (loader.c), beside the Python layer (the
+    FMI layer fmi2_layer.c with the bridge to the Python model pyfmi2.c, for this Python's
+    version) and the process-wide guard (guard.c);
   - adds the bootstrap, the descriptor and the record of this Python (python.txt).
 Usage: ``python -m fmus.build [--out DIR]``.
 """
@@ -60,6 +61,9 @@ class BuildError(RuntimeError):
 PACKAGE = "afcafl"                     # resources/afcafl/: the FMU's Python code
 GUARD_SONAME = "libafcafl_fmi_guard.so.1"
 NATIVE = HERE / "native"
+#: what the Python layer's library is made of (its file name carries their hash): the FMI
+#: layer, the bridge to the Python models, their helpers and the guard's interface
+LAYER_SOURCES = ("fmi2_layer.c", "fmi2_layer.h", "pyfmi2.c", "common.h", "guard.c")
 
 
 @dataclass(frozen=True)
@@ -67,7 +71,7 @@ class Native:
     """The compiled native files every FMU of this build carries in binaries/linux64/."""
 
     loader: Path  # becomes <modelIdentifier>.so
-    layer: Path   # the Python layer, named by its soname
+    layer: Path   # the Python layer (fmi2_layer.c + pyfmi2.c), named by its soname
     guard: Path
 
 
@@ -101,15 +105,16 @@ def compile_native(out_dir: Path) -> Native:
     """Compile the loader, the Python layer (for this interpreter) and the guard."""
     out_dir.mkdir(parents=True, exist_ok=True)
     python_library()  # a native host needs one: fail the build, not the host
-    tag = hashlib.sha256(b"".join((NATIVE / f).read_bytes() for f in
-                                  ("pyfmi2.c", "common.h", "guard.c"))).hexdigest()[:12]
+    tag = hashlib.sha256(b"".join((NATIVE / f).read_bytes() for f in LAYER_SOURCES)
+                         ).hexdigest()[:12]
     abi = f"cp{sys.version_info.major}{sys.version_info.minor}"
     native = Native(out_dir / "loader.so", out_dir / f"libafcafl_pyfmi2-{abi}-{tag}.so",
                     out_dir / GUARD_SONAME)
     _cc([str(NATIVE / "guard.c"), f"-Wl,-soname,{GUARD_SONAME}", "-o", str(native.guard),
          "-lpthread"], "the process-wide guard")
     # no libpython here: the loader has put the right one in the process before this loads
-    _cc([f"-I{sysconfig.get_paths()['include']}", str(NATIVE / "pyfmi2.c"),
+    _cc([f"-I{sysconfig.get_paths()['include']}", str(NATIVE / "fmi2_layer.c"),
+         str(NATIVE / "pyfmi2.c"),
          f"-Wl,-soname,{native.layer.name}", "-Wl,-Bsymbolic", "-o", str(native.layer),
          "-Wl,-rpath,$ORIGIN", str(native.guard), "-ldl", "-lpthread", "-lm"],
         "the native FMI layer")

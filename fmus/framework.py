@@ -5,11 +5,14 @@ A model declares its variables as ``Var`` records and implements four hooks
 buffers, ``internal_state`` / ``restore_internal_state``). This module turns that into
   - the complete modelDescription.xml (units, declared types, causality / variability /
     initial, ModelStructure with true dependencies), through pythonfmu's ``to_xml`` hook,
-  - the protocol the native layer (native/pyfmi2.c) calls: every ``_fmi_*`` method returns
-    an FMI status and never raises; exceptions become fmi2Error with the traceback logged.
+  - the protocol the native bridge (native/pyfmi2.c, the model hooks of the FMI layer
+    native/fmi2_layer.c) calls: every ``_fmi_*`` method returns an FMI status and never
+    raises; exceptions become fmi2Error with the traceback logged.
 
-Real and Integer values live in numpy buffers that the native layer reads and writes
-directly; outputs are recomputed lazily by ``_fmi_refresh`` when inputs or state changed.
+Real and Integer values live in numpy buffers that the layer reads and writes directly;
+outputs are recomputed lazily by ``_fmi_refresh`` when inputs or state changed. The FMI rules
+(call sequence, which variable may be set when, value references, log categories, whose FMU
+state) are the layer's, from what ``_fmi_buffers`` and ``_fmi_info`` describe.
 """
 from __future__ import annotations
 
@@ -29,7 +32,7 @@ import numpy as np
 from pythonfmu import Fmi2Slave
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
-GENERATION_TOOL = "afcafl (pythonfmu model description, native layer fmus/native/pyfmi2.c)"
+GENERATION_TOOL = "afcafl (pythonfmu model description, native layer fmus/native/fmi2_layer.c)"
 LOG_CATEGORIES = {
     "logEvents": "Initialization, parameter changes, solver details.",
     "logStatusWarning": "Messages with fmi2Warning status.",
@@ -39,9 +42,10 @@ LOG_CATEGORIES = {
     "logAll": "All messages.",
 }
 
-# Settable masks (bits shared with the native layer): instantiated, initialization, stepping.
+# Settable masks (bits shared with the native layer, FMI_SET_* in native/fmi2_layer.h):
+# instantiated, initialization, stepping.
 SET_INSTANTIATED, SET_INIT, SET_STEP = 1, 2, 4
-# two more bits of the access mask (native/pyfmi2.c): an input, and a value that does not
+# two more bits of the access mask (FMI_IS_INPUT, FMI_NO_FEEDTHROUGH): an input, and a value that does not
 # depend on the inputs while stepping (so reading it needs no refresh after an input change)
 IS_INPUT, NO_FEEDTHROUGH = 8, 16
 
@@ -169,7 +173,7 @@ class Var:
 
     @property
     def buffer(self) -> str:
-        return {"Real": "real", "Integer": "int"}.get(self.type, "py")
+        return KINDS[self.type]
 
     def set_mask(self) -> int:
         """When the variable may be set, plus the IS_INPUT / NO_FEEDTHROUGH facts."""
@@ -207,10 +211,14 @@ class NonFiniteInputs(ValueError):
             f"inputs {which} are not finite"
 
 
+#: the buffer of each variable type (each type has value references of its own)
+KINDS = {"Real": "real", "Integer": "int", "String": "str", "Boolean": "bool"}
+
+
 @dataclass
 class _Slot:
     var: Var
-    kind: str         # real / int / py
+    kind: str         # real / int / str / bool
     first: int        # first value reference of the (vector) variable
     indices: slice    # into the buffer (real / int kinds)
 
@@ -272,7 +280,7 @@ class FmuModel(Fmi2Slave):
     @classmethod
     def slots(cls) -> Dict[str, _Slot]:
         if "_slots" not in cls.__dict__:
-            counts = {"real": 0, "int": 0, "py": 0}
+            counts = dict.fromkeys(KINDS.values(), 0)
             slots = {}
             for v in cls.VARIABLES:
                 if v.name in slots:
@@ -289,14 +297,11 @@ class FmuModel(Fmi2Slave):
         n = self._counts
         self._real = np.zeros(n["real"], dtype=np.float64)
         self._int = np.zeros(n["int"], dtype=np.int32)
-        self._py: list = [None] * n["py"]
-        self._real_access = np.zeros(n["real"], dtype=np.uint8)
-        self._int_access = np.zeros(n["int"], dtype=np.uint8)
+        self._str: list = [None] * n["str"]
+        self._bool: list = [None] * n["bool"]
+        self._access = {kind: np.zeros(n[kind], dtype=np.uint8) for kind in n}
         for s in slots.values():
-            if s.kind == "real":
-                self._real_access[s.indices] = s.var.set_mask()
-            elif s.kind == "int":
-                self._int_access[s.indices] = s.var.set_mask()
+            self._access[s.kind][s.indices] = s.var.set_mask()
 
     def _start_value(self, var: Var, value):
         if var.choices is not None and isinstance(value, str):
@@ -311,7 +316,10 @@ class FmuModel(Fmi2Slave):
             elif s.kind == "int":
                 self._int[s.indices] = [0 if v is None else v for v in starts]
             else:
-                self._py[s.indices] = starts
+                self._buffer(s.kind)[s.indices] = starts
+
+    def _buffer(self, kind: str):
+        return {"real": self._real, "int": self._int, "str": self._str, "bool": self._bool}[kind]
 
     # --- access for the models ---------------------------------------------------------------
 
@@ -423,8 +431,7 @@ class FmuModel(Fmi2Slave):
     def value(self, name: str):
         """Current value: a float / int / str, or a tuple of them for a vector variable."""
         s = self.slots()[name]
-        buf = {"real": self._real, "int": self._int, "py": self._py}[s.kind]
-        vals = buf[s.indices]
+        vals = self._buffer(s.kind)[s.indices]
         vals = vals.tolist() if isinstance(vals, np.ndarray) else list(vals)
         return vals[0] if s.var.size == 1 else tuple(vals)
 
@@ -481,7 +488,17 @@ class FmuModel(Fmi2Slave):
     # --- protocol called by the native layer -------------------------------------------------
 
     def _fmi_buffers(self):
-        return (self._real, self._int, self._real_access, self._int_access)
+        return (self._real, self._int, self._access["real"], self._access["int"])
+
+    def _fmi_info(self):
+        """What the layer needs beside the buffers: every variable's scalar names by type
+        (for its messages), the String and Boolean access masks, the log categories of the
+        model description and whether doStep leaves the outputs current."""
+        return {"names": {t: self._scalar_names(k) for t, k in KINDS.items()},
+                "string_access": self._access["str"].tobytes(),
+                "boolean_access": self._access["bool"].tobytes(),
+                "log_categories": list(self.log_categories),
+                "eager_outputs": bool(self.EAGER_OUTPUTS)}
 
     @_status_guard
     def _fmi_setup_experiment(self, start, stop, tolerance):
@@ -523,48 +540,30 @@ class FmuModel(Fmi2Slave):
         self.mode = "instantiated"
         self.clear_state()
 
-    @_status_guard
-    def _fmi_check_categories(self, names):
-        unknown = [n for n in names if n not in self.log_categories]
-        if unknown:
-            raise ParameterError(f"unknown log categories {unknown}; this FMU has "
-                                 f"{list(self.log_categories)}")
-
-    def _scalar_names(self, kind: str):
-        if "_names" not in type(self).__dict__:
-            names = {"real": [], "int": [], "py": []}
-            for s in self.slots().values():
+    @classmethod
+    def _scalar_names(cls, kind: str):
+        if "_names" not in cls.__dict__:
+            names = {k: [] for k in KINDS.values()}
+            for s in cls.slots().values():
                 names[s.kind].extend(s.var.element_names())
-            type(self)._names = names
-        return type(self)._names[kind]
+            cls._names = names
+        return cls._names[kind]
 
-    def _fmi_describe(self, kind, vr):
-        key = {"Real": "real", "Integer": "int"}.get(kind, "py")
-        names = self._scalar_names(key)
-        return names[vr] if 0 <= vr < len(names) else f"value reference {vr}"
-
-    def _py_slot(self, kind, vr):
-        for s in self.slots().values():
-            if s.kind == "py" and s.var.type == kind and s.first <= vr < s.first + s.var.size:
-                return s
-        raise ParameterError(f"no {kind} variable has value reference {vr}")
-
-    def _fmi_get(self, kind, vrs):
-        for vr in vrs:
-            self._py_slot(kind, vr)
-        return [self._py[vr] for vr in vrs]
+    # Strings and Booleans: the layer has checked the value references and when each may be
+    # set (from _fmi_info)
+    def _fmi_get(self, type_name, vrs):
+        buf = self._buffer(KINDS[type_name])
+        return [buf[vr] for vr in vrs]
 
     @_status_guard
-    def _fmi_set(self, kind, vrs, values, state_bit):
+    def _fmi_set(self, type_name, vrs, values):
+        buf = self._buffer(KINDS[type_name])
         for vr, v in zip(vrs, values):
-            s = self._py_slot(kind, vr)
-            if not s.var.set_mask() & state_bit:
-                raise ParameterError(f"{self._fmi_describe(kind, vr)} may not be set now")
-            self._py[vr] = v
+            buf[vr] = v
 
     def _snapshot(self):
-        return {"real": self._real.copy(), "int": self._int.copy(), "py": list(self._py),
-                "time": self.time, "mode": self.mode,
+        return {"real": self._real.copy(), "int": self._int.copy(), "str": list(self._str),
+                "bool": list(self._bool), "time": self.time, "mode": self.mode,
                 "internal": copy.deepcopy(self.internal_state())}
 
     def _fmi_get_state(self):
@@ -574,29 +573,29 @@ class FmuModel(Fmi2Slave):
     def _fmi_set_state(self, state):
         self._real[:] = state["real"]  # in place: the native layer holds these buffers
         self._int[:] = state["int"]
-        self._py[:] = state["py"]
+        self._str[:] = state["str"]
+        self._bool[:] = state["bool"]
         self.time, self.mode = state["time"], state["mode"]
         self.restore_internal_state(copy.deepcopy(state["internal"]))
 
     def _fmi_serialize(self, state):
         """JSON, not pickle: a serialized state may come from anywhere, and loading it must
-        not run code. Floats are written in their shortest exact form: bit for bit."""
-        return json.dumps({"model": self.MODEL_NAME, "guid": self.guid_text(),
-                           "real": state["real"].tolist(), "int": state["int"].tolist(),
-                           "py": state["py"], "time": state["time"], "mode": state["mode"],
-                           "internal": state["internal"]}).encode("utf-8")
+        not run code. Floats are written in their shortest exact form: bit for bit. (Whose
+        state it is, the layer's header says: it refuses another FMU's before this runs.)"""
+        return json.dumps({"real": state["real"].tolist(), "int": state["int"].tolist(),
+                           "str": state["str"], "bool": state["bool"], "time": state["time"],
+                           "mode": state["mode"], "internal": state["internal"]}
+                          ).encode("utf-8")
 
     def _fmi_deserialize(self, data):
         doc = json.loads(bytes(data).decode("utf-8"))
-        if (doc.get("model"), doc.get("guid")) != (self.MODEL_NAME, self.guid_text()):
-            raise ValueError(f"the state belongs to {doc.get('model')} {doc.get('guid')}, not "
-                             f"to this FMU ({self.MODEL_NAME} {self.guid_text()})")
         real = np.array(doc["real"], dtype=np.float64)
         ints = np.array(doc["int"], dtype=np.int32)
-        if real.shape != self._real.shape or ints.shape != self._int.shape:
+        if real.shape != self._real.shape or ints.shape != self._int.shape or \
+                len(doc["str"]) != len(self._str) or len(doc["bool"]) != len(self._bool):
             raise ValueError("the state does not fit this FMU's variables")
-        return {"real": real, "int": ints, "py": doc["py"], "time": doc["time"],
-                "mode": doc["mode"], "internal": doc["internal"]}
+        return {"real": real, "int": ints, "str": doc["str"], "bool": doc["bool"],
+                "time": doc["time"], "mode": doc["mode"], "internal": doc["internal"]}
 
     # --- model description -------------------------------------------------------------------
 

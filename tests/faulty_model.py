@@ -1,5 +1,6 @@
 """A test-only FMU model whose code raises: y = 1 / (1 - u) fails at u = 1, a step with u < 0
-raises RuntimeError. It shows what any Python exception inside an FMU becomes."""
+raises RuntimeError. It shows what any Python exception inside an FMU becomes (and carries a
+String and a Boolean parameter for the layer's checks of those types)."""
 from fmus.framework import FmuModel, Var
 
 
@@ -11,6 +12,9 @@ class FaultyModel(FmuModel):
         Var("y", "output", "1 / (1 - u)", declared_type="Gain", depends_on=("u",),
             init_depends_on=("u",)),
         Var("p", "parameter", "unused", declared_type="Gain", start=1.0),
+        # a String and a Boolean (value reference 0 each: every type has its own), unused
+        Var("label", "parameter", "unused", type="String", start="none"),
+        Var("flag", "parameter", "unused", type="Boolean", start=False, variability="tunable"),
     )
 
     def compute_outputs(self):

@@ -54,6 +54,38 @@ def test_unknown_log_category_is_an_error_naming_the_known_ones(faulty_fmu):
         assert any("bogus" in m.text and "logStatusWarning" in m.text for m in f.errors())
 
 
+def test_strings_and_booleans_have_value_references_of_their_own_checked_by_the_layer(
+        faulty_fmu):
+    with Instance(faulty_fmu, "types") as f:
+        f.set({"label": "one", "flag": True})
+        f.setup()
+        f.enter_initialization()
+        assert f.get(["label"]) == [b"one"] and f.get(["flag"]) == [1]
+        f.exit_initialization()
+        f.set({"flag": False})  # tunable
+        with pytest.raises(FmuError) as e:  # fixed
+            f.set({"label": "two"})
+        assert e.value.status == 3 and [m.text for m in e.value.messages] == [
+            "fmi2SetString: label may not be set in state 'step complete'"]
+        for call, kind in ((lambda: f._slave.getString([1]), "String"),
+                           (lambda: f._slave.setBoolean([1], [True]), "Boolean")):
+            mark = len(f.messages)
+            with pytest.raises(Exception):
+                call()
+            assert [m.text for m in f.messages[mark:]] == [
+                f"fmi2{'Get' if kind == 'String' else 'Set'}{kind}: no {kind} variable has "
+                "value reference 1"]
+        assert f.get(["label"]) == [b"one"] and f.get(["flag"]) == [0]
+        saved = f.get_state()  # both types are part of the FMU state
+        f.reset()
+        f.initialize()
+        assert f.get(["label"]) == [b"none"] and f.get(["flag"]) == [0]
+        f.set({"flag": True})
+        f.set_state(saved)
+        assert f.get(["label"]) == [b"one"] and f.get(["flag"]) == [0]
+        f.free_state(saved)
+
+
 def test_wrong_guid_is_refused(faulty_fmu):
     from fmpy import read_model_description
     from fmpy.fmi2 import FMU2Slave

@@ -107,6 +107,33 @@ def test_a_foreign_fmu_state_is_refused_with_a_message(plant_fmu, controller_fmu
         p.free_state(plant_state)
 
 
+def test_a_foreign_or_damaged_serialized_state_is_refused_with_a_message(plant_fmu,
+                                                                         controller_fmu):
+    """The layer's header of a serialized state names its FMU: another FMU's bytes are
+    refused before the model reads them; bytes that are no state, with a message too."""
+    with Instance(plant_fmu, "plant") as p, Instance(controller_fmu, "ctrl") as c:
+        p.initialize()
+        c.initialize()
+        saved = p.get_state()
+        data = p.serialize_state(saved)
+        p.free_state(saved)
+        plant_guid = load(plant_fmu).model_description.guid
+        for inst, bad, text in (
+                (c, data, f"fmi2DeSerializeFMUstate: the FMU state belongs to another FMU "
+                          f"(GUID {plant_guid}), not to this one "
+                          f"(GUID {load(controller_fmu).model_description.guid})"),
+                (p, data[:10], "fmi2DeSerializeFMUstate: 10 bytes are too few for a state"),
+                (p, bytes(len(data)), "fmi2DeSerializeFMUstate: not a serialized state"),
+                (p, data[:-3], "fmi2DeSerializeFMUstate: Expecting")):  # the JSON, cut
+            with pytest.raises(FmuError) as e:
+                inst.deserialize_state(bad)
+            assert e.value.status == 3 and len(e.value.messages) == 1, e.value.messages
+            assert e.value.messages[0].text.startswith(text), e.value.messages[0].text
+        restored = p.deserialize_state(data)  # the plant's own, intact: fine
+        p.set_state(restored)
+        p.free_state(restored)
+
+
 def _extracted(fmu: Path, into: Path) -> Path:
     with zipfile.ZipFile(fmu) as z:
         z.extractall(into)
