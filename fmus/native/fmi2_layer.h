@@ -40,7 +40,9 @@ typedef struct {
     double *reals;                       /* Real values, indexed by value reference */
     size_t nReals;
     const unsigned char *realAccess;     /* nReals access masks */
-    const char *const *realNames;        /* nReals names, for messages ("q[1]") */
+    const char *const *realNames;        /* nReals names, for messages ("q[1]"); NULL (here
+                                            and for the other types): messages give the
+                                            value reference */
     fmi2Integer *ints;
     size_t nInts;
     const unsigned char *intAccess;
@@ -58,7 +60,8 @@ typedef struct {
 
 /* The model's hooks. Each returns an FMI status and logs why when it is not fmi2OK (with
  * fmi_log); the layer changes the FMI state from the status. A NULL hook is "nothing to do"
- * (for the optional ones marked so). `m` is what instantiate returned. */
+ * (for the optional ones marked so; without another, fmi2Instantiate fails naming it).
+ * `m` is what instantiate returned. */
 typedef struct {
     /* Create the model for an instance: fill *info, return the model, or NULL after logging
      * why. `resources` is the decoded path of fmuResourceLocation. */
@@ -94,7 +97,11 @@ typedef struct {
     /* FMU state. save: a new snapshot of everything (buffers included) in *blob;
      * restore: set it (the layer restores its own FMI state and time); the layer frees a
      * blob with free_state. serialize: the blob as bytes (malloc'ed, freed by the layer);
-     * deserialize: a new blob from bytes (a bad one: fmi2Error, logged in one line). */
+     * deserialize: a new blob from bytes (a bad one: fmi2Error, logged in one line). A blob
+     * must not point into the model: a host may free an FMU state after the instance that
+     * made it, and one instance may restore another's (of the same GUID). The layer writes
+     * its own header (its FMI state, time and the GUID) before the model's bytes and checks
+     * it before deserialize sees them. */
     fmi2Status (*save_state)(void *m, void **blob);
     fmi2Status (*restore_state)(void *m, const void *blob);
     void (*free_state)(void *blob);
