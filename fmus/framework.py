@@ -42,10 +42,10 @@ LOG_CATEGORIES = {
     "logAll": "All messages.",
 }
 
-# Settable masks (bits shared with the native layer, FMI_SET_* in native/fmi2_layer.h):
+# Settable masks (bits of the native layer's access masks, FMI_SET_* in native/fmi2_layer.h):
 # instantiated, initialization, stepping.
 SET_INSTANTIATED, SET_INIT, SET_STEP = 1, 2, 4
-# two more bits of the access mask (FMI_IS_INPUT, FMI_NO_FEEDTHROUGH): an input, and a value that does not
+# two more bits (FMI_IS_INPUT, FMI_NO_FEEDTHROUGH): an input, and a value that does not
 # depend on the inputs while stepping (so reading it needs no refresh after an input change)
 IS_INPUT, NO_FEEDTHROUGH = 8, 16
 

@@ -50,6 +50,13 @@ def folder(tmp_path_factory) -> Path:
     return out
 
 
+def test_the_access_mask_bits_are_the_frameworks():
+    from fmus import framework
+    header = (NATIVE / "fmi2_layer.h").read_text()
+    for name in ("SET_INSTANTIATED", "SET_INIT", "SET_STEP", "IS_INPUT", "NO_FEEDTHROUGH"):
+        assert f"#define FMI_{name} {getattr(framework, name)}" in " ".join(header.split())
+
+
 def test_the_binary_exports_the_fmi_functions_alone_and_needs_no_python(folder):
     binary = folder / "binaries" / "linux64" / f"{MODEL}.so"
     nm = subprocess.run(["nm", "-D", "--defined-only", str(binary)], check=True,
