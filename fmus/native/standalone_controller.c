@@ -67,7 +67,7 @@ static void write_starts(CtlData *d)
 {
     memcpy(d->reals, real_starts, sizeof d->reals);
     for (int i = 0; i < N_INTEGERS; i++) d->ints[i] = int_starts[i];
-    for (int i = 0; i < N_STRINGS; i++) snprintf(d->strings[i], STRING_SIZE, "%s", py_starts[i]);
+    for (int i = 0; i < N_STRINGS; i++) snprintf(d->strings[i], STRING_SIZE, "%s", str_starts[i]);
 }
 
 static void unbind(Ctl *c)
@@ -316,8 +316,8 @@ static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo 
     info->intAccess = int_access;
     info->intNames = int_names;
     info->nStrings = N_STRINGS;
-    info->stringAccess = py_access;
-    info->stringNames = py_names;
+    info->stringAccess = str_access;
+    info->stringNames = str_names;
     info->nBooleans = 0;
     info->logCategories = log_categories;
     info->eagerOutputs = 0;  /* the inputs always change before the outputs are read */
@@ -400,12 +400,12 @@ static fmi2Status set_strings(void *m, const fmi2ValueReference vr[], size_t n,
     for (size_t i = 0; i < n; i++) {  /* all checked before any is set */
         if (!value[i]) {
             fmi_log(c->inst, fmi2Error, NULL, "set: %s: a NULL string (pass \"\" for the "
-                    "built-in system)", py_names[vr[i]]);
+                    "built-in system)", str_names[vr[i]]);
             return fmi2Error;
         }
         if (strlen(value[i]) >= STRING_SIZE) {
             fmi_log(c->inst, fmi2Error, NULL, "set: %s: %zu bytes is longer than this FMU "
-                    "takes (%d)", py_names[vr[i]], strlen(value[i]), STRING_SIZE - 1);
+                    "takes (%d)", str_names[vr[i]], strlen(value[i]), STRING_SIZE - 1);
             return fmi2Error;
         }
     }
