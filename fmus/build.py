@@ -7,8 +7,9 @@ from ``FmuModel.to_xml``); this script then
     of its own build (fmu_bootstrap.py), never mixed with a host's ``plant`` or with
     another build's, and shared by every extraction folder of the same build;
   - swaps pythonfmu's binary for the project's native code, compiled here (native/): the
-    FMU's binary is a loader with no Python in it (loader.c), beside the Python layer
-    (pyfmi2.c, for this Python's version) and the process-wide guard (guard.c);
+    FMU's binary is a loader with no Python in it (loader.c), beside the Python layer (the
+    FMI layer fmi2_layer.c with the bridge to the Python model pyfmi2.c, for this Python's
+    version) and the process-wide guard (guard.c);
   - adds the bootstrap, the descriptor and the record of this Python (python.txt).
 Usage: ``python -m fmus.build [--out DIR]``.
 """
@@ -32,6 +33,9 @@ from typing import Tuple
 
 import fmpy
 
+from fmus import standalone
+from fmus.standalone import STANDALONE_CONTROLLER_FMU, STANDALONE_PLANT_FMU, STANDALONE_SUBDIR
+
 ROOT = Path(__file__).resolve().parent.parent
 HERE = ROOT / "fmus"
 BUILD_DIR = HERE / "build"
@@ -51,6 +55,9 @@ FMUS = (
 )
 #: the built FMUs' file names, as the harness finds them in BUILD_DIR
 PLANT_FMU, CONTROLLER_FMU = (f"{spec.model}.fmu" for spec in FMUS)
+#: the standalone C FMUs (fmus/standalone.py: the same models, no Python at run time): their
+#: folder (``<out>/standalone`` of a build) and their file names in it
+STANDALONE_DIR = BUILD_DIR / STANDALONE_SUBDIR
 
 
 class BuildError(RuntimeError):
@@ -60,6 +67,9 @@ class BuildError(RuntimeError):
 PACKAGE = "afcafl"                     # resources/afcafl/: the FMU's Python code
 GUARD_SONAME = "libafcafl_fmi_guard.so.1"
 NATIVE = HERE / "native"
+#: what the Python layer's library is made of (its file name carries their hash): the FMI
+#: layer, the bridge to the Python models, their helpers and the guard's interface
+LAYER_SOURCES = ("fmi2_layer.c", "fmi2_layer.h", "pyfmi2.c", "common.h", "guard.c")
 
 
 @dataclass(frozen=True)
@@ -67,7 +77,7 @@ class Native:
     """The compiled native files every FMU of this build carries in binaries/linux64/."""
 
     loader: Path  # becomes <modelIdentifier>.so
-    layer: Path   # the Python layer, named by its soname
+    layer: Path   # the Python layer (fmi2_layer.c + pyfmi2.c), named by its soname
     guard: Path
 
 
@@ -101,15 +111,16 @@ def compile_native(out_dir: Path) -> Native:
     """Compile the loader, the Python layer (for this interpreter) and the guard."""
     out_dir.mkdir(parents=True, exist_ok=True)
     python_library()  # a native host needs one: fail the build, not the host
-    tag = hashlib.sha256(b"".join((NATIVE / f).read_bytes() for f in
-                                  ("pyfmi2.c", "common.h", "guard.c"))).hexdigest()[:12]
+    tag = hashlib.sha256(b"".join((NATIVE / f).read_bytes() for f in LAYER_SOURCES)
+                         ).hexdigest()[:12]
     abi = f"cp{sys.version_info.major}{sys.version_info.minor}"
     native = Native(out_dir / "loader.so", out_dir / f"libafcafl_pyfmi2-{abi}-{tag}.so",
                     out_dir / GUARD_SONAME)
     _cc([str(NATIVE / "guard.c"), f"-Wl,-soname,{GUARD_SONAME}", "-o", str(native.guard),
          "-lpthread"], "the process-wide guard")
     # no libpython here: the loader has put the right one in the process before this loads
-    _cc([f"-I{sysconfig.get_paths()['include']}", str(NATIVE / "pyfmi2.c"),
+    _cc([f"-I{sysconfig.get_paths()['include']}", str(NATIVE / "fmi2_layer.c"),
+         str(NATIVE / "pyfmi2.c"),
          f"-Wl,-soname,{native.layer.name}", "-Wl,-Bsymbolic", "-o", str(native.layer),
          "-Wl,-rpath,$ORIGIN", str(native.guard), "-ldl", "-lpthread", "-lm"],
         "the native FMI layer")
@@ -232,21 +243,32 @@ def build_fmu(spec: FmuSpec, out_dir: Path, native: Native) -> Path:
     return fmu
 
 
-def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = ()) -> list:
-    """Build every FMU (or those named in ``only``). Their cross-check material is the
-    conformance code's (``python -m harness.conformance.crosscheck``, run by `make fmus`)."""
+def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = (),
+          with_standalone: bool = True) -> list:
+    """Build every FMU (or those named in ``only``): the Python FMUs in ``out_dir``, the
+    standalone C FMUs of the same models in ``out_dir / STANDALONE_SUBDIR``. Their
+    cross-check material is the conformance code's (``python -m
+    harness.conformance.crosscheck``, run by `make fmus`)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     native = compile_native(out_dir / "native")
-    return [build_fmu(spec, out_dir, native) for spec in FMUS if not only or spec.model in only]
+    built = [build_fmu(spec, out_dir, native) for spec in FMUS if not only or spec.model in only]
+    if with_standalone:
+        try:
+            built += standalone.build(out_dir / STANDALONE_SUBDIR, only)
+        except standalone.BuildError as e:
+            raise BuildError(str(e)) from None
+    return built
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=BUILD_DIR, help="output folder")
     parser.add_argument("--only", nargs="*", default=(), help="model identifiers to build")
+    parser.add_argument("--no-standalone", action="store_true",
+                        help="only the Python FMUs, not the standalone C ones")
     args = parser.parse_args(argv)
     try:
-        for fmu in build(args.out, tuple(args.only)):
+        for fmu in build(args.out, tuple(args.only), not args.no_standalone):
             print(f"built {fmu}")
     except BuildError as e:
         print(f"error: {e}", file=sys.stderr)
