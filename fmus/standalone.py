@@ -2,8 +2,9 @@
 
 ``fmus/build/standalone/ThreeLinkArm.fmu`` and ``AfcaflController.fmu`` are FMI 2.0
 Co-Simulation FMUs whose binary is the project's one FMI layer (native/fmi2_layer.c) plus a
-C model file (native/standalone_plant.c, native/standalone_controller.c) over the plain-C
-kernels (plant/dynamics_core.h; controller/native/), linked with libc and libm alone.
+C model file (native/standalone_plant.c, standalone_controller.c, with their parts a closed
+loop shares, standalone_plant.h, standalone_controller.h) over the plain-C kernels
+(plant/dynamics_core.h; controller/native/), linked with libc and libm alone.
 
 One set of definitions: the variables (names, value references, causality, variability,
 units, start values, min / max, ModelStructure) are the Python models' ``Var`` records.
@@ -83,14 +84,16 @@ def _source_name(repo_path: str) -> str:
 CONTROLLER_C = tuple(f"controller/native/{n}" for n in (
     "law.c", "law.h", "fuzzy_system.c", "fuzzy_system.h", "fuzzy_eval.c", "fuzzy_eval.h",
     "builtin_systems.c"))
+#: the models' shared parts (included after a model's generated tables): the plant's
+#: parameters and RK4 advance, the controller's parameters, estimator and warnings
+PLANT_PART = ("fmus/native/standalone_plant.h", "plant/dynamics_core.h")
+CONTROLLER_PART = ("fmus/native/standalone_controller.h", "plant/dynamics_core.h") + CONTROLLER_C
+FUZZY_FILES = ("in_diagonal.fis", "in_diagonal.fuzzy.json", "in_full.fis", "in_full.fuzzy.json")
 SPECS = (
     StandaloneSpec("ThreeLinkArm", "fmus.plant_fmu", "fmus/native/standalone_plant.c",
-                   ("plant/dynamics_core.h",)),
+                   PLANT_PART),
     StandaloneSpec("AfcaflController", "fmus.controller_fmu",
-                   "fmus/native/standalone_controller.c",
-                   ("plant/dynamics_core.h",) + CONTROLLER_C,
-                   ("in_diagonal.fis", "in_diagonal.fuzzy.json", "in_full.fis",
-                    "in_full.fuzzy.json")),
+                   "fmus/native/standalone_controller.c", CONTROLLER_PART, FUZZY_FILES),
 )
 #: the FMUs' file names in STANDALONE_DIR
 STANDALONE_PLANT_FMU, STANDALONE_CONTROLLER_FMU = (f"{s.model}.fmu" for s in SPECS)

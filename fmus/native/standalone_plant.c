@@ -16,7 +16,7 @@
 #include "fmi2_layer.h"
 #include "ThreeLinkArm_variables.h"
 #include "standalone_common.h"
-#include "plant/dynamics_core.h"
+#include "standalone_plant.h"
 
 /* the tables this file is written for: the inputs I, tau_d, F_tip one span, the outputs q ..
  * yd one span (in the order written below) */
@@ -28,20 +28,10 @@ typedef char outputs_contiguous[(VR_qd == VR_q + 3 && VR_qdd == VR_qd + 3 &&
                                  VR_y == VR_x + 1 && VR_xd == VR_y + 1 && VR_yd == VR_xd + 1)
                                 ? 1 : -1];
 
-/* the solver numbers (plant_fmu.SOLVER); rk4 alone runs here */
-#define SOLVER_RK4 1
-/* more RK4 sub-steps in one doStep than this: the step is discarded (a host would hang) */
-#define MAX_SUBSTEPS 100000000.0
-
 typedef struct {
     double reals[N_REALS];
     fmi2Integer ints[N_INTEGERS];
-    /* the arm in use (plant_fmu: self.arm, self.lagged, self.solver_options) */
-    Coeffs k;
-    double kt, tau_a, max_substep;
-    int lagged;
-    /* the state: q, qd and the actual motor current i_a (with tau_a > 0) */
-    double q[3], qd[3], ia[3];
+    PlantCore c;    /* the arm in use and the state (q, qd and i_a with tau_a > 0) */
 } PlantData;
 
 typedef struct {
@@ -49,50 +39,16 @@ typedef struct {
     PlantData d;
 } Plant;
 
-/* plant.params._inertia_coefficients of the point-mass arm (com = l, no link inertia), with
- * link3_with_payload: the operations of the Python definition */
-static void inertia_coefficients(const double l[3], const double mass[3], double mp,
-                                 Coeffs *k)
-{
-    double l1 = l[0], l2 = l[1], l3 = l[2];
-    double m1 = mass[0], m2 = mass[1];
-    double c1 = l1, c2 = l2;
-    double i1 = 0.0, i2 = 0.0;
-    double m3_link = mass[2], c3_link = l3, i3_link = 0.0;
-    double m3 = m3_link + mp;
-    double c3 = (m3_link * c3_link + mp * l3) / m3;
-    double i3 = i3_link + m3_link * pow(c3_link - c3, 2.0) + mp * pow(l3 - c3, 2.0);
-    k->a1 = i1 + m1 * c1 * c1 + (m2 + m3) * l1 * l1;
-    k->a2 = i2 + m2 * c2 * c2 + m3 * l2 * l2;
-    k->a3 = i3 + m3 * c3 * c3;
-    k->b12 = (m2 * c2 + m3 * l2) * l1;
-    k->b13 = m3 * c3 * l1;
-    k->b23 = m3 * c3 * l2;
-    k->l1 = l1;
-    k->l2 = l2;
-    k->l3 = l3;
-}
-
-/* the arm of the values in the buffers (no checks) */
-static void set_arm(PlantData *d)
-{
-    inertia_coefficients(&d->reals[VR_l], &d->reals[VR_m], d->reals[VR_m_payload], &d->k);
-    d->kt = d->reals[VR_Kt];
-    d->tau_a = d->reals[VR_tau_a];
-    d->lagged = d->tau_a > 0;
-    d->max_substep = d->reals[VR_max_substep];
-}
-
 /* plant_fmu.clear_state: the start values' arm (PAPER_ARM), at q0 at rest */
 static void clear_state(PlantData *d)
 {
-    set_arm(d);
-    d->lagged = 0;
-    d->tau_a = 0.0;
+    plant_set_arm(&d->c, d->reals);
+    d->c.lagged = 0;
+    d->c.tau_a = 0.0;
     for (int i = 0; i < 3; i++) {
-        d->q[i] = real_starts[VR_q0 + i];
-        d->qd[i] = 0.0;
-        d->ia[i] = 0.0;
+        d->c.q[i] = real_starts[VR_q0 + i];
+        d->c.qd[i] = 0.0;
+        d->c.ia[i] = 0.0;
     }
 }
 
@@ -102,84 +58,16 @@ static void write_starts(PlantData *d)
     for (int i = 0; i < N_INTEGERS; i++) d->ints[i] = int_starts[i];
 }
 
-/* plant.params._check of one value: 0, or 1 with the message in err */
-static int check_value(const char *name, double v, int positive, int nonnegative, char *err,
-                       size_t size)
-{
-    char r[40];
-    sa_repr(v, r, sizeof r);
-    if (!isfinite(v)) { snprintf(err, size, "%s = %s is not finite", name, r); return 1; }
-    if (positive && v <= 0) { snprintf(err, size, "%s = %s must be > 0", name, r); return 1; }
-    if (nonnegative && v < 0) { snprintf(err, size, "%s = %s must be >= 0", name, r); return 1; }
-    return 0;
-}
-
-/* plant_fmu._configure: validate the parameters (the Python FMU's messages, in its order)
- * and take the arm from them; 0, or 1 with one line in err */
-static int configure(PlantData *d, char *err, size_t size)
-{
-    const double *v = d->reals;
-    /* ArmParameters (plant.params.validate): l, m, m_payload, Kt, tau_a */
-    for (int i = 0; i < 3; i++)
-        if (check_value(real_names[VR_l + i], v[VR_l + i], 1, 0, err, size)) return 1;
-    for (int i = 0; i < 3; i++)
-        if (check_value(real_names[VR_m + i], v[VR_m + i], 1, 0, err, size)) return 1;
-    if (check_value("m_payload", v[VR_m_payload], 0, 1, err, size)) return 1;
-    if (check_value("Kt", v[VR_Kt], 1, 0, err, size)) return 1;
-    if (check_value("tau_a", v[VR_tau_a], 0, 1, err, size)) return 1;
-    for (int i = 0; i < 6; i++) {
-        int vr = i < 3 ? VR_q0 + i : VR_qd0 + i - 3;
-        if (!isfinite(v[vr])) {
-            char r[40];
-            sa_repr(v[vr], r, sizeof r);
-            snprintf(err, size, "%s = %s is not finite", real_names[vr], r);
-            return 1;
-        }
-    }
-    int solver = d->ints[VR_solver];
-    if (solver < 1 || solver > CHOICES_solver_COUNT) {
-        snprintf(err, size, "solver = %d is not a valid %s (%s)", solver, CHOICES_solver_NAME,
-                 CHOICES_solver_LEGEND);
-        return 1;
-    }
-    if (solver != SOLVER_RK4) {
-        snprintf(err, size, "solver = %d (%s) needs the Python FMU of ThreeLinkArm "
-                 "(fmus/build/ThreeLinkArm.fmu, with scipy); this standalone C build "
-                 "integrates with rk4 only", solver, CHOICES_solver_ITEMS[solver - 1]);
-        return 1;
-    }
-    const int positive[3] = {VR_max_substep, VR_rtol, VR_atol};
-    for (int i = 0; i < 3; i++) {
-        double x = v[positive[i]];
-        if (!(isfinite(x) && x > 0)) {
-            char r[40];
-            sa_repr(x, r, sizeof r);
-            snprintf(err, size, "%s = %s must be positive and finite", real_names[positive[i]],
-                     r);
-            return 1;
-        }
-    }
-    if (d->ints[VR_max_evaluations] < 1) {
-        snprintf(err, size, "max_evaluations = %d must be >= 1", d->ints[VR_max_evaluations]);
-        return 1;
-    }
-    set_arm(d);
-    return 0;
-}
-
 /* plant_fmu.initialize; `hook` names the call in the message ("enter_initialization") */
 static fmi2Status initialize(Plant *p, const char *hook)
 {
     char err[SA_MESSAGE_SIZE];
-    if (configure(&p->d, err, sizeof err)) {
+    if (plant_check(p->d.reals, p->d.ints, MODEL_IDENTIFIER, err, sizeof err)) {
         fmi_log(p->inst, fmi2Error, NULL, "%s: %s", hook, err);
         return fmi2Error;
     }
-    for (int i = 0; i < 3; i++) {
-        p->d.q[i] = p->d.reals[VR_q0 + i];
-        p->d.qd[i] = p->d.reals[VR_qd0 + i];
-        p->d.ia[i] = 0.0;  /* with the lag, the motors start at rest */
-    }
+    plant_set_arm(&p->d.c, p->d.reals);
+    plant_start(&p->d.c, p->d.reals);  /* with the lag, the motors start at rest */
     return fmi2OK;
 }
 
@@ -193,29 +81,21 @@ static fmi2Status compute_outputs(Plant *p, double t)
     double raw[N_INPUTS];
     memcpy(raw, v, sizeof raw);
     if (nbad) sa_substitute(VR_I, v, bad, nbad);  /* the outputs they do not reach */
-    Load u;
-    u.kt = d->kt;
-    for (int i = 0; i < 3; i++) {
-        u.current[i] = d->lagged ? d->ia[i] : v[i];  /* the torque of the actual current */
-        u.tau_d[i] = v[3 + i];
-    }
-    u.f_tip[0] = v[6];
-    u.f_tip[1] = v[7];
+    Load u;  /* the torque of the actual current */
+    plant_load(&d->c, v, v + 3, v + 6, 1, &u);
     double qdd[3];
-    int e = joint_accelerations(&d->k, d->q, d->qd, &u, qdd);
+    int e = joint_accelerations(&d->c.k, d->c.q, d->c.qd, &u, qdd);
     if (e < 0) {
-        fmi_log(p->inst, fmi2Error, NULL, "refresh: %s", e == ARM_DOMAIN ?
-                "ValueError: math domain error (an infinite angle)" :
-                "LinAlgError: matrix is not positive definite (the inertia matrix)");
+        fmi_log(p->inst, fmi2Error, NULL, "refresh: %s", plant_error_text(e));
         return fmi2Error;
     }
     TipTerms kin;  /* of the arm in use: its lengths are k's */
-    double l[3] = {d->k.l1, d->k.l2, d->k.l3};
-    tip_terms(l, d->q, d->qd, &kin);
+    double l[3] = {d->c.k.l1, d->c.k.l2, d->c.k.l3};
+    tip_terms(l, d->c.q, d->c.qd, &kin);
     double *o = &d->reals[VR_q];
     for (int i = 0; i < 3; i++) {
-        o[i] = d->q[i];
-        o[3 + i] = d->qd[i];
+        o[i] = d->c.q[i];
+        o[3 + i] = d->c.qd[i];
         o[6 + i] = qdd[i];
         o[9 + i] = u.kt * u.current[i];
     }
@@ -281,21 +161,6 @@ static fmi2Status refresh(void *m)
     return compute_outputs(p, fmi_time(p->inst));
 }
 
-/* substeps(dt, max_substep) of plant.integrate */
-static double substeps(double dt, double max_substep)
-{
-    double n = ceil(dt / max_substep * (1.0 - 1e-12));
-    return n > 1.0 ? n : 1.0;
-}
-
-static double max_abs(const double v[3])
-{
-    double m = fabs(v[0]);
-    if (fabs(v[1]) > m) m = fabs(v[1]);
-    if (fabs(v[2]) > m) m = fabs(v[2]);
-    return m;
-}
-
 /* plant_fmu.step with integrate.advance / advance_lagged (rk4), then the outputs of the new
  * state (eager) */
 static fmi2Status do_step(void *m, double t, double h)
@@ -306,55 +171,10 @@ static fmi2Status do_step(void *m, double t, double h)
     size_t bad[N_INPUTS];
     size_t nbad = sa_read_inputs(d->reals, VR_I, N_INPUTS, v, bad);
     if (nbad) return sa_reject_step(p->inst, t, h, VR_I, v, bad, nbad);
-    double nd = substeps(h, d->max_substep);
-    if (!(nd <= MAX_SUBSTEPS)) {
-        char a[40], b[40], r[40];
-        sa_g(t, 9, a, sizeof a);
-        sa_g(t + h, 9, b, sizeof b);
-        sa_repr(d->max_substep, r, sizeof r);
-        fmi_log(p->inst, fmi2Discard, NULL, "doStep rejected: the step from %s s to %s s "
-                "needs %.3g RK4 sub-steps of at most max_substep = %s s (this build takes at "
-                "most %.0f): the state is unchanged", a, b, nd, r, MAX_SUBSTEPS);
-        return fmi2Discard;
-    }
-    long n = (long)nd;
-    double hs = h / (double)n;
-    Load u;
-    u.kt = d->kt;
-    memcpy(u.current, v, sizeof u.current);
-    memcpy(u.tau_d, v + 3, sizeof u.tau_d);
-    memcpy(u.f_tip, v + 6, sizeof u.f_tip);
-    double q[3], qd[3], ia[3], decay_half = 0.0, decay = 0.0;
-    memcpy(q, d->q, sizeof q);
-    memcpy(qd, d->qd, sizeof qd);
-    memcpy(ia, d->ia, sizeof ia);
-    if (d->lagged) lag_decays(d->tau_a, hs, &decay_half, &decay);
-    for (long k = 0; k < n; k++) {
-        double q0[3], qd0[3];
-        memcpy(q0, q, sizeof q);
-        memcpy(qd0, qd, sizeof qd);
-        int e = d->lagged ? step_rk4_lag(&d->k, q, qd, ia, &u, hs, decay_half, decay)
-                          : step_rk4(&d->k, q, qd, &u, hs);
-        int finite = e == 0;
-        for (int i = 0; finite && i < 3; i++)
-            finite = isfinite(q[i]) && isfinite(qd[i]) && (!d->lagged || isfinite(ia[i]));
-        if (!finite) {  /* integrate._rk4_failure's message */
-            char a[40], b[40], c[40], mq[40], mqd[40];
-            sa_g(t + (double)k * hs, 9, a, sizeof a);
-            sa_g(t, 9, b, sizeof b);
-            sa_g(t + h, 9, c, sizeof c);
-            sa_g(max_abs(q0), 3, mq, sizeof mq);
-            sa_g(max_abs(qd0), 3, mqd, sizeof mqd);
-            fmi_log(p->inst, fmi2Discard, NULL, "doStep rejected: rk4: the state or its "
-                    "acceleration overflowed to non-finite values in sub-step %ld of %ld "
-                    "(from |q| <= %s rad, |qd| <= %s rad/s), at t = %s s (in the step from "
-                    "%s s to %s s)", k + 1, n, mq, mqd, a, b, c);
-            return fmi2Discard;
-        }
-    }
-    memcpy(d->q, q, sizeof q);
-    memcpy(d->qd, qd, sizeof qd);
-    if (d->lagged) memcpy(d->ia, ia, sizeof ia);
+    Load u;  /* the command held */
+    plant_load(&d->c, v, v + 3, v + 6, 0, &u);
+    fmi2Status s = plant_advance(p->inst, &d->c, &u, t, h);
+    if (s != fmi2OK) return s;
     return compute_outputs(p, t + h);
 }
 

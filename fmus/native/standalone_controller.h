@@ -1,0 +1,258 @@
+/*
+ * The controller of the standalone C models, shared by AfcaflController
+ * (standalone_controller.c) and the closed loop AfcaflArm (standalone_loop.c): the
+ * parameters' validation (controller_fmu._configure: its messages, in its order), the
+ * estimator read from the parameters (controller_fmu._load_estimator: empty = built in, a
+ * relative path from the FMU's resources folder) and the controller bound to it, the
+ * near-singular Jacobian warning (controller_fmu._write) and the String parameters' checks.
+ *
+ * Include after the model's generated <Model>_variables.h and standalone_common.h: it reads
+ * the controller's parameters by their value-reference constants (VR_mode, VR_Kp, VR_Kd,
+ * VR_Kt, VR_l, VR_m, VR_phi0, VR_m_payload, VR_Td_filter, VR_IN_scale, VR_IN_sample_period,
+ * VR_jacobian_min_det, VR_jacobian_damping; Strings VR_fuzzy_diagonal, VR_fuzzy_full;
+ * CHOICES_mode_*), which both models declare from the same Var.
+ */
+#ifndef AFCAFL_STANDALONE_CONTROLLER_H
+#define AFCAFL_STANDALONE_CONTROLLER_H
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2_layer.h"
+#include "controller/native/law.h"
+
+typedef char ctl_two_strings[(N_STRINGS == 2 && VR_fuzzy_full == VR_fuzzy_diagonal + 1)
+                             ? 1 : -1];
+typedef char ctl_modes[(CHOICES_mode_COUNT == AFC_MODEL) ? 1 : -1];
+
+/* the longest fuzzy_diagonal / fuzzy_full value (bytes, with the NUL) */
+#define STRING_SIZE 4096
+
+static const char *const CTL_LABELS[] = {"", "pd", "afcafl", "afcafl_full", "afc_model"};
+
+/* What is bound to a model's parameters (not part of an FMU state): the estimator read and
+ * the controller over it */
+typedef struct {
+    int bound;
+    afc_config bound_cfg;
+    char bound_path[STRING_SIZE + 1024]; /* the file read ("" = built in) */
+    int bound_kind;                      /* FZS_DIAGONAL / FZS_FULL, 0: none (afc_model) */
+    fzs_estimator est;
+    int has_est;
+    afc_controller ctl;
+} CtlBinding;
+
+static void ctl_unbind(CtlBinding *b)
+{
+    if (b->bound) afc_controller_free(&b->ctl);
+    if (b->has_est) fzs_free(&b->est);
+    b->bound = b->has_est = 0;
+    b->bound_path[0] = 0;
+    b->bound_kind = 0;
+}
+
+/* Python's repr of a str (the path in a message) */
+static void ctl_repr_str(const char *s, char *out, size_t size)
+{
+    char quote = strchr(s, '\'') && !strchr(s, '"') ? '"' : '\'';
+    size_t n = 0;
+    if (size < 8) { if (size) out[0] = 0; return; }
+    out[n++] = quote;
+    for (const unsigned char *p = (const unsigned char *)s; *p && n + 6 < size; p++) {
+        if (*p == '\\' || *p == (unsigned char)quote) { out[n++] = '\\'; out[n++] = (char)*p; }
+        else if (*p == '\n') { out[n++] = '\\'; out[n++] = 'n'; }
+        else if (*p == '\r') { out[n++] = '\\'; out[n++] = 'r'; }
+        else if (*p == '\t') { out[n++] = '\\'; out[n++] = 't'; }
+        else if (*p < 0x20 || *p == 0x7f) n += (size_t)snprintf(out + n, size - n, "\\x%02x", *p);
+        else out[n++] = (char)*p;
+    }
+    out[n++] = quote;
+    out[n] = 0;
+}
+
+/* str(Path(resources) / path) for a relative path (pathlib drops empty and "." parts),
+ * the path itself when absolute */
+static void ctl_resolve_path(const char *resources, const char *path, char *out, size_t size)
+{
+    char joined[STRING_SIZE + 1024];
+    if (path[0] == '/') snprintf(joined, sizeof joined, "%s", path);
+    else snprintf(joined, sizeof joined, "%s/%s", resources && *resources ? resources : ".",
+                  path);
+    size_t n = 0;
+    const char *p = joined;
+    if (*p == '/' && size > 1) out[n++] = '/';
+    int first = 1;
+    while (*p) {
+        while (*p == '/') p++;
+        const char *e = p;
+        while (*e && *e != '/') e++;
+        size_t len = (size_t)(e - p);
+        if (len && !(len == 1 && p[0] == '.')) {
+            if (!first && n + 1 < size) out[n++] = '/';
+            if (n + len < size) { memcpy(out + n, p, len); n += len; }
+            first = 0;
+        }
+        p = e;
+    }
+    if (n == 0 && size > 1) out[n++] = '.';
+    out[n < size ? n : size - 1] = 0;
+}
+
+/* the estimator kind a mode reads (0: none, afc_model) */
+static int ctl_kind(int mode)
+{
+    return mode == AFC_MODEL ? 0 : mode == AFC_AFCAFL_FULL ? FZS_FULL : FZS_DIAGONAL;
+}
+
+/* the path of the estimator file of `kind` ("" = built in) */
+static void ctl_path(const char *resources, char strings[][STRING_SIZE], int kind, char *path,
+                     size_t size)
+{
+    path[0] = 0;
+    if (kind) {
+        const char *value = strings[kind == FZS_FULL ? VR_fuzzy_full : VR_fuzzy_diagonal];
+        if (*value) ctl_resolve_path(resources, value, path, size);
+    }
+}
+
+/* controller_fmu._configure (and _load_estimator): validate the parameters in reals / ints /
+ * strings (the Python FMU's messages, in its order), read the estimator and bind the
+ * controller; 0 with the configuration in *cfg_out, or 1 with one line in err. With
+ * reread = 0 an estimator file already read for the same path serves. */
+static int ctl_configure(CtlBinding *c, const char *resources, const double *v,
+                         const fmi2Integer *ints, char strings[][STRING_SIZE], int reread,
+                         afc_config *cfg_out, char *err, size_t size)
+{
+    int mode = ints[VR_mode];
+    if (mode < 1 || mode > CHOICES_mode_COUNT) {
+        snprintf(err, size, "mode = %d is not a valid %s (%s)", mode, CHOICES_mode_NAME,
+                 CHOICES_mode_LEGEND);
+        return 1;
+    }
+    afc_config cfg;
+    afc_config_default(&cfg);
+    cfg.mode = mode;
+    cfg.Kp = v[VR_Kp];
+    cfg.Kd = v[VR_Kd];
+    cfg.Kt = v[VR_Kt];
+    for (int i = 0; i < 3; i++) {
+        cfg.l[i] = v[VR_l + i];
+        cfg.m[i] = v[VR_m + i];
+    }
+    cfg.phi0 = v[VR_phi0];
+    cfg.m_payload = v[VR_m_payload];
+    cfg.Td_filter = v[VR_Td_filter];
+    cfg.IN_scale = v[VR_IN_scale];
+    cfg.IN_sample_period = v[VR_IN_sample_period];
+    cfg.jacobian_min_det = v[VR_jacobian_min_det];
+    cfg.jacobian_damping = v[VR_jacobian_damping];
+    if (afc_config_check(&cfg, err, size) != AFC_OK) return 1;
+    /* the estimator (controller_fmu._load_estimator) */
+    int kind = ctl_kind(mode);
+    char path[sizeof c->bound_path];
+    const char *name = kind == FZS_FULL ? "fuzzy_full" : "fuzzy_diagonal";
+    ctl_path(resources, strings, kind, path, sizeof path);
+    int same = c->has_est && c->bound_kind == kind && strcmp(c->bound_path, path) == 0
+               && !(reread && *path);
+    fzs_estimator est;
+    memset(&est, 0, sizeof est);
+    if (kind && !same) {
+        char msg[SA_MESSAGE_SIZE];
+        int rc = *path ? fzs_load_file(&est, path, msg, sizeof msg)
+                       : fzs_load_builtin(&est, kind, msg, sizeof msg);
+        if (rc != FZS_OK) {
+            snprintf(err, size, "%s", msg);
+            return 1;
+        }
+        if (est.structure != kind) {
+            char r[sizeof path + 64];
+            ctl_repr_str(path, r, sizeof r);
+            snprintf(err, size, "%s = %s is a %s IN system; mode %s needs a %s one", name, r,
+                     est.structure == FZS_FULL ? "full" : "diagonal", CTL_LABELS[mode],
+                     kind == FZS_FULL ? "full" : "diagonal");
+            fzs_free(&est);
+            return 1;
+        }
+    }
+    if (c->bound) afc_controller_free(&c->ctl);
+    c->bound = 0;
+    if (kind && !same) {
+        if (c->has_est) fzs_free(&c->est);
+        c->est = est;
+        c->has_est = 1;
+    } else if (!kind && c->has_est) {
+        fzs_free(&c->est);
+        c->has_est = 0;
+    }
+    c->bound_kind = kind;
+    snprintf(c->bound_path, sizeof c->bound_path, "%s", path);
+    if (afc_controller_init(&c->ctl, &cfg, kind ? &c->est : NULL, err, size) != AFC_OK) {
+        afc_controller_free(&c->ctl);
+        return 1;
+    }
+    c->bound = 1;
+    c->bound_cfg = cfg;
+    *cfg_out = cfg;
+    return 0;
+}
+
+/* a restored state's configuration `cfg` with its strings is what is bound already (the
+ * same configuration and estimator file): nothing to re-bind */
+static int ctl_is_bound_to(const CtlBinding *c, const char *resources, const afc_config *cfg,
+                           char strings[][STRING_SIZE])
+{
+    if (!c->bound || memcmp(&c->bound_cfg, cfg, sizeof *cfg) != 0) return 0;
+    char path[sizeof c->bound_path];
+    ctl_path(resources, strings, c->bound_kind, path, sizeof path);
+    return strcmp(path, c->bound_path) == 0;
+}
+
+/* controller_fmu._write's near-singular Jacobian warning when the damped solve starts (a
+ * line in logEvents when it ends); *singular: whether the last outputs used it */
+static fmi2Status ctl_jacobian_warning(FmiInstance *inst, int *singular, double t,
+                                       const afc_inputs *in, const afc_output *out)
+{
+    if (out->damped == *singular) return fmi2OK;
+    *singular = out->damped;
+    char ts[40];
+    sa_g(t, 6, ts, sizeof ts);
+    if (out->damped) {
+        char det[40], q[3][48];
+        sa_g(out->det_ja, 3, det, sizeof det);
+        for (int i = 0; i < 3; i++) {  /* repr(round(x, 6)) */
+            char six[64];
+            snprintf(six, sizeof six, "%.6f", in->q[i]);
+            sa_repr(isfinite(in->q[i]) ? strtod(six, NULL) : in->q[i], q[i], sizeof q[i]);
+        }
+        fmi_log(inst, fmi2Warning, NULL, "t = %s s: near-singular Jacobian (det Ja = %s m2 "
+                "at q = (%s, %s, %s)): damped least-squares solve", ts, det, q[0], q[1], q[2]);
+        return fmi2Warning;
+    }
+    fmi_log(inst, fmi2OK, NULL, "t = %s s: Jacobian regular again", ts);
+    return fmi2OK;
+}
+
+/* the String parameters set (all checked before any is set) */
+static fmi2Status ctl_set_strings(FmiInstance *inst, char strings[][STRING_SIZE],
+                                  const fmi2ValueReference vr[], size_t n,
+                                  const fmi2String value[])
+{
+    for (size_t i = 0; i < n; i++) {
+        if (!value[i]) {
+            fmi_log(inst, fmi2Error, NULL, "set: %s: a NULL string (pass \"\" for the "
+                    "built-in system)", str_names[vr[i]]);
+            return fmi2Error;
+        }
+        if (strlen(value[i]) >= STRING_SIZE) {
+            fmi_log(inst, fmi2Error, NULL, "set: %s: %zu bytes is longer than this FMU "
+                    "takes (%d)", str_names[vr[i]], strlen(value[i]), STRING_SIZE - 1);
+            return fmi2Error;
+        }
+    }
+    for (size_t i = 0; i < n; i++) snprintf(strings[vr[i]], STRING_SIZE, "%s", value[i]);
+    return fmi2OK;
+}
+
+#endif
