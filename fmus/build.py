@@ -34,7 +34,8 @@ from typing import Tuple
 import fmpy
 
 from fmus import standalone
-from fmus.standalone import STANDALONE_CONTROLLER_FMU, STANDALONE_PLANT_FMU, STANDALONE_SUBDIR
+from fmus.standalone import (STANDALONE_CONTROLLER_FMU, STANDALONE_LOOP_FMU,  # noqa: F401
+                             STANDALONE_PLANT_FMU, STANDALONE_SUBDIR)
 
 ROOT = Path(__file__).resolve().parent.parent
 HERE = ROOT / "fmus"

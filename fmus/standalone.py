@@ -1,9 +1,10 @@
 """The standalone C FMUs: the same two models as the Python FMUs, no Python at run time.
 
-``fmus/build/standalone/ThreeLinkArm.fmu`` and ``AfcaflController.fmu`` are FMI 2.0
-Co-Simulation FMUs whose binary is the project's one FMI layer (native/fmi2_layer.c) plus a
-C model file (native/standalone_plant.c, standalone_controller.c, with their parts a closed
-loop shares, standalone_plant.h, standalone_controller.h) over the plain-C kernels
+``fmus/build/standalone/ThreeLinkArm.fmu`` and ``AfcaflController.fmu`` (and the closed loop
+of both in one FMU, ``AfcaflArm.fmu``: fmus/loop_fmu.py) are FMI 2.0 Co-Simulation FMUs
+whose binary is the project's one FMI layer (native/fmi2_layer.c) plus a C model file
+(native/standalone_plant.c, standalone_controller.c, standalone_loop.c, with their shared
+parts standalone_plant.h, standalone_controller.h) over the plain-C kernels
 (plant/dynamics_core.h; controller/native/), linked with libc and libm alone.
 
 One set of definitions: the variables (names, value references, causality, variability,
@@ -94,9 +95,14 @@ SPECS = (
                    PLANT_PART),
     StandaloneSpec("AfcaflController", "fmus.controller_fmu",
                    "fmus/native/standalone_controller.c", CONTROLLER_PART, FUZZY_FILES),
+    # the closed loop in one FMU (fmus/loop_fmu.py): both parts, the loop solver
+    StandaloneSpec("AfcaflArm", "fmus.loop_fmu", "fmus/native/standalone_loop.c",
+                   ("fmus/native/standalone_plant.h", "fmus/native/loop_solver.h")
+                   + CONTROLLER_PART, FUZZY_FILES),
 )
 #: the FMUs' file names in STANDALONE_DIR
-STANDALONE_PLANT_FMU, STANDALONE_CONTROLLER_FMU = (f"{s.model}.fmu" for s in SPECS)
+STANDALONE_PLANT_FMU, STANDALONE_CONTROLLER_FMU, STANDALONE_LOOP_FMU = (
+    f"{s.model}.fmu" for s in SPECS)
 
 
 class BuildError(RuntimeError):

@@ -164,6 +164,9 @@ static void plant_load(const PlantCore *c, const double current[3], const double
 }
 
 /* the refresh's message for a joint_accelerations error */
+#if defined(__GNUC__)
+__attribute__((unused))
+#endif
 static const char *plant_error_text(int e)
 {
     return e == ARM_DOMAIN ? "ValueError: math domain error (an infinite angle)"

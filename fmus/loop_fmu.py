@@ -1,0 +1,97 @@
+"""AfcaflArm: the closed loop (plant, controller, reference) in one FMU, standalone C only.
+
+For tools that cannot solve algebraic loops: the AFC loop (the controller's current depends
+on the measured acceleration and torque, which depend on the current) is solved inside the
+FMU at every communication point, as the master's strong coupling does
+(harness/engine/master.py: LoopSolver; C: fmus/native/loop_solver.h), then the plant
+advances over the step with the solved current (RK4 with sub-steps, as ThreeLinkArm) and the
+controller's state advances (afc_advance), as AfcaflController's doStep.
+
+This module declares the variables only (there is no Python FMU of it): the model
+description and the C tables (AfcaflArm_variables.h) are written from them by
+fmus/standalone.py; the C model is fmus/native/standalone_loop.c. The variables are the
+plant's and the controller's own ``Var`` records (same names, units, starts, descriptions),
+with the ModelStructure fields that must differ in a closed loop replaced; only the
+reference circle's, the tracking error's and the loop solver's are new.
+"""
+import dataclasses
+
+from controller.trajectory import Circle
+from fmus.controller_fmu import AfcaflController
+from fmus.framework import FmuModel, Var
+from fmus.plant_fmu import ThreeLinkArm
+from harness.engine.master import Coupling
+
+VERSION = "0.1.0"
+PLANT = {v.name: v for v in ThreeLinkArm.VARIABLES}
+CONTROLLER = {v.name: v for v in AfcaflController.VARIABLES}
+CIRCLE = Circle()
+COUPLING = Coupling()  # the strong master's loop tolerance and iteration limit
+
+INPUTS = ("tau_d", "F_tip")
+PLANT_PARAMETERS = ("l", "m", "m_payload", "Kt", "q0", "qd0", "solver", "max_substep", "rtol",
+                    "atol", "max_evaluations", "tau_a")
+CONTROLLER_PARAMETERS = ("mode", "Kp", "Kd", "phi0", "fuzzy_diagonal", "fuzzy_full",
+                         "Td_filter", "IN_scale", "IN_sample_period", "jacobian_min_det",
+                         "jacobian_damping")
+TRAJECTORY_PARAMETERS = ("center", "radius", "speed")
+LOOP_PARAMETERS = ("loop_tolerance", "loop_max_iterations")
+# the controller's l, m, m_payload, Kt are the plant's (one arm): not declared twice
+assert set(PLANT_PARAMETERS) >= {"l", "m", "m_payload", "Kt"}
+ALL_PARAMETERS = PLANT_PARAMETERS + CONTROLLER_PARAMETERS + TRAJECTORY_PARAMETERS + \
+    LOOP_PARAMETERS
+
+
+def _output(var: Var, depends_on=(), init_depends_on=ALL_PARAMETERS, **changes) -> Var:
+    """One of the plant's or controller's variables as an output of the closed loop: its
+    dependencies are on this model's inputs and parameters."""
+    return dataclasses.replace(var, causality="output", start=None, depends_on=depends_on,
+                               init_depends_on=init_depends_on, **changes)
+
+
+_REF = ("center", "radius")
+_TIP = ("l", "q0")
+
+
+class AfcaflArm(FmuModel):
+    MODEL_NAME = "AfcaflArm"
+    VERSION = VERSION
+    DESCRIPTION = ("The three-link arm under its controller, tracking a reference circle: "
+                   "ThreeLinkArm, AfcaflController and the reference in one FMU, the AFC "
+                   "algebraic loop solved at every communication point (Broyden, as the "
+                   "strong-coupling master); inputs are the disturbances.")
+    VARIABLES = (
+        PLANT["tau_d"], PLANT["F_tip"],
+        # outputs: one span x .. q, in this order (standalone_loop.c relies on it)
+        _output(PLANT["x"], init_depends_on=_TIP),
+        _output(PLANT["y"], init_depends_on=_TIP),
+        _output(CONTROLLER["x_ref"], init_depends_on=_REF),
+        _output(CONTROLLER["y_ref"], init_depends_on=_REF),
+        Var("error", "output", "tip tracking error |tip - reference|", declared_type="Length",
+            init_depends_on=_TIP + ("phi0",) + _REF),
+        _output(CONTROLLER["I"], depends_on=INPUTS, init_depends_on=INPUTS + ALL_PARAMETERS),
+        _output(CONTROLLER["IN"], init_depends_on=("q0", "mode", "fuzzy_diagonal", "fuzzy_full",
+                                                   "IN_scale", "l", "m", "m_payload")),
+        _output(CONTROLLER["Td_est"], depends_on=INPUTS,
+                init_depends_on=INPUTS + ALL_PARAMETERS),
+        _output(PLANT["q"], init_depends_on=("q0",), elementwise=True),
+        Var("loop_iterations", "output", "quasi-Newton iterations of the loop solves of the "
+            "steps taken", type="Integer"),
+        Var("loop_evaluations", "output", "evaluations of the loop (the arm's accelerations "
+            "and the control law) in the loop solves of the steps taken", type="Integer"),
+        *(PLANT[n] for n in PLANT_PARAMETERS),
+        *(CONTROLLER[n] for n in CONTROLLER_PARAMETERS),
+        Var("center", "parameter", "centre of the reference circle", declared_type="Length",
+            size=2, start=CIRCLE.center_m),
+        Var("radius", "parameter", "radius of the reference circle", declared_type="Length",
+            start=CIRCLE.radius_m, min=0.0),
+        Var("speed", "parameter", "tangential speed on the reference circle (counter-"
+            "clockwise from the start point centre + (radius, 0) at t = 0)",
+            declared_type="Velocity", start=CIRCLE.speed_m_s),
+        Var("loop_tolerance", "parameter", "the algebraic loop is solved when its residual "
+            "|I(u) - u| <= loop_tolerance (1 + |u|) (max norms, A)", declared_type="Gain",
+            start=COUPLING.tolerance, min=0.0),
+        Var("loop_max_iterations", "parameter", "most quasi-Newton iterations of one loop "
+            "solve (beyond: the step is discarded)", type="Integer",
+            start=COUPLING.max_iterations, min=1),
+    )

@@ -1,0 +1,547 @@
+/*
+ * AfcaflArm, the closed loop in one standalone C FMU (no Python): ThreeLinkArm,
+ * AfcaflController and the reference circle, with the AFC algebraic loop solved inside at
+ * every communication point, as the strong-coupling master does (harness/engine/master.py,
+ * Master._strong and LoopSolver):
+ *
+ *   at a point t, with the inputs tau_d, F_tip of t: the reference at t; the tear is the
+ *   plant's current u (the master tears the controller -> plant connections I); the residual
+ *   r(u) = I(q, qd, qdd(u), tau(u), ref) - u, qdd and tau the plant's outputs with current
+ *   u (plant/dynamics_core.h), I the controller's (controller/native/law.h); solved with
+ *   loop_solver.h (Broyden, the inverse Jacobian kept from point to point) from the guess
+ *   the master takes (the last solution, then the last two extrapolated linearly);
+ *   doStep(t, h): the plant advances with u held (RK4 with sub-steps, standalone_plant.h),
+ *   the controller's state with its outputs at the solution (afc_advance), as the master's
+ *   doSteps of the two FMUs.
+ *
+ * A solve for the outputs (a get) starts from the committed solver state and is kept as
+ * pending: doStep at the same time with the same inputs commits it, otherwise it solves
+ * again from the committed state. So what a run gives does not depend on what the host
+ * reads. A loop that does not converge: the outputs I and Td_est read as NaN (fmi2Warning)
+ * and doStep is fmi2Discard, each with one line (time, residual).
+ *
+ * The variables are the generated AfcaflArm_variables.h (fmus/standalone.py, from
+ * fmus/loop_fmu.py: the plant's and controller's own Var records). The parameter checks are
+ * the two models' (standalone_plant.h, standalone_controller.h), then the reference's, the
+ * loop solver's and the workspace (the circle with phi = phi0 within the first two links'
+ * reach). Everything but the bound estimator is one plain struct (FMU state = a copy).
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2_layer.h"
+#include "AfcaflArm_variables.h"
+#include "standalone_common.h"
+#include "standalone_plant.h"
+#include "standalone_controller.h"
+#include "loop_solver.h"
+
+/* the tables this file is written for: the inputs tau_d, F_tip one span, the Real outputs
+ * x .. q one span in this order */
+#define N_INPUTS (SIZE_tau_d + SIZE_F_tip)
+typedef char inputs_contiguous[(VR_F_tip == VR_tau_d + 3 && SIZE_F_tip == 2) ? 1 : -1];
+typedef char outputs_contiguous[(VR_y == VR_x + 1 && VR_x_ref == VR_y + 1 &&
+                                 VR_y_ref == VR_x_ref + 1 && VR_error == VR_y_ref + 1 &&
+                                 VR_I == VR_error + 1 && VR_IN == VR_I + 3 &&
+                                 VR_Td_est == VR_IN + 3 && VR_q == VR_Td_est + 3) ? 1 : -1];
+#define N_TEAR 3  /* the loop's unknowns: the motor currents */
+
+/* --- the reference -------------------------------------------------------------------------
+ * controller/trajectory.py's Circle.at, the same operations in the same order:
+ * x = cx + R cos(w t), y = cy + R sin(w t), w = speed / R, and their derivatives.
+ * TO BE REPLACED by controller/native/trajectory.h (branch ssp: the trajectory in C, bit for
+ * bit with the Python one) when it lands: this is the one place that computes it here. */
+typedef struct { double x, y, xd, yd, xdd, ydd; } RefSample;
+
+static void reference_at(const double *reals, double t, RefSample *s)
+{
+    double cx = reals[VR_center], cy = reals[VR_center + 1];
+    double r = reals[VR_radius];
+    double w = reals[VR_speed] / r;
+    double c = cos(w * t), sn = sin(w * t);
+    s->x = cx + r * c;
+    s->y = cy + r * sn;
+    s->xd = -r * w * sn;
+    s->yd = r * w * c;
+    s->xdd = -r * w * w * c;
+    s->ydd = -r * w * w * sn;
+}
+
+/* Circle.__post_init__ and the workspace: 0, or 1 with one line in err */
+static int reference_check(const double *v, char *err, size_t size)
+{
+    char a[40], b[40], c[40];
+    for (int i = 0; i < 4; i++) {
+        int vr = i < 2 ? VR_center + i : i == 2 ? VR_radius : VR_speed;
+        if (!isfinite(v[vr])) {
+            sa_repr(v[vr], a, sizeof a);
+            snprintf(err, size, "%s = %s is not finite", real_names[vr], a);
+            return 1;
+        }
+    }
+    if (!(v[VR_radius] > 0)) {
+        sa_repr(v[VR_radius], a, sizeof a);
+        snprintf(err, size, "radius = %s must be > 0", a);
+        return 1;
+    }
+    /* the wrist point (the tip less link 3 at phi0) runs on a circle of the same radius
+     * about the centre less link 3: its distance from the base is within |d - R| .. d + R */
+    double l1 = v[VR_l], l2 = v[VR_l + 1], l3 = v[VR_l + 2], phi = v[VR_phi0];
+    double wx = v[VR_center] - l3 * cos(phi), wy = v[VR_center + 1] - l3 * sin(phi);
+    double d = hypot(wx, wy), rr = v[VR_radius];
+    double nearest = fabs(d - rr), farthest = d + rr, lo = fabs(l1 - l2), hi = l1 + l2;
+    if (nearest < lo || farthest > hi) {
+        char n[40], f[40], p[40];
+        sa_g(v[VR_center], 6, a, sizeof a);
+        sa_g(v[VR_center + 1], 6, b, sizeof b);
+        sa_g(rr, 6, c, sizeof c);
+        sa_g(nearest, 6, n, sizeof n);
+        sa_g(farthest, 6, f, sizeof f);
+        sa_g(phi, 6, p, sizeof p);
+        char l[40], h[40];
+        sa_g(lo, 6, l, sizeof l);
+        sa_g(hi, 6, h, sizeof h);
+        snprintf(err, size, "the reference circle (centre (%s, %s) m, radius %s m) leaves the "
+                 "workspace with phi0 = %s rad: its wrist point is %s to %s m from the base, "
+                 "links 1-2 reach %s to %s m", a, b, c, p, n, f, l, h);
+        return 1;
+    }
+    return 0;
+}
+
+/* --- the model ---------------------------------------------------------------------------- */
+
+/* one solve of the loop at a point: what it was solved for and what it gave */
+typedef struct {
+    double t, inputs[N_INPUTS];     /* the key */
+    int converged;
+    double u[N_TEAR], size;         /* the solution (or the last iterate) and |r| */
+    afc_inputs in;                  /* the controller's inputs at u */
+    afc_output out;                 /* its outputs at u */
+    LoopSolver solver;              /* the solver after it */
+} Solve;
+
+typedef struct {
+    double reals[N_REALS];
+    fmi2Integer ints[N_INTEGERS];
+    char strings[N_STRINGS][STRING_SIZE];
+    int configured;                 /* the parameters were checked, cfg is bound */
+    afc_config cfg;
+    PlantCore plant;                /* the arm and its state */
+    afc_state ctl;                  /* the controller's state */
+    int singular;                   /* the last outputs used the damped solve */
+    LoopSolver solver;              /* committed: after the last step's solve */
+    int n_history;                  /* solutions of the last two points (master._tear_history) */
+    double history[2][N_TEAR];
+    int has_pending;
+    Solve pending;                  /* the last solve for the outputs, not yet committed */
+} LoopData;
+
+typedef struct {
+    FmiInstance *inst;
+    char *resources;
+    LoopData d;
+    CtlBinding b;                   /* the estimator and controller bound to d.cfg */
+} Loop;
+
+static void write_starts(LoopData *d)
+{
+    memcpy(d->reals, real_starts, sizeof d->reals);
+    for (int i = 0; i < N_INTEGERS; i++) d->ints[i] = int_starts[i];
+    for (int i = 0; i < N_STRINGS; i++) snprintf(d->strings[i], STRING_SIZE, "%s", str_starts[i]);
+}
+
+static void clear_state(Loop *m)
+{
+    ctl_unbind(&m->b);
+    LoopData *d = &m->d;
+    d->configured = 0;
+    afc_config_default(&d->cfg);
+    plant_set_arm(&d->plant, d->reals);
+    plant_start(&d->plant, d->reals);
+    afc_state_init(&d->ctl);
+    d->singular = 0;
+    loop_init(&d->solver, N_TEAR, d->reals[VR_loop_tolerance], d->ints[VR_loop_max_iterations]);
+    d->n_history = 0;
+    d->has_pending = 0;
+    d->ints[VR_loop_iterations] = d->ints[VR_loop_evaluations] = 0;
+}
+
+/* the parameters: the plant's checks, the controller's (and its estimator bound), the
+ * reference's and the workspace, the loop solver's; 0, or 1 with one line in err */
+static int configure(Loop *m, int reread, char *err, size_t size)
+{
+    LoopData *d = &m->d;
+    if (plant_check(d->reals, d->ints, MODEL_IDENTIFIER, err, size)) return 1;
+    if (reference_check(d->reals, err, size)) return 1;
+    double tol = d->reals[VR_loop_tolerance];
+    int its = d->ints[VR_loop_max_iterations];
+    if (!(isfinite(tol) && tol > 0)) {
+        char r[40];
+        sa_repr(tol, r, sizeof r);
+        snprintf(err, size, "loop_tolerance = %s must be positive and finite", r);
+        return 1;
+    }
+    if (its < 1 || its > 10000) {
+        snprintf(err, size, "loop_max_iterations = %d must be 1 to 10000", its);
+        return 1;
+    }
+    if (ctl_configure(&m->b, m->resources, d->reals, d->ints, d->strings, reread, &d->cfg,
+                      err, size))
+        return 1;
+    d->configured = 1;
+    return 0;
+}
+
+/* initialization: the parameters checked, the state from them, no solve yet */
+static fmi2Status initialize(Loop *m, const char *hook, int reread)
+{
+    char err[SA_MESSAGE_SIZE];
+    if (configure(m, reread, err, sizeof err)) {
+        fmi_log(m->inst, fmi2Error, NULL, "%s: %s", hook, err);
+        return fmi2Error;
+    }
+    LoopData *d = &m->d;
+    plant_set_arm(&d->plant, d->reals);
+    plant_start(&d->plant, d->reals);
+    afc_state_init(&d->ctl);
+    loop_init(&d->solver, N_TEAR, d->reals[VR_loop_tolerance], d->ints[VR_loop_max_iterations]);
+    d->n_history = 0;
+    d->has_pending = 0;
+    d->ints[VR_loop_iterations] = d->ints[VR_loop_evaluations] = 0;
+    return fmi2OK;
+}
+
+/* the residual's context: the point's fixed part, and the last evaluation */
+typedef struct {
+    Loop *m;
+    double t;
+    const double *inputs;           /* tau_d, F_tip */
+    RefSample ref;
+    afc_inputs in;
+    afc_output out;
+} Residual;
+
+/* r(u) = I(u) - u: the plant's qdd and tau with current u (the actual current with a lag,
+ * as ThreeLinkArm's outputs), then the control law at them */
+static void residual(void *ctx, const double *u, double *r)
+{
+    Residual *x = ctx;
+    LoopData *d = &x->m->d;
+    Load load;
+    plant_load(&d->plant, u, x->inputs, x->inputs + 3, 1, &load);
+    double qdd[3];
+    int e = joint_accelerations(&d->plant.k, d->plant.q, d->plant.qd, &load, qdd);
+    afc_inputs *in = &x->in;
+    for (int i = 0; i < 3; i++) {
+        in->q[i] = d->plant.q[i];
+        in->qd[i] = d->plant.qd[i];
+        in->qdd[i] = e < 0 ? NAN : qdd[i];
+        in->tau[i] = load.kt * load.current[i];
+    }
+    in->x_ref = x->ref.x;
+    in->y_ref = x->ref.y;
+    in->xd_ref = x->ref.xd;
+    in->yd_ref = x->ref.yd;
+    in->xdd_ref = x->ref.xdd;
+    in->ydd_ref = x->ref.ydd;
+    afc_control(&x->m->b.ctl, &d->ctl, x->t, in, &x->out);  /* NaN when an input is not */
+    for (int i = 0; i < N_TEAR; i++) r[i] = x->out.current[i] - u[i];
+}
+
+/* the loop at t with these inputs, from the committed solver (Master._strong) into *s */
+static void solve(Loop *m, double t, const double *inputs, Solve *s)
+{
+    LoopData *d = &m->d;
+    Residual x;
+    memset(&x, 0, sizeof x);
+    x.m = m;
+    x.t = t;
+    x.inputs = inputs;
+    reference_at(d->reals, t, &x.ref);
+    s->t = t;
+    memcpy(s->inputs, inputs, sizeof s->inputs);
+    s->solver = d->solver;
+    /* the guess: the plant's current input (0 A, then the last solution) for the first two
+     * points, then the last two solutions extrapolated linearly */
+    double u[N_TEAR], r[N_TEAR];
+    for (int i = 0; i < N_TEAR; i++)
+        u[i] = d->n_history == 0 ? 0.0 : d->n_history == 1 ? d->history[0][i]
+               : 2.0 * d->history[1][i] - d->history[0][i];
+    s->converged = loop_solve(&s->solver, residual, &x, u, r) == LOOP_OK;
+    memcpy(s->u, u, sizeof s->u);
+    s->size = loop_size(r, N_TEAR);
+    s->in = x.in;   /* the last evaluation was at u */
+    s->out = x.out;
+}
+
+/* the pending solve for the FMU's current time and inputs (made now if it is not) */
+static const Solve *solved(Loop *m, double t, const double *inputs)
+{
+    LoopData *d = &m->d;
+    if (!(d->has_pending && d->pending.t == t &&
+          memcmp(d->pending.inputs, inputs, sizeof d->pending.inputs) == 0)) {
+        solve(m, t, inputs, &d->pending);
+        d->has_pending = 1;
+    }
+    return &d->pending;
+}
+
+static void not_solved_text(const Solve *s, char *msg, size_t size)
+{
+    char t[40], r[40];
+    sa_g(s->t, 9, t, sizeof t);
+    snprintf(r, sizeof r, "%.3e", s->size);
+    snprintf(msg, size, "algebraic loop not solved at t = %s s after %d iterations: residual "
+             "%s A (tolerance %g)", t, s->solver.max_iterations, r, s->solver.tolerance);
+}
+
+/* the outputs at the FMU's time: the tip, the reference and the error from the state; I,
+ * IN, Td_est from the loop solved with the inputs */
+static fmi2Status compute_outputs(Loop *m)
+{
+    LoopData *d = &m->d;
+    double t = fmi_time(m->inst);
+    double v[N_INPUTS];
+    size_t bad[N_INPUTS];
+    size_t nbad = sa_read_inputs(d->reals, VR_tau_d, N_INPUTS, v, bad);
+    double raw[N_INPUTS];
+    memcpy(raw, v, sizeof raw);
+    if (nbad) sa_substitute(VR_tau_d, v, bad, nbad);  /* the outputs they do not reach */
+    TipTerms kin;
+    double l[3] = {d->plant.k.l1, d->plant.k.l2, d->plant.k.l3};
+    tip_terms(l, d->plant.q, d->plant.qd, &kin);
+    RefSample ref;
+    reference_at(d->reals, t, &ref);
+    double *o = &d->reals[VR_x];
+    o[0] = kin.x;
+    o[1] = kin.y;
+    o[2] = ref.x;
+    o[3] = ref.y;
+    o[4] = hypot(kin.x - ref.x, kin.y - ref.y);
+    for (int i = 0; i < 3; i++) o[14 + i] = d->plant.q[i];
+    const Solve *s = solved(m, t, v);
+    fmi2Status status = fmi2OK;
+    if (s->converged) {
+        for (int i = 0; i < 3; i++) {
+            o[5 + i] = s->out.current[i];
+            o[11 + i] = s->out.td_estimate[i];
+        }
+        status = ctl_jacobian_warning(m->inst, &d->singular, t, &s->in, &s->out);
+    } else {
+        char msg[SA_MESSAGE_SIZE];
+        not_solved_text(s, msg, sizeof msg);
+        for (int i = 0; i < 3; i++) o[5 + i] = o[11 + i] = NAN;
+        fmi_log(m->inst, fmi2Warning, NULL, "%s: I and Td_est read as NaN", msg);
+        status = fmi2Warning;
+    }
+    o[8] = s->out.inertia[0];  /* IN depends on q alone: it is there either way */
+    o[9] = s->out.inertia[3];
+    o[10] = s->out.inertia[5];
+    if (nbad) {
+        fmi2Status w = sa_mask_outputs(m->inst, d->reals, t, VR_tau_d, raw, bad, nbad);
+        if (w > status) status = w;
+    }
+    return status;
+}
+
+/* --- hooks ------------------------------------------------------------------------------ */
+
+static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo *info)
+{
+    Loop *m = calloc(1, sizeof *m);
+    if (!m || !(m->resources = strdup(resources ? resources : ""))) {
+        free(m);
+        fmi_log(inst, fmi2Error, NULL, "instantiate: out of memory");
+        return NULL;
+    }
+    m->inst = inst;
+    write_starts(&m->d);
+    clear_state(m);
+    memset(info, 0, sizeof *info);
+    info->reals = m->d.reals;
+    info->nReals = N_REALS;
+    info->realAccess = real_access;
+    info->realNames = real_names;
+    info->ints = m->d.ints;
+    info->nInts = N_INTEGERS;
+    info->intAccess = int_access;
+    info->intNames = int_names;
+    info->nStrings = N_STRINGS;
+    info->stringAccess = str_access;
+    info->stringNames = str_names;
+    info->nBooleans = 0;
+    info->logCategories = log_categories;
+    info->eagerOutputs = 0;  /* the outputs need the inputs of the new point */
+    return m;
+}
+
+static void free_model(void *p)
+{
+    Loop *m = p;
+    ctl_unbind(&m->b);
+    free(m->resources);
+    free(m);
+}
+
+static fmi2Status enter_initialization(void *p)
+{
+    return initialize(p, "enter_initialization", 1);
+}
+
+static fmi2Status exit_initialization(void *p)
+{
+    return initialize(p, "exit_initialization", 1);
+}
+
+static fmi2Status refresh(void *p)
+{
+    Loop *m = p;
+    if (fmi_in_initialization(m->inst) || !m->b.bound) {  /* the parameters may have changed */
+        fmi2Status s = initialize(m, "refresh", 0);
+        if (s != fmi2OK) return s;
+    }
+    return compute_outputs(m);
+}
+
+/* the loop solved at t (committed), then the plant and the controller advanced over h */
+static fmi2Status do_step(void *p, double t, double h)
+{
+    Loop *m = p;
+    LoopData *d = &m->d;
+    double v[N_INPUTS];
+    size_t bad[N_INPUTS];
+    size_t nbad = sa_read_inputs(d->reals, VR_tau_d, N_INPUTS, v, bad);
+    if (nbad) return sa_reject_step(m->inst, t, h, VR_tau_d, v, bad, nbad);
+    if (!m->b.bound) {
+        fmi_log(m->inst, fmi2Error, NULL, "doStep: the model is not configured");
+        return fmi2Error;
+    }
+    /* the FMU's own time (the layer checked that t is it): a get at this point and this
+     * step solve the same loop */
+    const Solve *s = solved(m, fmi_time(m->inst), v);
+    if (!s->converged) {
+        char msg[SA_MESSAGE_SIZE], a[40];
+        not_solved_text(s, msg, sizeof msg);
+        sa_g(t + h, 9, a, sizeof a);
+        fmi_log(m->inst, fmi2Discard, NULL, "doStep rejected: %s: the step to %s s is not "
+                "taken, the state is unchanged", msg, a);
+        return fmi2Discard;
+    }
+    Load u;  /* the current solved, held over the step */
+    plant_load(&d->plant, s->u, v, v + 3, 0, &u);
+    PlantCore next = d->plant;
+    fmi2Status st = plant_advance(m->inst, &next, &u, t, h);
+    if (st != fmi2OK) return st;
+    /* committed: the plant, the controller, the solver and its history */
+    d->plant = next;
+    afc_advance(&m->b.ctl, &d->ctl, &s->out, s->t, h);
+    d->ints[VR_loop_iterations] += (fmi2Integer)(s->solver.iterations - d->solver.iterations);
+    d->ints[VR_loop_evaluations] += (fmi2Integer)(s->solver.evaluations - d->solver.evaluations);
+    d->solver = s->solver;
+    if (d->n_history == 2) memcpy(d->history[0], d->history[1], sizeof d->history[0]);
+    memcpy(d->history[d->n_history == 2 ? 1 : d->n_history], s->u, sizeof d->history[0]);
+    if (d->n_history < 2) d->n_history++;
+    d->has_pending = 0;
+    return fmi2OK;
+}
+
+static fmi2Status reset(void *p)
+{
+    Loop *m = p;
+    write_starts(&m->d);
+    clear_state(m);
+    return fmi2OK;
+}
+
+static fmi2Status get_strings(void *p, const fmi2ValueReference vr[], size_t n,
+                              fmi2String value[])
+{
+    Loop *m = p;
+    for (size_t i = 0; i < n; i++) value[i] = m->d.strings[vr[i]];
+    return fmi2OK;
+}
+
+static fmi2Status set_strings(void *p, const fmi2ValueReference vr[], size_t n,
+                              const fmi2String value[])
+{
+    Loop *m = p;
+    return ctl_set_strings(m->inst, m->d.strings, vr, n, value);
+}
+
+static fmi2Status save_state(void *p, void **blob)
+{
+    Loop *m = p;
+    fmi2Status s = sa_save(&m->d, sizeof m->d, blob);
+    if (s != fmi2OK) fmi_log(m->inst, fmi2Error, NULL, "get_state: out of memory");
+    return s;
+}
+
+/* a configured state re-binds its parameters (the estimator is read again only when its
+ * file or mode changed), as AfcaflController's */
+static fmi2Status restore_state(void *p, const void *blob)
+{
+    Loop *m = p;
+    LoopData *saved = malloc(sizeof *saved);
+    if (!saved) {
+        fmi_log(m->inst, fmi2Error, NULL, "set_state: out of memory");
+        return fmi2Error;
+    }
+    *saved = m->d;
+    memcpy(&m->d, blob, sizeof m->d);
+    for (int i = 0; i < N_STRINGS; i++) m->d.strings[i][STRING_SIZE - 1] = 0;
+    fmi2Status status = fmi2OK;
+    if (!m->d.configured) {
+        ctl_unbind(&m->b);
+    } else if (!ctl_is_bound_to(&m->b, m->resources, &m->d.cfg, m->d.strings)) {
+        afc_config cfg;
+        char err[SA_MESSAGE_SIZE];
+        if (ctl_configure(&m->b, m->resources, m->d.reals, m->d.ints, m->d.strings, 0, &cfg,
+                          err, sizeof err)) {
+            m->d = *saved;
+            fmi_log(m->inst, fmi2Error, NULL, "set_state: %s", err);
+            status = fmi2Error;
+        }
+    }
+    free(saved);
+    return status;
+}
+
+static void free_state(void *blob) { free(blob); }
+
+static fmi2Status serialize(void *p, const void *blob, unsigned char **bytes, size_t *size)
+{
+    Loop *m = p;
+    fmi2Status s = sa_serialize(blob, sizeof m->d, bytes, size);
+    if (s != fmi2OK) fmi_log(m->inst, fmi2Error, NULL, "serialize: out of memory");
+    return s;
+}
+
+static fmi2Status deserialize(void *p, const unsigned char *bytes, size_t size, void **blob)
+{
+    Loop *m = p;
+    return sa_deserialize(m->inst, bytes, size, sizeof m->d, blob);
+}
+
+const FmiModelHooks fmi_model_hooks = {
+    .instantiate = instantiate,
+    .free_model = free_model,
+    .setup_experiment = NULL,
+    .enter_initialization = enter_initialization,
+    .exit_initialization = exit_initialization,
+    .refresh = refresh,
+    .do_step = do_step,
+    .terminate = NULL,
+    .reset = reset,
+    .get_strings = get_strings,
+    .set_strings = set_strings,
+    .get_booleans = NULL,
+    .set_booleans = NULL,
+    .save_state = save_state,
+    .restore_state = restore_state,
+    .free_state = free_state,
+    .serialize = serialize,
+    .deserialize = deserialize,
+};
