@@ -97,7 +97,8 @@ SPECS = (
                    "fmus/native/standalone_controller.c", CONTROLLER_PART, FUZZY_FILES),
     # the closed loop in one FMU (fmus/loop_fmu.py): both parts, the loop solver
     StandaloneSpec("AfcaflArm", "fmus.loop_fmu", "fmus/native/standalone_loop.c",
-                   ("fmus/native/standalone_plant.h", "fmus/native/loop_solver.h")
+                   ("fmus/native/standalone_plant.h", "fmus/native/loop_solver.h",
+                    "controller/native/trajectory.c", "controller/native/trajectory.h")
                    + CONTROLLER_PART, FUZZY_FILES),
 )
 #: the FMUs' file names in STANDALONE_DIR

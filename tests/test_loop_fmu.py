@@ -409,8 +409,9 @@ def test_the_adaptive_solvers_are_refused_naming_the_python_fmu():
     ({"radius": 0.3}, "leaves the workspace"),
     ({"center[1]": 0.1858, "center[2]": 0.074, "radius": 0.01}, "leaves the workspace"),  # too near
     ({"phi0": 3.0}, "leaves the workspace"),
-    ({"radius": 0.0}, "radius = 0.0 must be > 0"),
-    ({"speed": math.inf}, "speed = inf is not finite"),
+    ({"radius": 0.0}, "circle needs radius > 0 and a finite speed"),
+    ({"speed": math.inf}, "circle needs radius > 0 and a finite speed"),
+    ({"center[1]": math.nan}, "must be finite"),
     ({"loop_tolerance": 0.0}, "loop_tolerance = 0.0 must be positive and finite"),
     ({"loop_max_iterations": 0}, "loop_max_iterations = 0 must be 1 to 10000"),
 ])

@@ -22,9 +22,9 @@
  *
  * The variables are the generated AfcaflArm_variables.h (fmus/standalone.py, from
  * fmus/loop_fmu.py: the plant's and controller's own Var records). The parameter checks are
- * the two models' (standalone_plant.h, standalone_controller.h), then the reference's, the
- * loop solver's and the workspace (the circle with phi = phi0 within the first two links'
- * reach). Everything but the bound estimator is one plain struct (FMU state = a copy).
+ * the two models' (standalone_plant.h, standalone_controller.h), then the reference's and
+ * the workspace (trajectory.h: the circle's checks, its path with phi = phi0 within the
+ * first two links' reach), then the loop solver's. Everything but the bound estimator is one plain struct (FMU state = a copy).
  */
 #include <math.h>
 #include <stdio.h>
@@ -37,6 +37,7 @@
 #include "standalone_plant.h"
 #include "standalone_controller.h"
 #include "loop_solver.h"
+#include "controller/native/trajectory.h"
 
 /* the tables this file is written for: the inputs tau_d, F_tip one span, the Real outputs
  * x .. q one span in this order */
@@ -48,66 +49,17 @@ typedef char outputs_contiguous[(VR_y == VR_x + 1 && VR_x_ref == VR_y + 1 &&
                                  VR_Td_est == VR_IN + 3 && VR_q == VR_Td_est + 3) ? 1 : -1];
 #define N_TEAR 3  /* the loop's unknowns: the motor currents */
 
-/* --- the reference -------------------------------------------------------------------------
- * controller/trajectory.py's Circle.at, the same operations in the same order:
- * x = cx + R cos(w t), y = cy + R sin(w t), w = speed / R, and their derivatives.
- * TO BE REPLACED by controller/native/trajectory.h (branch ssp: the trajectory in C, bit for
- * bit with the Python one) when it lands: this is the one place that computes it here. */
-typedef struct { double x, y, xd, yd, xdd, ydd; } RefSample;
+/* the reference: controller/native/trajectory.h (the C twin of controller/trajectory.py,
+ * bit for bit), the circle of the parameters center, radius, speed; its path is checked
+ * against the arm's reach with phi0 held at as many points as the Trajectory FMU does */
+#define REACH_SAMPLES 6284
 
-static void reference_at(const double *reals, double t, RefSample *s)
+/* the circle of the parameters: its checks and the workspace; 0, or 1 with one line in err */
+static int reference_check(const double *v, traj_shape *tr, char *err, size_t size)
 {
-    double cx = reals[VR_center], cy = reals[VR_center + 1];
-    double r = reals[VR_radius];
-    double w = reals[VR_speed] / r;
-    double c = cos(w * t), sn = sin(w * t);
-    s->x = cx + r * c;
-    s->y = cy + r * sn;
-    s->xd = -r * w * sn;
-    s->yd = r * w * c;
-    s->xdd = -r * w * w * c;
-    s->ydd = -r * w * w * sn;
-}
-
-/* Circle.__post_init__ and the workspace: 0, or 1 with one line in err */
-static int reference_check(const double *v, char *err, size_t size)
-{
-    char a[40], b[40], c[40];
-    for (int i = 0; i < 4; i++) {
-        int vr = i < 2 ? VR_center + i : i == 2 ? VR_radius : VR_speed;
-        if (!isfinite(v[vr])) {
-            sa_repr(v[vr], a, sizeof a);
-            snprintf(err, size, "%s = %s is not finite", real_names[vr], a);
-            return 1;
-        }
-    }
-    if (!(v[VR_radius] > 0)) {
-        sa_repr(v[VR_radius], a, sizeof a);
-        snprintf(err, size, "radius = %s must be > 0", a);
-        return 1;
-    }
-    /* the wrist point (the tip less link 3 at phi0) runs on a circle of the same radius
-     * about the centre less link 3: its distance from the base is within |d - R| .. d + R */
-    double l1 = v[VR_l], l2 = v[VR_l + 1], l3 = v[VR_l + 2], phi = v[VR_phi0];
-    double wx = v[VR_center] - l3 * cos(phi), wy = v[VR_center + 1] - l3 * sin(phi);
-    double d = hypot(wx, wy), rr = v[VR_radius];
-    double nearest = fabs(d - rr), farthest = d + rr, lo = fabs(l1 - l2), hi = l1 + l2;
-    if (nearest < lo || farthest > hi) {
-        char n[40], f[40], p[40];
-        sa_g(v[VR_center], 6, a, sizeof a);
-        sa_g(v[VR_center + 1], 6, b, sizeof b);
-        sa_g(rr, 6, c, sizeof c);
-        sa_g(nearest, 6, n, sizeof n);
-        sa_g(farthest, 6, f, sizeof f);
-        sa_g(phi, 6, p, sizeof p);
-        char l[40], h[40];
-        sa_g(lo, 6, l, sizeof l);
-        sa_g(hi, 6, h, sizeof h);
-        snprintf(err, size, "the reference circle (centre (%s, %s) m, radius %s m) leaves the "
-                 "workspace with phi0 = %s rad: its wrist point is %s to %s m from the base, "
-                 "links 1-2 reach %s to %s m", a, b, c, p, n, f, l, h);
-        return 1;
-    }
+    traj_circle(tr, v[VR_center], v[VR_center + 1], v[VR_radius], v[VR_speed]);
+    if (traj_check(tr, err, size)) return 1;
+    if (traj_reach_check(tr, &v[VR_l], v[VR_phi0], REACH_SAMPLES, err, size)) return 1;
     return 0;
 }
 
@@ -129,6 +81,7 @@ typedef struct {
     char strings[N_STRINGS][STRING_SIZE];
     int configured;                 /* the parameters were checked, cfg is bound */
     afc_config cfg;
+    traj_shape tr;                  /* the reference */
     PlantCore plant;                /* the arm and its state */
     afc_state ctl;                  /* the controller's state */
     int singular;                   /* the last outputs used the damped solve */
@@ -169,13 +122,18 @@ static void clear_state(Loop *m)
     d->ints[VR_loop_iterations] = d->ints[VR_loop_evaluations] = 0;
 }
 
-/* the parameters: the plant's checks, the controller's (and its estimator bound), the
+/* the parameters: the plant's checks, the controller's (its estimator read and bound), the
  * reference's and the workspace, the loop solver's; 0, or 1 with one line in err */
 static int configure(Loop *m, int reread, char *err, size_t size)
 {
     LoopData *d = &m->d;
     if (plant_check(d->reals, d->ints, MODEL_IDENTIFIER, err, size)) return 1;
-    if (reference_check(d->reals, err, size)) return 1;
+    afc_config cfg;
+    if (ctl_configure(&m->b, m->resources, d->reals, d->ints, d->strings, reread, &cfg,
+                      err, size))
+        return 1;
+    traj_shape tr;
+    if (reference_check(d->reals, &tr, err, size)) return 1;
     double tol = d->reals[VR_loop_tolerance];
     int its = d->ints[VR_loop_max_iterations];
     if (!(isfinite(tol) && tol > 0)) {
@@ -188,9 +146,8 @@ static int configure(Loop *m, int reread, char *err, size_t size)
         snprintf(err, size, "loop_max_iterations = %d must be 1 to 10000", its);
         return 1;
     }
-    if (ctl_configure(&m->b, m->resources, d->reals, d->ints, d->strings, reread, &d->cfg,
-                      err, size))
-        return 1;
+    d->cfg = cfg;
+    d->tr = tr;
     d->configured = 1;
     return 0;
 }
@@ -219,7 +176,7 @@ typedef struct {
     Loop *m;
     double t;
     const double *inputs;           /* tau_d, F_tip */
-    RefSample ref;
+    traj_sample ref;
     afc_inputs in;
     afc_output out;
 } Residual;
@@ -260,7 +217,7 @@ static void solve(Loop *m, double t, const double *inputs, Solve *s)
     x.m = m;
     x.t = t;
     x.inputs = inputs;
-    reference_at(d->reals, t, &x.ref);
+    traj_at(&d->tr, t, &x.ref);
     s->t = t;
     memcpy(s->inputs, inputs, sizeof s->inputs);
     s->solver = d->solver;
@@ -313,8 +270,8 @@ static fmi2Status compute_outputs(Loop *m)
     TipTerms kin;
     double l[3] = {d->plant.k.l1, d->plant.k.l2, d->plant.k.l3};
     tip_terms(l, d->plant.q, d->plant.qd, &kin);
-    RefSample ref;
-    reference_at(d->reals, t, &ref);
+    traj_sample ref;
+    traj_at(&d->tr, t, &ref);
     double *o = &d->reals[VR_x];
     o[0] = kin.x;
     o[1] = kin.y;
