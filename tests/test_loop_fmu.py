@@ -182,13 +182,22 @@ def test_the_pd_baseline_is_ten_times_worse_and_the_campaigns(runs):
 
 
 def test_loop_iterations_per_point_are_the_masters(runs):
+    """The same quasi-Newton solve: one or two Broyden updates per point after the start.
+    The count is sensitive to rounding (whether a residual lands just above or below
+    1e-10 (1 + |u|)): measured, a reference time one ulp off moves AfcaflArm's from 1.048 to
+    1.144 per point over the run, and the master's moves by 1 % with PYTHONHASHSEED (the order
+    of the torn connections); hence 15 %."""
     _, _, result = runs["master", "pulse", "afcafl"]
     arm = runs["arm", "pulse", "afcafl"]
     steps = len(arm) - 1
     per_point = arm["loop_iterations"][-1] / steps
     master = result.loop_iterations / result.steps
-    assert per_point >= 1.0 and abs(per_point - master) <= 0.05 * master, (per_point, master)
-    assert arm["loop_evaluations"][-1] > arm["loop_iterations"][-1]
+    assert 1.0 <= per_point <= 2.0 and abs(per_point - master) <= 0.15 * master, \
+        (per_point, master)
+    evaluations = arm["loop_evaluations"][-1] / steps
+    # one evaluation more per point (at the guess), three for the difference Jacobian at t = 0
+    # (and after a failed update, rarely)
+    assert per_point + 1.0 < evaluations <= per_point + 1.01
 
 
 # --- the FMU as a file -------------------------------------------------------------------

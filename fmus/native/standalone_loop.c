@@ -86,6 +86,7 @@ typedef struct {
     afc_state ctl;                  /* the controller's state */
     int singular;                   /* the last outputs used the damped solve */
     LoopSolver solver;              /* committed: after the last step's solve */
+    double t;                       /* the time of the state (the master's Clock: k h) */
     int n_history;                  /* solutions of the last two points (master._tear_history) */
     double history[2][N_TEAR];
     int has_pending;
@@ -117,6 +118,7 @@ static void clear_state(Loop *m)
     afc_state_init(&d->ctl);
     d->singular = 0;
     loop_init(&d->solver, N_TEAR, d->reals[VR_loop_tolerance], d->ints[VR_loop_max_iterations]);
+    d->t = 0.0;
     d->n_history = 0;
     d->has_pending = 0;
     d->ints[VR_loop_iterations] = d->ints[VR_loop_evaluations] = 0;
@@ -165,10 +167,20 @@ static fmi2Status initialize(Loop *m, const char *hook, int reread)
     plant_start(&d->plant, d->reals);
     afc_state_init(&d->ctl);
     loop_init(&d->solver, N_TEAR, d->reals[VR_loop_tolerance], d->ints[VR_loop_max_iterations]);
+    d->t = fmi_time(m->inst);
     d->n_history = 0;
     d->has_pending = 0;
     d->ints[VR_loop_iterations] = d->ints[VR_loop_evaluations] = 0;
     return fmi2OK;
+}
+
+/* The time after a step from t by h: k h, k = round((t + h) / h), when t + h is within 1e-6
+ * steps of it (the master's Clock: point k of a fixed step h is at k h, not a sum of steps;
+ * the Trajectory FMU's rule, disturbances.steps_of's tolerance), t + h otherwise */
+static double point_time(double t, double h)
+{
+    double n = (t + h) / h, r = rint(n);
+    return fabs(n - r) <= 1e-6 * (fabs(n) > 1.0 ? fabs(n) : 1.0) ? r * h : t + h;
 }
 
 /* the residual's context: the point's fixed part, and the last evaluation */
@@ -255,12 +267,12 @@ static void not_solved_text(const Solve *s, char *msg, size_t size)
              "%s A (tolerance %g)", t, s->solver.max_iterations, r, s->solver.tolerance);
 }
 
-/* the outputs at the FMU's time: the tip, the reference and the error from the state; I,
+/* the outputs at the state's time: the tip, the reference and the error from the state; I,
  * IN, Td_est from the loop solved with the inputs */
 static fmi2Status compute_outputs(Loop *m)
 {
     LoopData *d = &m->d;
-    double t = fmi_time(m->inst);
+    double t = d->t;
     double v[N_INPUTS];
     size_t bad[N_INPUTS];
     size_t nbad = sa_read_inputs(d->reals, VR_tau_d, N_INPUTS, v, bad);
@@ -376,9 +388,9 @@ static fmi2Status do_step(void *p, double t, double h)
         fmi_log(m->inst, fmi2Error, NULL, "doStep: the model is not configured");
         return fmi2Error;
     }
-    /* the FMU's own time (the layer checked that t is it): a get at this point and this
+    /* the state's time (the layer checked that t is it): a get at this point and this
      * step solve the same loop */
-    const Solve *s = solved(m, fmi_time(m->inst), v);
+    const Solve *s = solved(m, d->t, v);
     if (!s->converged) {
         char msg[SA_MESSAGE_SIZE], a[40];
         not_solved_text(s, msg, sizeof msg);
@@ -395,6 +407,7 @@ static fmi2Status do_step(void *p, double t, double h)
     /* committed: the plant, the controller, the solver and its history */
     d->plant = next;
     afc_advance(&m->b.ctl, &d->ctl, &s->out, s->t, h);
+    d->t = point_time(s->t, h);
     d->ints[VR_loop_iterations] += (fmi2Integer)(s->solver.iterations - d->solver.iterations);
     d->ints[VR_loop_evaluations] += (fmi2Integer)(s->solver.evaluations - d->solver.evaluations);
     d->solver = s->solver;
