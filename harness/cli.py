@@ -9,7 +9,16 @@ from pathlib import Path
 from controller import modes
 from controller.rmac import DEFAULT_GAINS
 
+from .experiment.flavours import DEFAULT_FLAVOUR, FLAVOURS
 from .experiment.runner import FMU_DIR
+
+FMU_DIR_HELP = ("the build folder: the python FMUs, the standalone ones in its standalone/ "
+                f"(default {FMU_DIR})")
+
+
+def _add_flavour(p: argparse.ArgumentParser, default, what: str) -> None:
+    p.add_argument("--fmus", choices=FLAVOURS, default=default,
+                   help=f"which FMUs: python (pythonfmu) or standalone (plain C) ({what})")
 
 
 def _positive_step(text: str) -> float:
@@ -24,7 +33,7 @@ def _positive_step(text: str) -> float:
 
 def cmd_campaign(args) -> int:
     from .studies.campaign import paper_scenarios, run_campaign
-    meta, scenarios = paper_scenarios(args.scenarios, args.step)
+    meta, scenarios = paper_scenarios(args.scenarios, args.step, args.fmus)
     summary = run_campaign(scenarios, args.out, args.fmu_dir, args.workers, meta,
                            progress=not args.quiet)
     print(f"\n{len(summary['runs'])} runs in {summary['wall_s']:.1f} s; report: "
@@ -66,7 +75,7 @@ def cmd_run(args) -> int:
     s = _find(scenarios, args.scenario, args.controller, args.coupling)
     changes = {field: value for field, value in (
         ("step_s", args.step), ("t_end_s", args.t_end), ("start", args.start),
-        ("settle_s", args.settle)) if value is not None}
+        ("settle_s", args.settle), ("fmus", args.fmus)) if value is not None}
     s = replace(s, **changes)  # together: settle_s is checked against the new t_end_s
     bar = tqdm(total=int(round(s.t_end_s / s.step_s)) + 1, desc=s.run_id, unit="step",
                disable=args.quiet, mininterval=0.5)
@@ -226,6 +235,9 @@ def cmd_sweep(args) -> int:
     from .studies.sweep import load_study, run_study
     from .studies.sweep_plot import plot_study
     study = load_study(args.study)
+    if args.fmus is not None:
+        from .studies.sweep import with_flavour
+        study = with_flavour(study, args.fmus)
     out = args.out or Path("results") / "sweeps" / study.name
     table = run_study(study, out, args.fmu_dir, args.scheduler, args.workers, args.resume,
                       progress=not args.quiet, limit=args.limit)
@@ -272,7 +284,8 @@ def parser() -> argparse.ArgumentParser:
                    help="communication step (s) for every run (default: the file's, 1e-4)")
     c.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder")
     c.add_argument("--workers", type=int, default=None, help="processes (default: cores)")
-    c.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
+    c.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
+    _add_flavour(c, None, "default: the file's, python")
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=cmd_campaign)
 
@@ -293,7 +306,8 @@ def parser() -> argparse.ArgumentParser:
                    help="settle time (s): the settled error is the max over t >= it (default 0.1)")
     r.add_argument("--scenarios", type=Path, default=PAPER_CAMPAIGN, help="campaign TOML file")
     r.add_argument("--out", type=Path, default=Path("results/runs"), help="output folder")
-    r.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
+    r.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
+    _add_flavour(r, None, "default: the file's, python")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
 
@@ -318,7 +332,7 @@ def parser() -> argparse.ArgumentParser:
                    help="print a pyinstrument profile of the benchmark run instead")
     k.add_argument("--sections", action="store_true",
                    help="print what each part of a loose-coupling step costs instead")
-    k.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
+    k.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
     k.set_defaults(func=cmd_bench)
 
     w = sub.add_parser("sweep", help="a batch study (grid or Monte Carlo) on dask",
@@ -333,7 +347,8 @@ def parser() -> argparse.ArgumentParser:
                    help="local worker processes (default: the cores); ignored with --scheduler")
     w.add_argument("--resume", action="store_true", help="continue the study in OUT")
     w.add_argument("--limit", type=int, default=None, help="run at most this many new runs")
-    w.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
+    w.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
+    _add_flavour(w, None, "every run; default: the study's, python")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=cmd_sweep)
 
@@ -353,7 +368,7 @@ def parser() -> argparse.ArgumentParser:
                         description="fmpy validation, model description completeness, call "
                         "sequence, FMU state round trips, cross-check references, a native C "
                         "host and libcosim (FMI Library) as second importers.")
-    ch.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
+    ch.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
     ch.add_argument("--native-runs", type=int, default=10,
                     help="how many times the native host runs each FMU (teardown check)")
     ch.set_defaults(func=cmd_check)

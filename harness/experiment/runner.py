@@ -27,10 +27,11 @@ from fmus.build import BUILD_DIR, CONTROLLER_FMU, PLANT_FMU
 
 from ..engine.fmu import load
 from ..engine.master import Component, Connection, Coupling, Master, RunResult
+from .flavours import DEFAULT_FLAVOUR, flavour_dir, fmu_paths
 from .scenario import Scenario
 from .sources import DisturbanceSource, ReferenceSource, SensorNoise
 
-FMU_DIR = BUILD_DIR
+FMU_DIR = BUILD_DIR  # the build folder: a flavour's FMUs are in flavours.flavour_dir of it
 DIVERGENCE_BOUND_M = 0.5   # a tip this far from its reference has diverged
 SIGNALS = ("q", "qd", "qdd", "tau")
 ORDER = ("reference", "noise", "controller", "disturbance", "plant")  # loose: Gauss-Seidel
@@ -70,6 +71,7 @@ class RunSummary:
     # baseline diverged, or no baseline was given (baseline_diverged says which)
     disturbance_error_mm: Optional[float] = None
     baseline_diverged: Optional[bool] = None
+    fmus: str = DEFAULT_FLAVOUR   # which FMUs ran it (python | standalone)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -219,8 +221,9 @@ def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None) -> Mast
     plant_params = {**dict(scenario.plant_parameters), **start_parameters(scenario)}
     controller_params = {"mode": Mode.from_label(scenario.mode).value,
                          **dict(scenario.controller_parameters)}
-    components = [Component("plant", str(Path(fmu_dir) / PLANT_FMU), plant_params),
-                  Component("controller", str(Path(fmu_dir) / CONTROLLER_FMU), controller_params)]
+    plant, controller = fmu_paths(scenario.fmus, fmu_dir)
+    components = [Component("plant", str(plant), plant_params),
+                  Component("controller", str(controller), controller_params)]
     noisy = {s: sd for s, sd in scenario.noise.items() if sd > 0}
     connections = [Connection(f"plant.{s}[{i}]", f"controller.{s}[{i}]")
                    for s in SIGNALS if s not in noisy for i in (1, 2, 3)]
@@ -268,24 +271,32 @@ def run_tracked(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None, pool
         mode=scenario.mode, run_id=scenario.run_id, reason=result.reason,
         steps=result.steps, wall_s=result.wall_s, loop_iterations=result.loop_iterations,
         residual_evaluations=result.residual_evaluations, start=scenario.start,
-        settle_s=scenario.settle_time_s, settled_max_error_mm=settled)
+        settle_s=scenario.settle_time_s, settled_max_error_mm=settled, fmus=scenario.fmus)
     track = monitor.track(result.diverged, result.reason)
     apply_baseline(summary, track, baseline, disturbed=scenario.disturbance != "none")
     return result, summary, track
 
 
-def versions(fmu_dir: Path = FMU_DIR) -> dict:
-    out = {"python": sys.version.split()[0], "platform": platform.platform()}
+def versions(fmu_dir: Path = FMU_DIR, flavours=(DEFAULT_FLAVOUR,)) -> dict:
+    """The software's versions, and the guid and hash of each flavour's FMUs (``fmus``:
+    the flavours, e.g. ``["python"]``)."""
+    if isinstance(flavours, str):
+        flavours = (flavours,)
+    out = {"python": sys.version.split()[0], "platform": platform.platform(),
+           "fmus": list(flavours)}
     for dist in ("afcafl", "fmpy", "pythonfmu", "numpy", "scipy", "scikit-fuzzy", "control"):
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             out[dist] = None
-    for name in (PLANT_FMU, CONTROLLER_FMU):
-        path = Path(fmu_dir) / name
-        if path.exists():
-            fmu = load(path)
-            out[name] = {"guid": fmu.model_description.guid, "sha256": fmu.sha256}
+    for flavour in flavours:
+        for name in (PLANT_FMU, CONTROLLER_FMU):
+            path = flavour_dir(flavour, fmu_dir) / name
+            if path.exists():
+                fmu = load(path)
+                key = name if flavour == DEFAULT_FLAVOUR else f"{flavour}/{name}"
+                out[key] = {"guid": fmu.model_description.guid, "sha256": fmu.sha256,
+                            "path": str(path)}
     return out
 
 
@@ -297,5 +308,5 @@ def save_run(out_dir: Path, scenario: Scenario, result: RunResult, summary: RunS
     write_csv(str(folder / "result.csv"), result.data)
     (folder / "run.json").write_text(json.dumps(
         {"scenario": scenario.to_dict(), "summary": summary.to_dict(),
-         "versions": versions(fmu_dir)}, indent=2, default=float))
+         "versions": versions(fmu_dir, scenario.fmus)}, indent=2, default=float))
     return folder

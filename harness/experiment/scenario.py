@@ -17,6 +17,7 @@ from controller.law import Mode
 from controller.trajectory import TRAJECTORIES
 
 from . import disturbances
+from .flavours import DEFAULT_FLAVOUR, FLAVOURS
 
 PAPER_CAMPAIGN = Path(__file__).resolve().parent / "scenarios" / "paper.toml"
 START_CONDITIONS = ("rest", "on_path")
@@ -47,12 +48,20 @@ class Scenario:
     settle_s: Optional[float] = None           # settled error over t >= settle_s (None: 0.1 s)
     controller_name: str = ""                  # the controller entry's name in a campaign
     disturbance_name: str = ""                 # the disturbance entry's name in a campaign
+    fmus: str = DEFAULT_FLAVOUR                # which FMUs run it: python | standalone
 
     def __post_init__(self):
         try:
             Mode.from_label(self.mode)
         except ValueError as e:
             raise ScenarioError(str(e)) from None
+        if self.fmus not in FLAVOURS:
+            raise ScenarioError(f"fmus = {self.fmus!r} must be one of "
+                                f"{', '.join(repr(f) for f in FLAVOURS)} (which FMUs run it)")
+        solver = self.plant_parameters.get("solver", "rk4")
+        if self.fmus == "standalone" and solver not in ("rk4", 1):  # (1: rk4's number)
+            raise ScenarioError(f"plant_parameters.solver = {solver!r} needs fmus = 'python': "
+                                "the standalone plant FMU integrates with rk4 only")
         if self.coupling not in ("strong", "loose"):
             raise ScenarioError(f"coupling must be 'strong' or 'loose', got {self.coupling!r}")
         if self.trajectory not in TRAJECTORIES:
@@ -118,7 +127,9 @@ class Scenario:
 
     @property
     def run_id(self) -> str:
-        return f"{self.scenario}-{self.controller}-{self.coupling}"
+        """scenario-controller-coupling, and the flavour unless it is the default one."""
+        flavour = "" if self.fmus == DEFAULT_FLAVOUR else f"-{self.fmus}"
+        return f"{self.scenario}-{self.controller}-{self.coupling}{flavour}"
 
     def make_disturbance(self):
         return disturbances.make(self.disturbance, **dict(self.disturbance_params))

@@ -21,6 +21,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 from tqdm import tqdm
 
+from ..experiment.flavours import fmu_paths
 from ..experiment.runner import (FMU_DIR, RunSummary, TipTrack, apply_baseline, run_tracked, save_run,
                      versions)
 from ..experiment.scenario import (PAPER_CAMPAIGN, Scenario, ScenarioError, _scenario_fields,
@@ -126,9 +127,9 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
     """Run the scenarios (in parallel), analyse, report; returns the summary dict."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    for name in ("ThreeLinkArm.fmu", "AfcaflController.fmu"):
-        if not (Path(fmu_dir) / name).exists():
-            raise FileNotFoundError(f"{Path(fmu_dir) / name} is missing: run `make fmus`")
+    flavours = sorted({s.fmus for s in scenarios})  # which FMUs the runs use
+    for flavour in flavours:
+        fmu_paths(flavour, fmu_dir)  # FileNotFoundError naming a missing one
     extra = _baseline_jobs(scenarios)
     workers = max(1, min(workers or os.cpu_count() or 1, len(scenarios) + len(extra)))
     t0 = time.perf_counter()
@@ -162,15 +163,22 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
     wall = time.perf_counter() - t0
 
     from .report import write_report  # plotting imports only when reporting
-    summary = {"campaign": meta or {}, "runs": runs, "wall_s": wall, "workers": workers,
-               "versions": versions(fmu_dir)}
+    summary = {"campaign": meta or {}, "fmus": flavours, "runs": runs, "wall_s": wall,
+               "workers": workers, "versions": versions(fmu_dir, flavours)}
     summary = write_report(summary, scenarios, out_dir)
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     return summary
 
 
-def paper_scenarios(path: Path = PAPER_CAMPAIGN, step_s: Optional[float] = None):
+def paper_scenarios(path: Path = PAPER_CAMPAIGN, step_s: Optional[float] = None,
+                    fmus: Optional[str] = None):
+    """The campaign file's runs; ``step_s`` and ``fmus`` (the flavour of the FMUs), when
+    given, replace every run's."""
     meta, scenarios = load_campaign(path)
-    if step_s is not None:
-        scenarios = [replace(s, step_s=step_s) for s in scenarios]
+    changes = {k: v for k, v in (("step_s", step_s), ("fmus", fmus)) if v is not None}
+    if changes:
+        try:
+            scenarios = [replace(s, **changes) for s in scenarios]
+        except ScenarioError as e:
+            raise ScenarioError(f"{path}: {e}") from None
     return meta, scenarios

@@ -26,12 +26,14 @@ import math
 import os
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Dict, List, Mapping, Optional, Sequence
 
 from tqdm import tqdm
 
-from ..experiment.runner import CONTROLLER_FMU, FMU_DIR, PLANT_FMU
+from ..experiment.flavours import FLAVOUR_SUBDIRS, FMU_FILES, check_flavour, fmu_paths
+from ..experiment.runner import FMU_DIR
 from ..experiment.scenario import PAPER_CAMPAIGN, Scenario, read_toml
 from .campaign import load_campaign
 from .executor import completed, dask_client
@@ -92,6 +94,18 @@ def load_study(path: Path) -> Study:
     return study
 
 
+def with_flavour(study: Study, fmus: str) -> Study:
+    """The study with every run on the FMUs of flavour ``fmus`` (``afcafl sweep --fmus``);
+    StudyError if the study varies the flavour itself."""
+    check_flavour(fmus)
+    if "fmus" in study.axes:
+        raise StudyError(f"study {study.name!r} varies fmus itself (an axis); --fmus {fmus} "
+                         "would override it: leave --fmus out")
+    study = replace(study, base=set_path(study.base, "fmus", fmus))
+    expand(study)  # every run must still be valid (the standalone plant has rk4 only)
+    return study
+
+
 # --- running ---------------------------------------------------------------------------------
 
 _WORKER_FMUS: Dict[str, Path] = {}
@@ -104,7 +118,8 @@ def _materialize(fmus: Mapping[str, bytes]) -> Path:
     if digest not in _WORKER_FMUS:
         folder = Path(tempfile.gettempdir()) / f"afcafl_sweep_fmus_{os.getpid()}_{digest}"
         folder.mkdir(parents=True, exist_ok=True)
-        for name, data in fmus.items():
+        for name, data in fmus.items():  # (a flavour's FMUs in its subfolder)
+            (folder / name).parent.mkdir(parents=True, exist_ok=True)
             (folder / name).write_bytes(data)
         _WORKER_FMUS[digest] = folder
     return _WORKER_FMUS[digest]
@@ -188,6 +203,9 @@ def run_study(study: Study, out_dir: Path, fmu_dir: Path = FMU_DIR,
         raise StudyError(f"{table} exists: resume it with --resume or write to another --out")
     done = _done(table)
     todo = [s for s in specs if s.index not in done][:limit]
+    flavours = sorted({s.scenario.fmus for s in todo})
+    for flavour in flavours:
+        fmu_paths(flavour, fmu_dir)  # FileNotFoundError naming a missing one
     (out_dir / "study.json").write_text(json.dumps(
         {"name": study.name, "description": study.description, "runs": len(specs),
          "axes": study.axes, "metrics": list(study.metrics), "base": study.base.to_dict()},
@@ -200,7 +218,8 @@ def run_study(study: Study, out_dir: Path, fmu_dir: Path = FMU_DIR,
         if scheduler is None:  # local workers read the FMUs where they are
             shipped = str(Path(fmu_dir).resolve())
         else:  # remote workers get the FMU files themselves, once each
-            fmus = {n: (Path(fmu_dir) / n).read_bytes() for n in (PLANT_FMU, CONTROLLER_FMU)}
+            fmus = {str(FLAVOUR_SUBDIRS[f] / n): (Path(fmu_dir) / FLAVOUR_SUBDIRS[f] / n)
+                    .read_bytes() for f in flavours for n in FMU_FILES}
             shipped = client.scatter(fmus, broadcast=True, hash=False) if todo else None
         baselines = {}  # one task per distinct undisturbed run, shared by the runs needing it
         if "disturbance_error_mm" in study.metrics:
