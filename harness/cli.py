@@ -107,27 +107,42 @@ def cmd_analyze(args) -> int:
     return 0
 
 
+def _target(name: str, value: float, met: bool, target: str) -> str:
+    return f"  {name}: {value:.2f} (target {target}: {'met' if met else 'NOT MET'})"
+
+
 def cmd_bench(args) -> int:
     from .studies import bench
     if args.profile:
-        print(bench.profile(args.profile, fmu_dir=args.fmu_dir))
+        print(bench.profile(args.profile, fmu_dir=args.fmu_dir, fmus=args.fmus))
         return 0
     if args.sections:
         _bench_sections(bench, args)
         return 0
     figures = {}
-    everything = not (args.plant or args.fuzzy or args.loop or args.campaign or args.sweep)
-    for asked, part in ((args.loop, _bench_loop), (args.fuzzy, _bench_fuzzy),
-                        (args.plant, _bench_plant)):
+    everything = not (args.plant or args.fuzzy or args.loop or args.campaign or args.sweep
+                      or args.pair)
+    for asked, part in ((args.loop, _bench_loop), (args.pair, _bench_pair),
+                        (args.fuzzy, _bench_fuzzy), (args.plant, _bench_plant)):
         if asked or everything:
-            figures.update(part(bench, args))
+            got = part(bench, args)
+            figures.setdefault("spread", {}).update(got.pop("spread", {}))
+            figures.update(got)
     if args.campaign or everything:
-        c = bench.campaign_wall(args.fmu_dir)
-        print(f"(e) the full paper campaign: {c['runs']} runs in {c['campaign_wall_s']:.1f} s wall "
-              f"on {c['workers']} workers")
-        figures.update(campaign_wall_s=c["campaign_wall_s"])
+        walls = {}
+        for flavour in FLAVOURS:  # both, one after the other, in this invocation
+            c = bench.campaign_wall(args.fmu_dir, flavour)
+            walls[flavour] = c["campaign_wall_s"]
+            print(f"(e) the full paper campaign on the {flavour} FMUs: {c['runs']} runs "
+                  f"({c['diverged']} diverged) in {c['campaign_wall_s']:.1f} s wall on "
+                  f"{c['workers']} workers")
+        ratio = walls["python"] / walls["standalone"]
+        print(_target("campaign python / standalone", ratio, ratio >= 4, ">= 4"))
+        figures.update(campaign_wall_s=walls["python"],
+                       campaign_wall_s_standalone=walls["standalone"],
+                       ratio_campaign_python_standalone=ratio)
     if args.sweep or everything:
-        w = bench.sweep_throughput(fmu_dir=args.fmu_dir)
+        w = bench.sweep_throughput(fmu_dir=args.fmu_dir, fmus=args.fmus)
         print(f"sweep of {w['runs']} runs ({w['t_end_s']:g} s each) on dask: 1 worker "
               f"{w['sweep_runs_per_s_1']:.2f} runs/s, 2 workers {w['sweep_runs_per_s_2']:.2f} "
               f"runs/s, speed-up {w['sweep_speedup_2_over_1']:.2f}x")
@@ -138,9 +153,9 @@ def cmd_bench(args) -> int:
 
 
 def _bench_sections(bench, args) -> None:
-    parts = bench.loop_sections(repeats=args.repeats, fmu_dir=args.fmu_dir)
-    print(f"one loose-coupling step of the benchmark run, by part (median of "
-          f"{args.repeats} repeats, us per step):")
+    parts = bench.loop_sections(repeats=args.repeats, fmu_dir=args.fmu_dir, fmus=args.fmus)
+    print(f"one loose-coupling step of the benchmark run on the {args.fmus} FMUs, by part "
+          f"(median of {args.repeats} repeats, us per step):")
     direct = parts.pop("(c) the direct loop, whole step")
     for name, us in parts.items():
         print(f"  {name:55s} {us:6.2f}")
@@ -151,7 +166,7 @@ def _bench_sections(bench, args) -> None:
 def _bench_loop(bench, args) -> dict:
     """(a)-(c): the closed loop through the FMUs and in one loop; its figures."""
     figures = {}
-    r = bench.closed_loop(repeats=args.repeats, fmu_dir=args.fmu_dir)
+    r = bench.closed_loop(repeats=args.repeats, fmu_dir=args.fmu_dir, flavours=FLAVOURS)
     u = r["us_per_step"]
     print(f"pulse scenario, AFCAFL full fuzzy IN, {r['step_s'] * 1e3:g} ms step, "
           f"{r['steps']} steps, median [min-max] of {args.repeats} repeats:")
@@ -159,7 +174,10 @@ def _bench_loop(bench, args) -> dict:
                        ("loose", "(b) FMUs + master, loose coupling "),
                        ("direct", "(c) libraries in one loop, loose  "),
                        ("direct_strong", "    libraries in one loop, strong "),
-                       ("direct_python", "    (c) with the plant's Python definition")):
+                       ("direct_python", "    (c) with the plant's Python definition"),
+                       ("standalone_strong", "(a) standalone FMUs, strong coupling "),
+                       ("standalone_loose", "(b) standalone FMUs, loose coupling  "),
+                       ("c_direct", "    the standalone's C kernels in one C loop, loose")):
         print(f"  {label} {u[key]['median']:7.1f} us/step [{u[key]['min']:.1f}-"
               f"{u[key]['max']:.1f}]  real-time factor {r['rtf'][key]:.2f}")
     q = {k: f"{v['median']:.2f} [{v['min']:.2f}-{v['max']:.2f}]"
@@ -191,7 +209,49 @@ def _bench_loop(bench, args) -> dict:
                    us_per_step_direct_python=u["direct_python"]["median"],
                    overhead_us_loose=o["loose"], overhead_us_strong=o["strong"],
                    kernels_speedup_direct=r["kernels_speedup"])
+    sl, pl = r["ratios"]["standalone_loose_over_c_direct"], r["ratios"]["loose_over_standalone_loose"]
+    print(f"  ratios in each repeat, median [min-max]: standalone loose / C loop "
+          f"{sl['median']:.2f} [{sl['min']:.2f}-{sl['max']:.2f}], python loose / standalone "
+          f"loose {pl['median']:.2f} [{pl['min']:.2f}-{pl['max']:.2f}]")
+    print(_target("standalone loose / C direct", sl["median"], sl["median"] <= 3, "<= 3"))
+    print(_target("python loose / standalone loose", pl["median"], pl["median"] >= 5, ">= 5"))
+    figures.update(us_per_step_standalone_loose=u["standalone_loose"]["median"],
+                   us_per_step_standalone_strong=u["standalone_strong"]["median"],
+                   us_per_step_c_direct=u["c_direct"]["median"],
+                   rtf_standalone_loose=r["rtf"]["standalone_loose"],
+                   rtf_standalone_strong=r["rtf"]["standalone_strong"],
+                   ratio_standalone_loose_c_direct=sl["median"],
+                   ratio_loose_standalone_loose=pl["median"],
+                   spread={k: [u[c]["min"], u[c]["max"]] for k, c in (
+                       ("us_per_step_standalone_loose", "standalone_loose"),
+                       ("us_per_step_standalone_strong", "standalone_strong"),
+                       ("us_per_step_c_direct", "c_direct"))})
+    figures["spread"].update(ratio_standalone_loose_c_direct=[sl["min"], sl["max"]],
+                             ratio_loose_standalone_loose=[pl["min"], pl["max"]])
     return figures
+
+
+def _bench_pair(bench, args) -> dict:
+    """The standalone pair alone on our master and on libcosim; its figures."""
+    r = bench.pair(repeats=args.repeats, fmu_dir=args.fmu_dir)
+    u, q = r["us_per_step"], r["master_over_libcosim"]
+    print(f"the standalone pair alone (regulation, no sources, loose, {r['step_s'] * 1e3:g} ms, "
+          f"{r['steps']} steps), median [min-max] of {args.repeats} repeats:")
+    for key, label in (("master_pair", "our master"), ("libcosim_pair", "libcosim  ")):
+        print(f"  {label} {u[key]['median']:7.2f} us/step [{u[key]['min']:.2f}-"
+              f"{u[key]['max']:.2f}]")
+    c = r["libcosim_cpu_us_per_step"]
+    print(f"  libcosim's CPU time {c['median']:.2f} us/step (its algorithm's worker threads); "
+          f"final tips: master {r['tip_m']['master_pair']}, libcosim {r['tip_m']['libcosim_pair']}")
+    print(_target("master pair / libcosim pair", q["median"], q["median"] <= 1, "<= 1")
+          + f" [{q['min']:.2f}-{q['max']:.2f}]")
+    return {"us_per_step_master_pair": u["master_pair"]["median"],
+            "us_per_step_libcosim_pair": u["libcosim_pair"]["median"],
+            "ratio_master_pair_libcosim_pair": q["median"],
+            "spread": {"us_per_step_master_pair": [u["master_pair"]["min"], u["master_pair"]["max"]],
+                       "us_per_step_libcosim_pair": [u["libcosim_pair"]["min"],
+                                                     u["libcosim_pair"]["max"]],
+                       "ratio_master_pair_libcosim_pair": [q["min"], q["max"]]}}
 
 
 def _bench_fuzzy(bench, args) -> dict:
@@ -216,7 +276,7 @@ def _bench_fuzzy(bench, args) -> dict:
 def _bench_plant(bench, args) -> dict:
     """One plant step through the FMU, the master's stepper and the library; its figures."""
     figures = {}
-    p = bench.plant_step(fmu_dir=args.fmu_dir)
+    p = bench.plant_step(fmu_dir=args.fmu_dir, fmus=args.fmus)
     fmu, fast, lib = (p["plant_fmu_step_us"], p["plant_stepper_step_us"],
                       p["plant_library_step_us"])
     print(f"plant, one {p['h_s'] * 1e3:g} ms step (RK4, 0.1 ms sub-steps): through the FMU "
@@ -327,12 +387,16 @@ def parser() -> argparse.ArgumentParser:
     k.add_argument("--plant", action="store_true", help="one plant doStep, FMU vs library")
     k.add_argument("--sweep", action="store_true",
                    help="runs per second of a dask study with 1 and 2 local workers")
+    k.add_argument("--pair", action="store_true",
+                   help="the standalone pair alone, our master against libcosim")
     k.add_argument("--repeats", type=int, default=5, help="repeats of each loop measurement")
     k.add_argument("--profile", choices=("strong", "loose"), default=None,
                    help="print a pyinstrument profile of the benchmark run instead")
     k.add_argument("--sections", action="store_true",
                    help="print what each part of a loose-coupling step costs instead")
     k.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
+    _add_flavour(k, DEFAULT_FLAVOUR, "of --profile, --sections, --plant and --sweep; "
+                 "--loop and --campaign measure both, --pair the standalone ones")
     k.set_defaults(func=cmd_bench)
 
     w = sub.add_parser("sweep", help="a batch study (grid or Monte Carlo) on dask",

@@ -23,3 +23,17 @@ def plant_fmu() -> Path:
 @pytest.fixture(scope="session")
 def controller_fmu() -> Path:
     return _fmu("AfcaflController")
+
+
+
+@pytest.fixture(scope="session")
+def standalone_build() -> Path:
+    """The build folder, once its standalone FMUs (fmus/build/standalone/*.fmu, the plain-C
+    flavour) exist; until then the tests that need them skip, saying so."""
+    from harness.experiment.flavours import FMU_FILES, flavour_dir
+    missing = [flavour_dir("standalone", BUILD) / n for n in FMU_FILES
+               if not (flavour_dir("standalone", BUILD) / n).exists()]
+    if missing:
+        pytest.skip(f"the standalone FMUs are not built: {', '.join(map(str, missing))} "
+                    "missing (`make fmus` builds them once the standalone models are merged)")
+    return BUILD

@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import json
 import statistics
+import textwrap
 import time
 from pathlib import Path
 from typing import Callable, Dict, List
@@ -18,6 +19,7 @@ from plant.integrate import advance
 from plant.kinematics import start_configuration
 
 from ..engine.fmu import Instance
+from ..experiment.flavours import DEFAULT_FLAVOUR, flavour_dir, fmu_paths
 from ..experiment.runner import FMU_DIR, PLANT_FMU
 
 BENCH_JSON = Path("results") / "bench.json"
@@ -39,7 +41,7 @@ def _stats(samples: List[float], scale: float = 1e6) -> Dict[str, float]:
 
 
 def plant_step(h_s: float = 1e-3, steps: int = 300, repeats: int = 7,
-               fmu_dir: Path = FMU_DIR) -> Dict[str, dict]:
+               fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict[str, dict]:
     """Cost of one plant step of h_s: through the FMU with fmpy's doStep (what any fmpy
     host pays), with the master's stepper, and the library called directly."""
     u = Inputs(current=(0.3, -0.2, 0.1))
@@ -51,7 +53,7 @@ def plant_step(h_s: float = 1e-3, steps: int = 300, repeats: int = 7,
             q, qd = advance(PAPER_ARM, q, qd, u, h_s)
         return steps
 
-    with Instance(Path(fmu_dir) / PLANT_FMU, "bench") as arm:
+    with Instance(fmu_paths(fmus, fmu_dir)[0], "bench") as arm:
         arm.initialize({"I[1]": 0.3, "I[2]": -0.2, "I[3]": 0.1})
         t = [0.0]
 
@@ -84,10 +86,20 @@ def plant_step(h_s: float = 1e-3, steps: int = 300, repeats: int = 7,
 BENCH_SCENARIO = dict(disturbance="pulse", mode="afcafl_full", step_s=1e-4)
 
 
-def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR) -> Dict:
-    """(a) FMUs + master, strong; (b) the same, loose; (c) the libraries in one loop, with
-    the compiled kernels as the FMUs use them (and, for what the kernels buy, once more with
-    the Python definitions). Ratios are the medians of the per-repeat ratios.
+def flavour_case(flavour: str, coupling: str) -> str:
+    """The closed-loop case of a flavour of the FMUs and a coupling: the python ones keep
+    their names of before (strong, loose), the others are prefixed (standalone_loose)."""
+    return coupling if flavour == DEFAULT_FLAVOUR else f"{flavour}_{coupling}"
+
+
+def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR,
+                flavours=(DEFAULT_FLAVOUR,)) -> Dict:
+    """(a) FMUs + master, strong; (b) the same, loose, for each flavour of the FMUs in
+    ``flavours`` (cases ``strong``, ``loose`` for python, ``standalone_strong`` ...); (c) the
+    libraries in one loop, with the compiled kernels as the FMUs use them (and, for what the
+    kernels buy, once more with the Python definitions); ``c_direct``: the plain-C kernels of
+    the standalone FMUs in one C loop, loose (c_direct.py). Ratios are the medians of the
+    per-repeat ratios.
 
     Per step is the stepping loop (every communication point, recording and monitoring
     included); what a run costs before its first step (instantiating the FMUs, parameters,
@@ -107,8 +119,10 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR)
     config = ControllerConfig(mode=Mode.AFCAFL_FULL)
     steps = int(round(t_end_s / BENCH_SCENARIO["step_s"]))
 
-    def through_fmus(coupling):
-        scenario = Scenario(**BENCH_SCENARIO, coupling=coupling, t_end_s=t_end_s)
+    from . import c_direct as c_loop
+
+    def through_fmus(coupling, flavour):
+        scenario = Scenario(**BENCH_SCENARIO, coupling=coupling, t_end_s=t_end_s, fmus=flavour)
 
         def run():
             t0 = time.perf_counter()
@@ -127,9 +141,18 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR)
                 return n, time.perf_counter() - t0, 0.0
         return run
 
-    cases = {"strong": through_fmus("strong"), "loose": through_fmus("loose"),
-             "direct": direct("loose"), "direct_strong": direct("strong"),
-             "direct_python": direct("loose", compiled=False)}
+    def in_c():
+        c_loop.library()  # compiled before the timing
+        scenario = Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s)
+
+        def run():
+            r = c_loop.run(scenario)
+            return r.points - 1, r.seconds, 0.0
+        return run
+
+    cases = {flavour_case(f, c): through_fmus(c, f) for f in flavours for c in ("strong", "loose")}
+    cases.update({"direct": direct("loose"), "direct_strong": direct("strong"),
+                  "direct_python": direct("loose", compiled=False), "c_direct": in_c()})
     samples = {name: [] for name in cases}
     setups = {name: [] for name in cases}
     for _ in range(repeats):  # interleaved, so that a noisy moment hits every case alike
@@ -146,33 +169,158 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR)
         """a/b in each repeat (the cases of a repeat ran within seconds of each other, so
         a slow moment of the machine mostly cancels), median and spread over the repeats."""
         return _stats([x / y for x, y in zip(samples[a], samples[b])], 1.0)
-    ratios = {"strong_over_direct": paired("strong", "direct"),
-              "strong_over_direct_strong": paired("strong", "direct_strong"),
-              "loose_over_direct": paired("loose", "direct"),
-              "kernels_speedup": paired("direct_python", "direct")}
-    return {"steps": steps, "step_s": BENCH_SCENARIO["step_s"],
+    ratios = {"kernels_speedup": paired("direct_python", "direct")}
+    if DEFAULT_FLAVOUR in flavours:
+        ratios.update({"strong_over_direct": paired("strong", "direct"),
+                       "strong_over_direct_strong": paired("strong", "direct_strong"),
+                       "loose_over_direct": paired("loose", "direct")})
+    for f in flavours:
+        if f != DEFAULT_FLAVOUR:  # the targets of the other flavour: against C, against python
+            ratios[f"{f}_loose_over_c_direct"] = paired(flavour_case(f, "loose"), "c_direct")
+            if DEFAULT_FLAVOUR in flavours:
+                ratios[f"loose_over_{f}_loose"] = paired("loose", flavour_case(f, "loose"))
+    fmu_cases = [flavour_case(f, c) for f in flavours for c in ("strong", "loose")]
+    overhead = {}
+    if DEFAULT_FLAVOUR in flavours:
+        overhead = {"loose": (med["loose"] - med["direct"]) * 1e6,
+                    "strong": (med["strong"] - med["direct_strong"]) * 1e6}
+    return {"steps": steps, "step_s": BENCH_SCENARIO["step_s"], "flavours": list(flavours),
             "us_per_step": {k: _stats(v) for k, v in samples.items()},
-            "setup_ms": {k: _stats(v, 1e3) for k, v in setups.items() if k in ("strong", "loose")},
-            "us_per_step_with_setup": {k: (med[k] + setup[k] / steps) * 1e6
-                                       for k in ("strong", "loose")},
+            "setup_ms": {k: _stats(v, 1e3) for k, v in setups.items() if k in fmu_cases},
+            "us_per_step_with_setup": {k: (med[k] + setup[k] / steps) * 1e6 for k in fmu_cases},
             "rtf": {k: BENCH_SCENARIO["step_s"] / v for k, v in med.items()},
-            "overhead_us": {"loose": (med["loose"] - med["direct"]) * 1e6,
-                            "strong": (med["strong"] - med["direct_strong"]) * 1e6},
+            "overhead_us": overhead,
             "ratios": ratios, **{k: v["median"] for k, v in ratios.items()}}
 
 
-def campaign_wall(fmu_dir: Path = FMU_DIR) -> Dict:
-    """(e) The full paper campaign on all cores, written to a scratch folder."""
+def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
+    """(e) The full paper campaign on all cores on the FMUs of flavour ``fmus``, written to
+    a scratch folder."""
     import tempfile
 
     from .campaign import paper_scenarios, run_campaign
-    meta, scenarios = paper_scenarios()
+    meta, scenarios = paper_scenarios(fmus=fmus)
     with tempfile.TemporaryDirectory(prefix="afcafl_bench_") as out:
         t0 = time.perf_counter()
         summary = run_campaign(scenarios, Path(out), fmu_dir, meta=meta, progress=False)
         total = time.perf_counter() - t0
     return {"campaign_wall_s": total, "campaign_runs_wall_s": summary["wall_s"],
-            "workers": summary["workers"], "runs": len(summary["runs"])}
+            "workers": summary["workers"], "runs": len(summary["runs"]), "fmus": fmus,
+            "diverged": sum(bool(r["diverged"]) for r in summary["runs"])}
+
+
+#: The pair alone: AFCAFL with the full fuzzy IN regulating the arm at the circle's start
+#: point, the reference set as the controller's start values (no sources), loose, 0.1 ms
+PAIR_MODE = "afcafl_full"
+PAIR_STEP_S = 1e-4
+
+LIBCOSIM_PAIR_SCRIPT = textwrap.dedent("""
+    import json, math, sys, time
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    log_output_level(CosimLogLevel.WARNING)
+    plant_fmu, controller_fmu, step_ns, steps = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+    start = json.loads(sys.argv[5])
+    ex = CosimExecution.from_step_size(step_size=step_ns)
+    p = ex.add_local_slave(CosimLocalSlave(fmu_path=plant_fmu, instance_name="plant"))
+    c = ex.add_local_slave(CosimLocalSlave(fmu_path=controller_fmu, instance_name="controller"))
+    pv = {v.name.decode(): v.reference for v in ex.slave_variables(p)}
+    cv = {v.name.decode(): v.reference for v in ex.slave_variables(c)}
+    for s in ("q", "qd", "qdd", "tau"):
+        for i in (1, 2, 3):
+            ex.connect_real_variables(p, pv[f"{s}[{i}]"], c, cv[f"{s}[{i}]"])
+    for i in (1, 2, 3):
+        ex.connect_real_variables(c, cv[f"I[{i}]"], p, pv[f"I[{i}]"])
+    for name, value in start.items():
+        if isinstance(value, int):
+            ex.integer_initial_value(c, cv[name], value)
+        else:
+            ex.real_initial_value(c, cv[name], value)
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    ok = ex.step(1)  # initialization and the first step, not timed
+    w0, c0 = time.perf_counter(), time.process_time()
+    ok = ok and ex.step(steps)
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    x, y = obs.last_real_values(p, [pv["x"], pv["y"]])
+    print("RESULT", json.dumps({"ok": bool(ok), "wall_s": wall, "cpu_s": cpu, "steps": steps,
+                                "tip": [x, y]}))
+""")
+
+
+def pair_start() -> Dict[str, object]:
+    """The controller's start values of the pair: mode, and the reference held at the
+    circle's start point (no velocity, no acceleration)."""
+    from controller.law import Mode
+    from controller.trajectory import Circle
+    ref = Circle().at(0.0)
+    return {"mode": Mode.from_label(PAIR_MODE).value, "x_ref": ref.x, "y_ref": ref.y,
+            "xd_ref": 0.0, "yd_ref": 0.0, "xdd_ref": 0.0, "ydd_ref": 0.0}
+
+
+def master_pair_run(steps: int, fmu_dir: Path = FMU_DIR, fmus: str = "standalone") -> Dict:
+    """The pair on our master, loose (Gauss-Seidel, controller then plant), nothing recorded
+    or monitored: the stepping loop's wall time (initialization and the first step apart)."""
+    from ..engine.master import Component, Connection, Coupling, Master
+    plant, controller = fmu_paths(fmus, fmu_dir)
+    connections = [Connection(f"plant.{s}[{i}]", f"controller.{s}[{i}]")
+                   for s in ("q", "qd", "qdd", "tau") for i in (1, 2, 3)]
+    connections += [Connection(f"controller.I[{i}]", f"plant.I[{i}]") for i in (1, 2, 3)]
+    components = [Component("plant", str(plant)), Component("controller", str(controller),
+                                                               pair_start())]
+    with Master(components, connections, [], Coupling("loose", ("controller", "plant"))) as m:
+        result = m.run(PAIR_STEP_S, steps * PAIR_STEP_S, ["plant.x", "plant.y"], steps)
+    if result.diverged:
+        raise RuntimeError(f"the pair on the master diverged: {result.reason}")
+    tip = [float(result.data["plant.x"][-1]), float(result.data["plant.y"][-1])]
+    # the loop of `steps` steps, initialization apart (as libcosim's is)
+    return {"wall_s": result.wall_s - result.init_s, "steps": steps, "tip": tip}
+
+
+def libcosim_pair_run(steps: int, fmu_dir: Path = FMU_DIR, fmus: str = "standalone") -> Dict:
+    """The pair on libcosim (libcosimpy, its fixed-step algorithm), in a process of its own:
+    the wall and CPU time of ``steps`` steps after a first one (with the initialization)."""
+    import importlib.util
+    import subprocess
+    import sys
+    if importlib.util.find_spec("libcosimpy") is None:
+        raise RuntimeError("the pair benchmark needs libcosimpy (the test extra: "
+                           "pip install -e '.[test]')")
+    plant, controller = fmu_paths(fmus, fmu_dir)
+    p = subprocess.run([sys.executable, "-c", LIBCOSIM_PAIR_SCRIPT, str(plant), str(controller),
+                        str(round(PAIR_STEP_S * 1e9)), str(steps), json.dumps(pair_start())],
+                       capture_output=True, text=True, timeout=600)
+    lines = [l for l in p.stdout.splitlines() if l.startswith("RESULT ")]
+    if p.returncode or not lines:
+        raise RuntimeError(f"libcosim pair run failed (exit {p.returncode}): "
+                           f"{(p.stdout + p.stderr).strip()[-500:]}")
+    r = json.loads(lines[-1][len("RESULT "):])
+    if not r["ok"]:
+        raise RuntimeError("libcosim pair run: a step failed")
+    return r
+
+
+def pair(steps: int = 3000, repeats: int = 5, fmu_dir: Path = FMU_DIR,
+         fmus: str = "standalone") -> Dict:
+    """The pair alone (no sources, loose, 0.1 ms) on our master and on libcosim, interleaved
+    repeat by repeat: us per step, the paired ratio master / libcosim, libcosim's CPU time
+    (its algorithm may step the FMUs on worker threads) and both final tips."""
+    samples: Dict[str, List[float]] = {"master_pair": [], "libcosim_pair": []}
+    cpu, tips = [], {}
+    for _ in range(repeats):
+        m = master_pair_run(steps, fmu_dir, fmus)
+        lc = libcosim_pair_run(steps, fmu_dir, fmus)
+        samples["master_pair"].append(m["wall_s"] / m["steps"])
+        samples["libcosim_pair"].append(lc["wall_s"] / lc["steps"])
+        cpu.append(lc["cpu_s"] / lc["steps"])
+        tips = {"master_pair": m["tip"], "libcosim_pair": lc["tip"]}
+    ratio = _stats([a / b for a, b in zip(samples["master_pair"], samples["libcosim_pair"])], 1.0)
+    return {"steps": steps, "step_s": PAIR_STEP_S, "fmus": fmus,
+            "us_per_step": {k: _stats(v) for k, v in samples.items()},
+            "libcosim_cpu_us_per_step": _stats(cpu), "master_over_libcosim": ratio,
+            "tip_m": tips}
 
 
 def fuzzy_evaluation(stock_calls: int = 10) -> Dict[str, dict]:
@@ -201,7 +349,8 @@ def fuzzy_evaluation(stock_calls: int = 10) -> Dict[str, dict]:
     return out
 
 
-def sweep_throughput(runs: int = 16, t_end_s: float = 0.2, fmu_dir: Path = FMU_DIR) -> Dict:
+def sweep_throughput(runs: int = 16, t_end_s: float = 0.2, fmu_dir: Path = FMU_DIR,
+                     fmus: str = DEFAULT_FLAVOUR) -> Dict:
     """Runs per second of a small study with 1 and with 2 local dask workers, measured in
     the same call. Each cluster is warmed up (one run per worker: FMUs extracted,
     instances made) before the timed batch."""
@@ -211,7 +360,8 @@ def sweep_throughput(runs: int = 16, t_end_s: float = 0.2, fmu_dir: Path = FMU_D
     from .executor import make_client
     from .sweep import Study, run_study
 
-    base = Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s, record_every=100)
+    base = Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s, record_every=100,
+                    fmus=fmus)
     study = Study("bench", base, grid=(("controller_parameters.IN_scale",
                                         tuple(1.0 + 1e-3 * i for i in range(runs))),))
     out = {}
@@ -232,7 +382,8 @@ def sweep_throughput(runs: int = 16, t_end_s: float = 0.2, fmu_dir: Path = FMU_D
             "sweep_runs_per_s_2": out[2], "sweep_speedup_2_over_1": out[2] / out[1]}
 
 
-def loop_sections(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR) -> Dict:
+def loop_sections(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR,
+                  fmus: str = DEFAULT_FLAVOUR) -> Dict:
     """Where a loose-coupling step of the benchmark run goes: ``Master.run`` with its timing
     hook (the steppers, each coupling pass in its order, the monitor), with the direct loop
     (c) run beside it. Median us per step of each part over the repeats (a timer costs about
@@ -245,7 +396,7 @@ def loop_sections(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DI
     from ..experiment.runner import TrackingMonitor, build_master
     from ..experiment.scenario import Scenario
 
-    scenario = Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s)
+    scenario = Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s, fmus=fmus)
     h, n = scenario.step_s, int(round(t_end_s / scenario.step_s))
     estimator = FuzzyInertia.from_file(FULL_FILE)
     config = ControllerConfig(mode=Mode.AFCAFL_FULL)
@@ -264,7 +415,8 @@ def loop_sections(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DI
     return {k: statistics.median(r[k] for r in rounds) for k in rounds[0]}
 
 
-def profile(coupling: str = "loose", t_end_s: float = 0.3, fmu_dir: Path = FMU_DIR) -> str:
+def profile(coupling: str = "loose", t_end_s: float = 0.3, fmu_dir: Path = FMU_DIR,
+            fmus: str = DEFAULT_FLAVOUR) -> str:
     """pyinstrument's text profile of the benchmark run through the FMUs (where time goes)."""
     try:
         from pyinstrument import Profiler
@@ -272,7 +424,7 @@ def profile(coupling: str = "loose", t_end_s: float = 0.3, fmu_dir: Path = FMU_D
         raise RuntimeError("profiling needs pyinstrument: .venv/bin/pip install pyinstrument")
     from ..experiment.runner import run_scenario
     from ..experiment.scenario import Scenario
-    scenario = Scenario(**BENCH_SCENARIO, coupling=coupling, t_end_s=t_end_s)
+    scenario = Scenario(**BENCH_SCENARIO, coupling=coupling, t_end_s=t_end_s, fmus=fmus)
     run_scenario(scenario, fmu_dir)  # warm: FMUs extracted and imported before profiling
     profiler = Profiler(interval=0.0005)
     profiler.start()
@@ -282,9 +434,14 @@ def profile(coupling: str = "loose", t_end_s: float = 0.3, fmu_dir: Path = FMU_D
 
 
 def write_json(figures: Dict[str, object], path: Path = BENCH_JSON) -> Path:
-    """Merge figures into bench.json (medians as plain numbers)."""
+    """Merge figures into bench.json (medians as plain numbers; ``spread``: [min, max] of
+    a figure over the repeats, merged key by key)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     doc = json.loads(path.read_text()) if path.exists() else {}
+    figures = dict(figures)
+    spread = {**doc.get("spread", {}), **figures.pop("spread", {})}
     doc.update(figures)
+    if spread:
+        doc["spread"] = spread
     path.write_text(json.dumps(doc, indent=2))
     return path
