@@ -39,3 +39,28 @@ def test_make_from_scenario_tables():
         make("gust")
     with pytest.raises(ValueError, match=r"unknown parameters \['stiffnes_n_m'\]; it takes stiffness_n_m"):
         make("spring", stiffnes_n_m=3)
+
+
+def test_the_source_reads_the_tip_only_for_disturbances_that_read_it():
+    import math as _math
+    from harness.engine.clock import Clock as _Clock
+    from harness.experiment import disturbances as d
+    from harness.experiment.sources import DisturbanceSource
+
+    class Recorder:  # no reads_tip: read, as before the attribute existed
+        def plant_inputs(self, clock, tip):
+            self.tip = tip
+            return d.NO_LOAD
+    assert DisturbanceSource(Recorder()).reads == tuple(f"plant.{v}" for v in ("x", "y", "xd", "yd"))
+    assert DisturbanceSource(d.TipSpring()).reads
+    for kind in ("none", "torque", "pulse", "sine"):
+        assert DisturbanceSource(d.make(kind)).reads == (), kind
+    assert DisturbanceSource(d.Combined((d.TipPulse(), d.TipSpring()))).reads
+    assert DisturbanceSource(d.Combined((d.TipPulse(), d.ConstantTorque()))).reads == ()
+    r = Recorder()
+    r.reads_tip = False
+    DisturbanceSource(r).values(_Clock(0, 1e-4), [])
+    assert all(_math.isnan(v) for v in r.tip)  # NO_TIP: never a tip that looks real
+    src = DisturbanceSource(Recorder())
+    src.values(_Clock(0, 1e-4), [0.6, 0.2, 0.0, 0.1])
+    assert src.disturbance.tip == (0.6, 0.2, 0.0, 0.1)

@@ -4,7 +4,9 @@ A disturbance is a small object with ``plant_inputs(clock, tip) -> Load``: it re
 tip state at the communication point and returns the joint torques (N.m) and the tip force
 (N, base frame) to hold over the next step. Times are counted in integer steps (``Clock``)
 so that pulse edges fall exactly on communication points. A new disturbance is a few lines:
-see ``SinusoidalTorque``.
+see ``SinusoidalTorque``. One that does not look at the tip says so with ``reads_tip =
+False``: the master then reads no tip for it (it gets ``NO_TIP``, all NaN); without the
+attribute the tip is read.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ class Load(NamedTuple):
 
 
 NO_LOAD = Load()
+NO_TIP = Tip(math.nan, math.nan, math.nan, math.nan)  # for disturbances with reads_tip False
 
 
 def steps_of(duration_s: float, h_s: float, what: str) -> int:
@@ -53,6 +56,8 @@ class NoDisturbance:
     name: str = "none"
     description: str = "no disturbance, F0 = 0"
 
+    reads_tip = False
+
     def plant_inputs(self, clock: Clock, tip: Tip) -> Load:
         return NO_LOAD
 
@@ -63,6 +68,8 @@ class ConstantTorque:
     start_s: float = 0.0
     name: str = "torque"
     description: str = "constant torque of 100 N.m on every joint from t = 0"
+
+    reads_tip = False
 
     def plant_inputs(self, clock: Clock, tip: Tip) -> Load:
         if clock.step >= steps_of(self.start_s, clock.h_s, "torque start"):
@@ -87,6 +94,8 @@ class TipPulse:
         k = clock.step - first
         return k >= 0 and k % period < width
 
+    reads_tip = False
+
     def plant_inputs(self, clock: Clock, tip: Tip) -> Load:
         return Load(f_tip=tuple(self.force_n)) if self.active(clock) else NO_LOAD
 
@@ -103,6 +112,8 @@ class TipSpring:
     name: str = "spring"
     description: str = "spring k = 400 N/m anchored at (0.6, 0.1) m, horizontal component"
 
+    reads_tip = True
+
     def plant_inputs(self, clock: Clock, tip: Tip) -> Load:
         fx = -self.stiffness_n_m * (tip.x - self.anchor_m[0])
         fy = 0.0 if self.horizontal_only else -self.stiffness_n_m * (tip.y - self.anchor_m[1])
@@ -118,6 +129,8 @@ class SinusoidalTorque:
     name: str = "sine"
     description: str = "sinusoidal joint torque"
 
+    reads_tip = False
+
     def plant_inputs(self, clock: Clock, tip: Tip) -> Load:
         s = math.sin(2 * math.pi * self.frequency_hz * clock.t)
         return Load(tau_d=tuple(a * s for a in self.amplitude_nm))
@@ -130,6 +143,10 @@ class Combined:
     parts: Tuple[object, ...] = field(default_factory=tuple)
     name: str = "combined"
     description: str = "sum of disturbances"
+
+    @property
+    def reads_tip(self) -> bool:
+        return any(getattr(p, "reads_tip", True) for p in self.parts)
 
     def plant_inputs(self, clock: Clock, tip: Tip) -> Load:
         tau, f = [0.0, 0.0, 0.0], [0.0, 0.0]

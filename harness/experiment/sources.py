@@ -10,7 +10,7 @@ from typing import Sequence, Tuple
 import numpy as np
 
 from ..engine.clock import Clock
-from .disturbances import Tip
+from .disturbances import NO_TIP, Tip
 from ..engine.master import Source
 
 TIP_OUTPUTS = ("x", "y", "xd", "yd")
@@ -33,17 +33,19 @@ class ReferenceSource(Source):
 
 
 class DisturbanceSource(Source):
-    """Writes a disturbance's joint torques and tip force into the plant, from its tip."""
+    """Writes a disturbance's joint torques and tip force into the plant, from its tip (read
+    only for a disturbance that reads it: ``reads_tip``, True if it does not say)."""
 
     name = "disturbance"
 
     def __init__(self, disturbance, plant: str = "plant"):
         self.disturbance = disturbance
         self.targets = tuple(f"{plant}.{v}" for v in LOAD_INPUTS)
-        self.reads = tuple(f"{plant}.{v}" for v in TIP_OUTPUTS)
+        self.reads = (tuple(f"{plant}.{v}" for v in TIP_OUTPUTS)
+                      if getattr(disturbance, "reads_tip", True) else ())
 
     def values(self, clock: Clock, read):
-        load = self.disturbance.plant_inputs(clock, Tip(*read))
+        load = self.disturbance.plant_inputs(clock, Tip(*read) if read else NO_TIP)
         return (*load.tau_d, *load.f_tip)
 
 
