@@ -135,7 +135,8 @@ def cmd_bench(args) -> int:
             walls[flavour] = c["campaign_wall_s"]
             print(f"(e) the full paper campaign on the {flavour} FMUs: {c['runs']} runs "
                   f"({c['diverged']} diverged) in {c['campaign_wall_s']:.1f} s wall on "
-                  f"{c['workers']} workers")
+                  f"{c['workers']} workers (the runs {c['campaign_runs_wall_s']:.1f} s, then "
+                  f"the analysis, report and figures)")
         ratio = walls["python"] / walls["standalone"]
         print(_target("campaign python / standalone", ratio, ratio >= 4, ">= 4"))
         figures.update(campaign_wall_s=walls["python"],
