@@ -19,8 +19,8 @@ from plant.integrate import advance
 from plant.kinematics import start_configuration
 
 from ..engine.fmu import Instance
-from ..experiment.flavours import DEFAULT_FLAVOUR, flavour_dir, fmu_paths
-from ..experiment.runner import FMU_DIR, PLANT_FMU
+from ..experiment.flavours import DEFAULT_FLAVOUR, fmu_paths
+from ..experiment.runner import FMU_DIR
 
 BENCH_JSON = Path("results") / "bench.json"
 
