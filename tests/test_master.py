@@ -133,3 +133,42 @@ def test_a_source_writes_only_when_its_values_change(monkeypatch):
     t, fx = result.data["time"], result.data["plant.F_tip[1]"]  # and the plant got them
     assert set(fx[(t >= 0.4 - 1e-9) & (t < 0.41 - 1e-9)]) == {100.0}
     assert not fx[t < 0.4 - 1e-9].any() and not fx[t >= 0.41 - 1e-9].any()
+
+
+def test_loop_solver_in_c_gives_the_python_iterations_bit_for_bit():
+    """_fmi_calls.broyden runs LoopSolver's iterations with the same operations in the same
+    order: the same solutions, iteration counts and inverse Jacobians, call after call."""
+    import math as _math
+
+    import numpy as _np
+
+    from harness.engine import master as _master
+    if _master._broyden is None:
+        pytest.skip("harness.engine._fmi_calls is not built (pip install -e .)")
+    rng = _np.random.default_rng(7)
+    for case in range(20):
+        n = 1 + case % 4
+        a = rng.normal(size=(n, n)) + 3 * _np.eye(n)
+        b = rng.normal(size=n)
+        k = 0.3 * rng.random()
+
+        def make_residual(drift):
+            def residual(u):
+                x = _np.array(u)
+                return list(a @ x + k * _np.sin(x) - b - drift)
+            return residual
+        solvers = [_master.LoopSolver(compiled=True), _master.LoopSolver(compiled=False)]
+        for call in range(6):  # the inverse Jacobian is kept across calls (Broyden updates)
+            residual = make_residual(0.05 * call)
+            got = [s.solve(residual, [0.1 * call] * n) for s in solvers]
+            assert got[0] == got[1], (case, call)
+            assert solvers[0].iterations == solvers[1].iterations
+            assert solvers[0].jinv == solvers[1].jinv
+    for compiled in (True, False):  # a loop with no solution: the same error either way
+        s = _master.LoopSolver(max_iterations=5, compiled=compiled)
+        with pytest.raises(_master.LoopNotConverged, match="after 5 iterations") as e:
+            s.solve(lambda u: [u[0] * u[0] + 1.0], [0.5], "at t = 1 s")
+        assert "at t = 1 s" in str(e.value) and s.jinv is None
+    bad = _master.LoopSolver(compiled=True)
+    with pytest.raises(_master.LoopNotConverged):
+        bad.solve(lambda u: [_math.nan], [0.0])

@@ -21,6 +21,7 @@
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
 
 typedef int (*RealFn)(void *, const unsigned int *, size_t, double *);
 typedef int (*DoStepFn)(void *, double, double, int);
@@ -120,6 +121,139 @@ static PyObject *py_do_step(PyObject *self, PyObject *const *args, Py_ssize_t na
     return PyLong_FromLong(status);
 }
 
+/* broyden(residual, u, r, jinv, tol, max_iterations, it) -> (code, it, u, r, jinv)
+ * The iterations of master.LoopSolver.solve from iteration `it`, with the same operations in
+ * the same order (Python 3.11's sum of floats is a left-to-right sum from 0.0, max keeps the
+ * first of equals), so the same doubles; `residual(u)` (u a list) is called back. code 0:
+ * converged at u; 1: jinv is needed (None given, or dropped after a zero update): the caller
+ * starts it and calls again from `it`; 2: not converged (max_iterations, or a non-finite
+ * residual). jinv (a list of n lists of n floats, or None) is updated in place, row by row
+ * as the Python update rebinds them; the returned jinv is None when dropped. */
+static int floats_of(PyObject *obj, Py_ssize_t n, double *out, const char *what)
+{
+    PyObject *seq = PySequence_Fast(obj, what);
+    if (!seq) return -1;
+    if (PySequence_Fast_GET_SIZE(seq) != n) {
+        PyErr_Format(PyExc_ValueError, "%s: %zd values expected, got %zd", what, n,
+                     PySequence_Fast_GET_SIZE(seq));
+        Py_DECREF(seq);
+        return -1;
+    }
+    PyObject **items = PySequence_Fast_ITEMS(seq);
+    for (Py_ssize_t i = 0; i < n; i++) {
+        out[i] = PyFloat_AsDouble(items[i]);
+        if (out[i] == -1.0 && PyErr_Occurred()) { Py_DECREF(seq); return -1; }
+    }
+    Py_DECREF(seq);
+    return 0;
+}
+
+static PyObject *list_of(const double *v, Py_ssize_t n)
+{
+    PyObject *list = PyList_New(n);
+    if (!list) return NULL;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        PyObject *x = PyFloat_FromDouble(v[i]);
+        if (!x) { Py_DECREF(list); return NULL; }
+        PyList_SET_ITEM(list, i, x);
+    }
+    return list;
+}
+
+static double max_abs(const double *v, Py_ssize_t n)
+{
+    double m = n ? fabs(v[0]) : 0.0;
+    for (Py_ssize_t i = 1; i < n; i++)
+        if (fabs(v[i]) > m) m = fabs(v[i]);
+    return m;
+}
+
+static double dot(const double *a, const double *b, Py_ssize_t n, Py_ssize_t stride)
+{
+    double s = 0.0;
+    for (Py_ssize_t i = 0; i < n; i++) s += a[i] * b[i * stride];
+    return s;
+}
+
+static PyObject *py_broyden(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    if (nargs != 7) {
+        PyErr_SetString(PyExc_TypeError, "broyden(residual, u, r, jinv, tol, max_iterations, "
+                                         "it) takes 7 arguments");
+        return NULL;
+    }
+    PyObject *residual = args[0], *jinv_obj = args[3];
+    Py_ssize_t n = PySequence_Size(args[1]);
+    if (n < 0) return NULL;
+    double tol = PyFloat_AsDouble(args[4]);
+    if (tol == -1.0 && PyErr_Occurred()) return NULL;
+    long max_it = PyLong_AsLong(args[5]), it = PyLong_AsLong(args[6]);
+    if (PyErr_Occurred()) return NULL;
+    double *mem = PyMem_Malloc(sizeof(double) * (size_t)(n * n + 7 * n + 1));
+    if (!mem) return PyErr_NoMemory();
+    double *J = mem, *u = J + n * n, *r = u + n, *du = r + n, *un = du + n, *rn = un + n,
+           *jdr = rn + n, *duj = jdr + n;
+    PyObject *result = NULL;
+    int have_j = jinv_obj != Py_None, code = 2;
+    if (floats_of(args[1], n, u, "broyden: u") < 0 || floats_of(args[2], n, r, "broyden: r") < 0)
+        goto done;
+    if (have_j) {
+        if (!PyList_Check(jinv_obj) || PyList_GET_SIZE(jinv_obj) != n) {
+            PyErr_SetString(PyExc_TypeError, "broyden: jinv must be a list of n rows or None");
+            goto done;
+        }
+        for (Py_ssize_t i = 0; i < n; i++)
+            if (floats_of(PyList_GET_ITEM(jinv_obj, i), n, J + i * n, "broyden: jinv row") < 0)
+                goto done;
+    }
+    for (;; it++) {
+        double size = max_abs(r, n), sum = 0.0;
+        for (Py_ssize_t i = 0; i < n; i++) sum += r[i];
+        int finite = isfinite(sum);
+        if (finite && size <= tol * (1.0 + max_abs(u, n))) { code = 0; break; }
+        if (it == max_it || !finite) { code = 2; break; }
+        if (!have_j) { code = 1; break; }
+        for (Py_ssize_t i = 0; i < n; i++) du[i] = -dot(J + i * n, r, n, 1);
+        for (Py_ssize_t i = 0; i < n; i++) un[i] = u[i] + du[i];
+        PyObject *ul = list_of(un, n);
+        if (!ul) goto done;
+        PyObject *got = PyObject_CallOneArg(residual, ul);
+        Py_DECREF(ul);
+        if (!got) goto done;
+        int bad = floats_of(got, n, rn, "broyden: the residual");
+        Py_DECREF(got);
+        if (bad < 0) goto done;
+        for (Py_ssize_t i = 0; i < n; i++) r[i] = rn[i] - r[i];  /* dr, in r's place */
+        for (Py_ssize_t i = 0; i < n; i++) jdr[i] = dot(J + i * n, r, n, 1);
+        double denom = dot(du, jdr, n, 1);
+        if (denom != 0.0 && isfinite(denom)) {
+            for (Py_ssize_t c = 0; c < n; c++) duj[c] = dot(du, J + c, n, n);
+            for (Py_ssize_t i = 0; i < n; i++) {
+                double k = (du[i] - jdr[i]) / denom;
+                for (Py_ssize_t c = 0; c < n; c++) J[i * n + c] = J[i * n + c] + k * duj[c];
+                PyObject *row = list_of(J + i * n, n);  /* jinv[i] rebound, as in Python */
+                if (!row || PyList_SetItem(jinv_obj, i, row) < 0) goto done;
+            }
+        } else {
+            have_j = 0;
+        }
+        for (Py_ssize_t i = 0; i < n; i++) { u[i] = un[i]; r[i] = rn[i]; }
+    }
+    {
+        PyObject *ul = list_of(u, n), *rl = list_of(r, n);
+        if (ul && rl)
+            result = Py_BuildValue("(ilNNO)", code, it, ul, rl, have_j ? jinv_obj : Py_None);
+        else {
+            Py_XDECREF(ul);
+            Py_XDECREF(rl);
+        }
+    }
+done:
+    PyMem_Free(mem);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"real", (PyCFunction)(void (*)(void))py_real, METH_FASTCALL,
      "real(fn, component, vr, n, values[, new]) -> status: fmi2GetReal or fmi2SetReal"},
@@ -127,6 +261,8 @@ static PyMethodDef methods[] = {
      "transfer(get, source, source_vr, set, target, target_vr, n, values) -> code"},
     {"do_step", (PyCFunction)(void (*)(void))py_do_step, METH_FASTCALL,
      "do_step(fn, component, t, h) -> status (GIL released during the call)"},
+    {"broyden", (PyCFunction)(void (*)(void))py_broyden, METH_FASTCALL,
+     "broyden(residual, u, r, jinv, tol, max_iterations, it) -> (code, it, u, r, jinv)"},
     {NULL, NULL, 0, NULL},
 };
 

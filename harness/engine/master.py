@@ -31,6 +31,11 @@ import numpy as np
 from .clock import Clock
 from .fmu import FmuError, Instance, InstancePool, load
 
+try:  # LoopSolver's iterations in C (harness/engine/_fmi_calls.c); Python when not built
+    from ._fmi_calls import broyden as _broyden
+except ImportError:
+    _broyden = None
+
 
 @dataclass(frozen=True)
 class Component:
@@ -118,13 +123,17 @@ class LoopSolver:
     at the returned u (the FMUs' inputs are left at the solution).
 
     ``residual`` takes u as a list of floats and returns a sequence of floats. The loops
-    here are small (three currents), so the arithmetic is plain Python: numpy's per-call
-    cost would be most of a solve."""
+    here are small (three currents), so the arithmetic is plain floats (numpy's per-call
+    cost would be most of a solve): in C (``_fmi_calls.broyden``, the same operations in
+    the same order, so the same doubles) when it is built, else in Python; ``compiled=False``
+    chooses the Python iterations."""
 
-    def __init__(self, tolerance: float = 1e-10, max_iterations: int = 20):
+    def __init__(self, tolerance: float = 1e-10, max_iterations: int = 20,
+                 compiled: bool = True):
         self.tolerance, self.max_iterations = tolerance, max_iterations
         self.jinv: Optional[List[List[float]]] = None
         self.iterations = 0
+        self._broyden = _broyden if compiled else None
 
     def solve(self, residual: Callable, u0, where="") -> List[float]:
         """The solution near u0; ``where`` (a string, or a function giving one: it is only
@@ -132,12 +141,36 @@ class LoopSolver:
         tol = self.tolerance
         u = [float(x) for x in u0]
         r = _floats(residual(u))
+        if self._broyden is not None:
+            it = 0
+            while True:
+                code, it, u, r, self.jinv = self._broyden(residual, u, r, self.jinv, tol,
+                                                          self.max_iterations, it)
+                if code == 0:
+                    self.iterations += it
+                    return u
+                if code == 2 or not self._start(residual, u, r):  # 1: jinv needed first
+                    break
+        else:
+            solved, u, r = self._iterate(residual, u, r)
+            if solved:
+                return u
+        self.jinv = None
+        size = max(map(abs, r), default=0.0)
+        where = where() if callable(where) else where
+        raise LoopNotConverged(
+            f"algebraic loop not solved{' ' + where if where else ''} after "
+            f"{self.max_iterations} iterations: residual {size:.3e} (tolerance {tol:g})")
+
+    def _iterate(self, residual: Callable, u: List[float], r: List[float]):
+        """The iterations in Python: (converged, u, r) where they stopped."""
+        tol = self.tolerance
         for it in range(self.max_iterations + 1):
             size = max(map(abs, r), default=0.0)
             finite = math.isfinite(sum(r))
             if finite and size <= tol * (1.0 + max(map(abs, u), default=0.0)):
                 self.iterations += it
-                return u
+                return True, u, r
             if it == self.max_iterations or not finite:
                 break
             if self.jinv is None and not self._start(residual, u, r):
@@ -157,12 +190,7 @@ class LoopSolver:
             else:
                 self.jinv = None
             u, r = u_new, r_new
-        self.jinv = None
-        size = max(map(abs, r), default=0.0)
-        where = where() if callable(where) else where
-        raise LoopNotConverged(
-            f"algebraic loop not solved{' ' + where if where else ''} after "
-            f"{self.max_iterations} iterations: residual {size:.3e} (tolerance {tol:g})")
+        return False, u, r
 
     def _start(self, residual, u, r) -> bool:
         """The inverse Jacobian by forward differences; False if it is singular."""
