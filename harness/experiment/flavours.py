@@ -13,14 +13,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Dict, Tuple
 
-from fmus import build as _build
-from fmus.build import BUILD_DIR, CONTROLLER_FMU, PLANT_FMU
+from fmus.build import BUILD_DIR, CONTROLLER_FMU, PLANT_FMU, STANDALONE_DIR
 
 #: where each flavour's FMUs are, relative to a build folder (``--fmu-dir``, BUILD_DIR)
 FLAVOUR_SUBDIRS: Dict[str, Path] = {
     "python": Path("."),
-    "standalone": Path(getattr(_build, "STANDALONE_DIR", BUILD_DIR / "standalone"))
-    .relative_to(BUILD_DIR),
+    "standalone": STANDALONE_DIR.relative_to(BUILD_DIR),
 }
 FLAVOURS: Tuple[str, ...] = tuple(FLAVOUR_SUBDIRS)
 DEFAULT_FLAVOUR = "python"
