@@ -320,9 +320,16 @@ def cmd_conditions(args) -> int:
 
 def cmd_check(args) -> int:
     from .conformance.check import run_checks
-    checks = run_checks(args.fmu_dir, args.native_runs, report=lambda c: print(c.line(), flush=True))
+    from .experiment.flavours import flavour_dir
+    checks = []
+    for flavour in (FLAVOURS if args.fmus == "all" else (args.fmus,)):
+        print(f"--- the {flavour} FMUs", flush=True)
+        checks += run_checks(flavour_dir(flavour, args.fmu_dir), args.native_runs,
+                             report=lambda c: print(c.line(), flush=True))
     failed = [c for c in checks if not c.passed]
-    print(f"\n{len(checks) - len(failed)} passed, {len(failed)} failed")
+    skipped = sum(c.skipped for c in checks)
+    print(f"\n{len(checks) - len(failed) - skipped} passed, {len(failed)} failed, "
+          f"{skipped} skipped")
     return 1 if failed else 0
 
 
@@ -432,10 +439,14 @@ def parser() -> argparse.ArgumentParser:
     ch = sub.add_parser("check", help="the FMI conformance suite on the built FMUs",
                         description="fmpy validation, model description completeness, call "
                         "sequence, FMU state round trips, cross-check references, a native C "
-                        "host and libcosim (FMI Library) as second importers.")
+                        "host, libcosim (FMI Library) and, when built, the FMU Compliance Checker as "
+                        "second importers; on both flavours of the FMUs.")
     ch.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
     ch.add_argument("--native-runs", type=int, default=10,
                     help="how many times the native host runs each FMU (teardown check)")
+    ch.add_argument("--fmus", choices=FLAVOURS + ("all",), default="all",
+                    help="which FMUs: python, standalone or all (default: all, one after the "
+                    "other)")
     ch.set_defaults(func=cmd_check)
 
     b = sub.add_parser("build", help="build the FMUs (what `make fmus` runs)")

@@ -28,12 +28,12 @@ def controller_fmu() -> Path:
 
 @pytest.fixture(scope="session")
 def standalone_build() -> Path:
-    """The build folder, once its standalone FMUs (fmus/build/standalone/*.fmu, the plain-C
-    flavour) exist; until then the tests that need them skip, saying so."""
+    """The build folder, with its standalone FMUs (fmus/build/standalone/*.fmu, the plain-C
+    flavour): `make fmus` builds them with the Python ones, so a missing one is a failure."""
     from harness.experiment.flavours import FMU_FILES, flavour_dir
     missing = [flavour_dir("standalone", BUILD) / n for n in FMU_FILES
                if not (flavour_dir("standalone", BUILD) / n).exists()]
     if missing:
-        pytest.skip(f"the standalone FMUs are not built: {', '.join(map(str, missing))} "
-                    "missing (`make fmus` builds them once the standalone models are merged)")
+        pytest.fail(f"the standalone FMUs are not built: {', '.join(map(str, missing))} "
+                    "missing (`make fmus` builds them)")
     return BUILD

@@ -9,7 +9,13 @@
 - a second, independent importer: a native C host (harness/native/fmu_host.c, compiled
   here; no LD_PRELOAD, no environment), run many times for a clean teardown, with an
   interpreter that lacks numpy for the failure path; and libcosim (FMI Library, via
-  libcosimpy from PyPI) when it is installed.
+  libcosimpy from PyPI) when it is installed;
+- the FMU Compliance Checker (modelica-tools/FMUComplianceChecker) when one is at hand (its
+  path in AFCAFL_FMUCHECK, or fmuCheck.linux64 on PATH; the project does not build it).
+
+The same suite runs on either flavour (the folder of a flavour's two FMUs); the checks of the
+Python runtime (an interpreter without numpy, of another version, gone) only on the Python
+FMUs.
 """
 from __future__ import annotations
 
@@ -29,7 +35,7 @@ from fmpy.validation import validate_fmu
 from controller.law import Mode
 
 from . import crosscheck, hosts
-from .common import Check, build_host, extract, point_python_at, run_host
+from .common import Check, build_host, extract, is_python_fmu, point_python_at, run_host
 from ..engine.fmu import FmuError, Instance, load
 from fmus.build import BUILD_DIR as FMU_DIR
 from fmus.build import CONTROLLER_FMU, PLANT_FMU
@@ -250,7 +256,8 @@ def nativerun_host(path: Path, work: Path, runs: int = 10) -> List[Check]:
     out.append(Check(model, "native C host: serialize/deserialize state, reset", ok,
                      f"replay identical {v.get('replay_identical')}, reset {v.get('reset')}"))
     out.append(hosts.native_threads(path, exe, folder, vr))
-    out.append(hosts.recorded_python_gone(path, exe, folder))
+    if is_python_fmu(path):
+        out.append(hosts.recorded_python_gone(path, exe, folder))
     if model == "AfcaflController":
         out.append(hosts.native_fis(path, exe, folder))
     return out
@@ -340,11 +347,15 @@ def run_checks(fmu_dir: Path = FMU_DIR, native_runs: int = 10,
         add(cross_check(fmu_dir))
         for p in paths:
             add(nativerun_host(p, work / p.stem, native_runs))
-        add(missing_module(paths[0], work / "missing"))
+        python = is_python_fmu(paths[0])
+        if python:
+            add(missing_module(paths[0], work / "missing"))
         add(libcosim(fmu_dir))
         add(hosts.threaded_first_instantiation(*paths))
         add(hosts.repeated_extraction(*paths))
         add(hosts.fresh_venv(*paths))
         for p in paths:
-            add(hosts.foreign_python(p, work / p.stem))
+            if python:
+                add(hosts.foreign_python(p, work / p.stem))
+            add(hosts.compliance_checker(p, work / p.stem))
     return checks

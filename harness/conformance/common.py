@@ -26,6 +26,13 @@ class Check:
         return f"[{mark}] {self.fmu}: {self.name}" + (f": {self.detail}" if self.detail else "")
 
 
+def is_python_fmu(path: Path) -> bool:
+    """A Python FMU (it records its interpreter in resources/python.txt); else a standalone
+    one (plain C: the checks of the interpreter do not apply)."""
+    with zipfile.ZipFile(path) as z:
+        return "resources/python.txt" in z.namelist()
+
+
 def build_host(out_dir: Path) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     exe = out_dir / "fmu_host"

@@ -20,7 +20,7 @@ import zipfile
 from pathlib import Path
 from typing import Optional
 
-from .common import Check, point_python_at, run_host
+from .common import Check, is_python_fmu, point_python_at, run_host
 from ..engine.fmu import load
 
 HERE = Path(__file__).resolve().parent
@@ -72,13 +72,15 @@ def repeated_extraction(plant: Path, controller: Path, runs: int = MEMORY_RUNS):
     growth = out["last"]["rss_mb"] - out["first"]["rss_mb"]
     modules = (out["first"]["modules"], out["last"]["modules"])
     mapped = out["mapped"]
+    # the Python FMUs share one Python layer, left mapped (-z nodelete); the C ones have none
+    layers = 1 if is_python_fmu(plant) else 0
     ok = growth < MEMORY_GROWTH_MB and modules[0] == modules[1] and \
         mapped["plant binary"] == mapped["controller binary"] == 0 and \
-        mapped["python layer"] == 1
+        mapped["python layer"] == layers
     return [Check("both", f"FMPy: {runs} simulate_fmu runs of each FMU (a new extraction each)"
                   ", memory flat", ok,
                   f"RSS {out['first']['rss_mb']:.1f} -> {out['last']['rss_mb']:.1f} MB "
-                  f"(+{growth:.2f}), modules {modules[0]} -> {modules[1]}, mapped at the end: "
+                  f"({growth:+.2f}), modules {modules[0]} -> {modules[1]}, mapped at the end: "
                   + ", ".join(f"{k} {v}" for k, v in mapped.items()))]
 
 
@@ -180,3 +182,39 @@ def native_fis(path: Path, exe: Path, folder: Path):
         abs(float(runs[".fis"]) - float(runs["built in"])) <= 1e-12 * abs(float(runs["built in"]))
     return Check(path.stem, "native C host: the shipped .fis (a relative path) as the diagonal "
                  "estimator gives the built-in IN", ok, f"IN[1] {runs}")
+
+
+FMUCHECK_ENV = "AFCAFL_FMUCHECK"
+
+
+def _fmucheck() -> Optional[Path]:
+    """The FMU Compliance Checker: $AFCAFL_FMUCHECK, or fmuCheck.linux64 on PATH."""
+    import os
+    given = os.environ.get(FMUCHECK_ENV) or shutil.which("fmuCheck.linux64")
+    return Path(given) if given else None
+
+
+def compliance_checker(path: Path, work: Path, step_s: float = 1e-3, stop_s: float = 0.2):
+    """The FMU Compliance Checker (FMI Library based) simulates the FMU with its start
+    values: 0 warnings and 0 errors from the FMU and from the checker."""
+    import re
+    name = "FMU Compliance Checker: 0 warnings, 0 errors"
+    exe = _fmucheck()
+    if exe is None or not exe.exists():
+        return Check(path.stem, name, True, f"no checker here (set {FMUCHECK_ENV} to a built fmuCheck.linux64 of "
+                     "modelica-tools/FMUComplianceChecker, or put it on PATH)", skipped=True)
+    work.mkdir(parents=True, exist_ok=True)
+    p = subprocess.run([str(exe), "-h", repr(step_s), "-s", repr(stop_s), "-o",
+                        str(work / f"{path.stem}-fmucheck.csv"), "-t", str(work), str(path)],
+                       capture_output=True, text=True, timeout=600, cwd=work)
+    text = p.stdout + p.stderr
+    fmu = re.search(r"FMU reported:\s*(\d+) warning\(s\) and error\(s\)", text)
+    checker = re.search(r"Checker reported:\s*(\d+) Warning\(s\)\s*(\d+) Error\(s\)", text)
+    if not (fmu and checker):
+        return Check(path.stem, name, False, f"exit {p.returncode}: {text.strip()[-300:]}")
+    counts = (int(fmu.group(1)), int(checker.group(1)), int(checker.group(2)))
+    ok = p.returncode == 0 and counts == (0, 0, 0)
+    problems = [l.strip() for l in text.splitlines() if "[WARNING]" in l or "[ERROR]" in l]
+    return Check(path.stem, name, ok, f"FMU reported {counts[0]}, checker {counts[1]} warnings "
+                 f"and {counts[2]} errors ({stop_s:g} s at {step_s:g} s)"
+                 + (f"; {problems[:2]}" if problems else ""))
