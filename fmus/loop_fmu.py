@@ -20,13 +20,14 @@ from controller.trajectory import Circle
 from fmus.controller_fmu import AfcaflController
 from fmus.framework import FmuModel, Var
 from fmus.plant_fmu import ThreeLinkArm
-from harness.engine.master import Coupling
 
 VERSION = "0.1.0"
 PLANT = {v.name: v for v in ThreeLinkArm.VARIABLES}
 CONTROLLER = {v.name: v for v in AfcaflController.VARIABLES}
 CIRCLE = Circle()
-COUPLING = Coupling()  # the strong master's loop tolerance and iteration limit
+#: the strong master's loop tolerance and iteration limit (harness.engine.master.Coupling's
+#: defaults: the FMU glue may not import the harness, tests/test_loop_fmu.py holds them equal)
+LOOP_TOLERANCE, LOOP_MAX_ITERATIONS = 1e-10, 20
 
 INPUTS = ("tau_d", "F_tip")
 PLANT_PARAMETERS = ("l", "m", "m_payload", "Kt", "q0", "qd0", "solver", "max_substep", "rtol",
@@ -90,8 +91,8 @@ class AfcaflArm(FmuModel):
             declared_type="Velocity", start=CIRCLE.speed_m_s),
         Var("loop_tolerance", "parameter", "the algebraic loop is solved when its residual "
             "|I(u) - u| <= loop_tolerance (1 + |u|) (max norms, A)", declared_type="Gain",
-            start=COUPLING.tolerance, min=0.0),
+            start=LOOP_TOLERANCE, min=0.0),
         Var("loop_max_iterations", "parameter", "most quasi-Newton iterations of one loop "
             "solve (beyond: the step is discarded)", type="Integer",
-            start=COUPLING.max_iterations, min=1),
+            start=LOOP_MAX_ITERATIONS, min=1),
     )
