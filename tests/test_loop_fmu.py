@@ -21,6 +21,7 @@ input signal (TipPulse at the campaign's step, its edges as discontinuities); wh
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import subprocess
 import zipfile
@@ -329,23 +330,34 @@ def test_reset_gives_a_new_instance():
     assert np.isfinite(first).all() and ulps(first, again) == 0
 
 
-def _simulate(seed, validate=True):
+def _simulate(seed, fmu=ARM, validate=True):
     mode = 1 + seed % 4
     t = np.array([0.0, 0.01, 0.01, 0.02, 0.02, 0.03])
     f = 50.0 + 10.0 * seed
     signals = np.array(list(zip(t, [0, 0, f, f, 0, 0], [0, 0, -f, -f, 0, 0])),
                        dtype=[("time", float), ("F_tip[1]", float), ("F_tip[2]", float)])
-    return simulate_fmu(str(ARM), stop_time=0.03, step_size=H, output_interval=H,
+    return simulate_fmu(str(fmu), stop_time=0.03, step_size=H, output_interval=H,
                         input=signals, output=OUTPUTS, start_values={"mode": mode},
                         validate=validate)
 
 
-def test_four_threads_of_two_runs_are_the_sequential_runs():
+def test_four_threads_of_two_runs_are_the_sequential_runs(tmp_path):
+    """FMPy's instantiation changes the process's working directory to the binary's folder
+    and back, which is not thread-safe: with threads the process can be left in another
+    run's extraction folder, deleted after its run. So the threads share one extraction that
+    outlives them, and the working directory is restored after."""
+    cwd = os.getcwd()
+    unzipped = tmp_path / "AfcaflArm"
+    with zipfile.ZipFile(ARM) as z:
+        z.extractall(unzipped)
     seeds = list(range(8))
-    sequential = [_simulate(s) for s in seeds]
-    # FMPy's XML Schema validation is not thread-safe (README): validated above
-    with ThreadPoolExecutor(4) as pool:
-        threaded = list(pool.map(lambda s: _simulate(s, validate=False), seeds))
+    try:
+        sequential = [_simulate(s, unzipped) for s in seeds]
+        # FMPy's XML Schema validation is not thread-safe (README): validated above
+        with ThreadPoolExecutor(4) as pool:
+            threaded = list(pool.map(lambda s: _simulate(s, unzipped, validate=False), seeds))
+    finally:
+        os.chdir(cwd)
     assert len({r["error"][-1] for r in sequential}) == len(seeds)  # the runs differ
     for a, b in zip(sequential, threaded):
         for name in a.dtype.names:

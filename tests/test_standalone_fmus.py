@@ -22,6 +22,7 @@ of the shipped sources, readelf. What is held:
 from __future__ import annotations
 
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -550,12 +551,22 @@ def _simulate(fmu, model, seed):
 
 
 @pytest.mark.parametrize("model", list(PAIRS))
-def test_eight_runs_in_four_threads_are_the_sequential_runs(model):
-    fmu = str(PAIRS[model][1])
+def test_eight_runs_in_four_threads_are_the_sequential_runs(model, tmp_path):
+    # FMPy's instantiation changes the working directory to the binary's folder and back, not
+    # thread-safe: threads can leave the process in another run's extraction folder, deleted
+    # after that run (every later test of the worker then fails in os.getcwd). One extraction
+    # that outlives the threads, and the working directory restored after them.
+    cwd = os.getcwd()
+    fmu = str(tmp_path / model)
+    with zipfile.ZipFile(PAIRS[model][1]) as z:
+        z.extractall(fmu)
     seeds = list(range(8))
-    sequential = [_simulate(fmu, model, s) for s in seeds]
-    with ThreadPoolExecutor(4) as pool:
-        threaded = list(pool.map(lambda s: _simulate(fmu, model, s), seeds))
+    try:
+        sequential = [_simulate(fmu, model, s) for s in seeds]
+        with ThreadPoolExecutor(4) as pool:
+            threaded = list(pool.map(lambda s: _simulate(fmu, model, s), seeds))
+    finally:
+        os.chdir(cwd)
     assert len({r[r.dtype.names[1]][-1] for r in sequential}) > 1  # the runs differ
     for a, b in zip(sequential, threaded):
         for name in a.dtype.names:
