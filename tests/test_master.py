@@ -172,3 +172,24 @@ def test_loop_solver_in_c_gives_the_python_iterations_bit_for_bit():
     bad = _master.LoopSolver(compiled=True)
     with pytest.raises(_master.LoopNotConverged):
         bad.solve(lambda u: [_math.nan], [0.0])
+
+
+def test_strong_runs_do_not_depend_on_the_hash_seed(tmp_path, standalone_build):
+    # the tears were taken in the order of a set of variable names, which changes with
+    # PYTHONHASHSEED: the loop solver's round-off (and its iteration count) did too
+    import hashlib
+    import os
+    import subprocess
+    import sys
+    digests = set()
+    for seed in ("1", "2", "3"):
+        out = tmp_path / seed
+        subprocess.run([sys.executable, "-m", "harness.cli", "run", "--scenario", "pulse",
+                        "--controller", "afcafl", "--coupling", "strong", "--t-end", "0.03",
+                        "--fmus", "standalone", "--fmu-dir", str(standalone_build),
+                        "--out", str(out), "--quiet"],
+                       check=True, capture_output=True, env={**os.environ,
+                                                             "PYTHONHASHSEED": seed})
+        (table,) = out.glob("*/result.csv")
+        digests.add(hashlib.sha256(table.read_bytes()).hexdigest())
+    assert len(digests) == 1

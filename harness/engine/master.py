@@ -276,16 +276,20 @@ class Master:
     def _tear(self, g: nx.DiGraph) -> List[Connection]:
         """Connections to cut so that no algebraic loop remains (g loses them): all the loop
         connections into the instance with the fewest of them, until no cycle is left."""
+        # in the order of the connections as given, not of the components' sets: a set's
+        # order changes with PYTHONHASHSEED, and so did the tears' order and the solver's
+        # round-off (1e-9 relative over 0.5 s)
+        order = {c: i for i, c in enumerate(self.connections)}
         tears = []
         while True:
             loops = [c for c in nx.strongly_connected_components(g) if len(c) > 1]
             if not loops:
                 return tears
             into: Dict[str, List[Connection]] = {}
-            for _, v, d in g.subgraph(loops[0]).edges(data=True):
+            for _, v, d in g.subgraph(min(loops, key=min)).edges(data=True):
                 if "connection" in d:
                     into.setdefault(_split(v)[0], []).append(d["connection"])
-            for c in into[min(into, key=lambda k: (len(into[k]), k))]:
+            for c in sorted(into[min(into, key=lambda k: (len(into[k]), k))], key=order.get):
                 tears.append(c)
                 g.remove_edge(c.source, c.target)
 
