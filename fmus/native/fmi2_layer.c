@@ -192,9 +192,12 @@ static int check_get(FmiInstance *c, const char *fn, const Kind *k,
 static int check_set(FmiInstance *c, const char *fn, const Kind *k,
                      const fmi2ValueReference vr[], size_t nvr)
 {
-    if (!check_get(c, fn, k, vr, nvr)) return 0;
     int bit = set_bit_for_state(c->state);
     for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= k->count) {
+            LOG_ERROR(c, "%s: no %s variable has value reference %u", fn, k->kind, vr[i]);
+            return 0;
+        }
         if (!(k->access[vr[i]] & bit)) {
             char buf[64];
             LOG_ERROR(c, "%s: %s may not be set in state '%s'", fn,
