@@ -338,12 +338,9 @@ def cmd_build(args) -> int:
     return build_main(["--out", str(args.out)])
 
 
-def parser() -> argparse.ArgumentParser:
+def _add_campaign(sub) -> None:
+    """`afcafl campaign`: the paper campaign."""
     from .experiment.scenario import PAPER_CAMPAIGN
-    p = argparse.ArgumentParser(prog="afcafl", description="AFCAFL three-link arm: FMI 2.0 "
-                                "co-simulation of active force control with a fuzzy IN.")
-    sub = p.add_subparsers(dest="command", required=True)
-
     c = sub.add_parser("campaign", help="run the paper campaign and write the report",
                        description="Run every scenario of a campaign file (default: the "
                        "paper's), the loop analysis, and write summary.json, plots and report.md.")
@@ -357,6 +354,10 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--quiet", action="store_true", help="no progress bar")
     c.set_defaults(func=cmd_campaign)
 
+
+def _add_run(sub) -> None:
+    """`afcafl run`: one scenario."""
+    from .experiment.scenario import PAPER_CAMPAIGN
     r = sub.add_parser("run", help="run one scenario of the campaign",
                        description="Run one disturbance/controller pair, e.g. "
                        "`afcafl run --scenario pulse --controller afcafl`.")
@@ -379,11 +380,17 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
 
+
+def _add_analyze(sub) -> None:
+    """`afcafl analyze`: the loop analysis."""
     a = sub.add_parser("analyze", help="loop analysis: stability limits and spectral radii")
     a.add_argument("--kp", type=float, default=DEFAULT_GAINS.kp, help="Kp (1/s2)")
     a.add_argument("--kd", type=float, default=DEFAULT_GAINS.kd, help="Kd (1/s)")
     a.set_defaults(func=cmd_analyze)
 
+
+def _add_bench(sub) -> None:
+    """`afcafl bench`: the benchmarks."""
     k = sub.add_parser("bench", help="benchmarks: print figures, write results/bench.json",
                        description="Benchmarks measured in one invocation (no option: all). "
                        "Speeds are medians over repeats, with ratios to baselines of the same run.")
@@ -407,6 +414,9 @@ def parser() -> argparse.ArgumentParser:
                  "--loop and --campaign measure both, --pair the standalone ones")
     k.set_defaults(func=cmd_bench)
 
+
+def _add_sweep(sub) -> None:
+    """`afcafl sweep`: a batch study."""
     w = sub.add_parser("sweep", help="a batch study (grid or Monte Carlo) on dask",
                        description="Run a study file's runs on a dask.distributed cluster (a "
                        "local one by default) and plot them. Rows go to OUT/runs.csv as runs "
@@ -424,6 +434,9 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=cmd_sweep)
 
+
+def _add_conditions(sub) -> None:
+    """`afcafl conditions`: ranking a conditions study."""
     cd = sub.add_parser("conditions", help="rank a conditions study's combinations by "
                         "their distance to the paper's max errors",
                         description="Read a finished (or partial) conditions study "
@@ -436,6 +449,9 @@ def parser() -> argparse.ArgumentParser:
     cd.add_argument("--top", type=int, default=10, help="how many combinations to print")
     cd.set_defaults(func=cmd_conditions)
 
+
+def _add_check(sub) -> None:
+    """`afcafl check`: the conformance suite."""
     ch = sub.add_parser("check", help="the FMI conformance suite on the built FMUs",
                         description="fmpy validation, model description completeness, call "
                         "sequence, FMU state round trips, cross-check references, a native C "
@@ -449,9 +465,21 @@ def parser() -> argparse.ArgumentParser:
                     "other)")
     ch.set_defaults(func=cmd_check)
 
+
+def _add_build(sub) -> None:
+    """`afcafl build`: the FMU build."""
     b = sub.add_parser("build", help="build the FMUs (what `make fmus` runs)")
     b.add_argument("--out", type=Path, default=FMU_DIR, help="output folder")
     b.set_defaults(func=cmd_build)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="afcafl", description="AFCAFL three-link arm: FMI 2.0 "
+                                "co-simulation of active force control with a fuzzy IN.")
+    sub = p.add_subparsers(dest="command", required=True)
+    for add in (_add_campaign, _add_run, _add_analyze, _add_bench, _add_sweep, _add_conditions,
+                _add_check, _add_build):
+        add(sub)
     return p
 
 
