@@ -92,79 +92,71 @@ def flavour_case(flavour: str, coupling: str) -> str:
     return coupling if flavour == DEFAULT_FLAVOUR else f"{flavour}_{coupling}"
 
 
-def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR,
-                flavours=(DEFAULT_FLAVOUR,)) -> Dict:
-    """(a) FMUs + master, strong; (b) the same, loose, for each flavour of the FMUs in
-    ``flavours`` (cases ``strong``, ``loose`` for python, ``standalone_strong`` ...); (c) the
-    libraries in one loop, with the compiled kernels as the FMUs use them (and, for what the
-    kernels buy, once more with the Python definitions); ``c_direct``: the plain-C kernels of
-    the standalone FMUs in one C loop, loose (c_direct.py). Ratios are the medians of the
-    per-repeat ratios.
+def _through_fmus(coupling: str, flavour: str, t_end_s: float, fmu_dir: Path):
+    """A benchmark case: the bench scenario on the master (steps, loop s, setup s)."""
+    from ..experiment.runner import run_scenario
+    from ..experiment.scenario import Scenario
+    scenario = Scenario(**BENCH_SCENARIO, coupling=coupling, t_end_s=t_end_s, fmus=flavour)
 
-    Per step is the stepping loop (every communication point, recording and monitoring
-    included); what a run costs before its first step (instantiating the FMUs, parameters,
-    initialization) is reported apart, per run, as ``setup_ms``, and with it spread over the
-    run's steps as ``us_per_step_with_setup``. The direct loop has no setup to speak of."""
+    def run():
+        t0 = time.perf_counter()
+        result = run_scenario(scenario, fmu_dir)[0]
+        total = time.perf_counter() - t0
+        loop = result.wall_s - result.init_s
+        return result.steps, loop, total - loop
+    return run
+
+
+def _direct(coupling: str, t_end_s: float, compiled: bool = True):
+    """A benchmark case: the libraries in one Python loop (the fuzzy evaluator is always
+    compiled; ``compiled`` = False runs the plant's Python definition)."""
     from controller.estimators import FULL_FILE, FuzzyInertia
     from controller.law import ControllerConfig, Mode
-
     from plant.integrate import python_definition
 
     from ..experiment.direct import run_direct
     from ..experiment.disturbances import TipPulse
-    from ..experiment.runner import run_scenario
-    from ..experiment.scenario import Scenario
-
     estimator = FuzzyInertia.from_file(FULL_FILE)
     config = ControllerConfig(mode=Mode.AFCAFL_FULL)
-    steps = int(round(t_end_s / BENCH_SCENARIO["step_s"]))
 
-    from . import c_direct as c_loop
-
-    def through_fmus(coupling, flavour):
-        scenario = Scenario(**BENCH_SCENARIO, coupling=coupling, t_end_s=t_end_s, fmus=flavour)
-
-        def run():
+    def run():
+        with contextlib.nullcontext() if compiled else python_definition():
             t0 = time.perf_counter()
-            result = run_scenario(scenario, fmu_dir)[0]
-            total = time.perf_counter() - t0
-            loop = result.wall_s - result.init_s
-            return result.steps, loop, total - loop
-        return run
+            n = len(run_direct(config, estimator, TipPulse(), h_s=BENCH_SCENARIO["step_s"],
+                               t_end_s=t_end_s, coupling=coupling).t) - 1
+            return n, time.perf_counter() - t0, 0.0
+    return run
 
-    def direct(coupling, compiled=True):
-        def run():  # (the fuzzy evaluator is always compiled; the plant's Python definition)
-            with contextlib.nullcontext() if compiled else python_definition():
-                t0 = time.perf_counter()
-                n = len(run_direct(config, estimator, TipPulse(), h_s=1e-4, t_end_s=t_end_s,
-                                   coupling=coupling).t) - 1
-                return n, time.perf_counter() - t0, 0.0
-        return run
 
-    def in_c():
-        c_loop.library()  # compiled before the timing
-        scenario = Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s)
+def _c_direct(t_end_s: float):
+    """A benchmark case: the standalone FMUs' kernels in one C loop, loose (c_direct.py)."""
+    from ..experiment.scenario import Scenario
+    from . import c_direct as c_loop
+    c_loop.library()  # compiled before the timing
+    scenario = Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s)
 
-        def run():
-            r = c_loop.run(scenario)
-            return r.points - 1, r.seconds, 0.0
-        return run
+    def run():
+        r = c_loop.run(scenario)
+        return r.points - 1, r.seconds, 0.0
+    return run
 
-    cases = {flavour_case(f, c): through_fmus(c, f) for f in flavours for c in ("strong", "loose")}
-    cases.update({"direct": direct("loose"), "direct_strong": direct("strong"),
-                  "direct_python": direct("loose", compiled=False), "c_direct": in_c()})
+
+def _interleaved(cases: Dict[str, Callable], repeats: int, steps: int):
+    """Per-step seconds and setup seconds of each case, the cases interleaved repeat by
+    repeat, so that a noisy moment of the machine hits every case alike."""
     samples = {name: [] for name in cases}
     setups = {name: [] for name in cases}
-    for _ in range(repeats):  # interleaved, so that a noisy moment hits every case alike
+    for _ in range(repeats):
         for name, fn in cases.items():
             n, loop_s, setup_s = fn()
             if n != steps:
                 raise RuntimeError(f"benchmark run {name} stopped after {n} of {steps} steps")
             samples[name].append(loop_s / steps)
             setups[name].append(setup_s)
-    med = {k: statistics.median(v) for k, v in samples.items()}
-    setup = {k: statistics.median(v) for k, v in setups.items()}
+    return samples, setups
 
+
+def _loop_ratios(samples: Dict[str, List[float]], flavours) -> Dict[str, Dict[str, float]]:
     def paired(a: str, b: str) -> Dict[str, float]:
         """a/b in each repeat (the cases of a repeat ran within seconds of each other, so
         a slow moment of the machine mostly cancels), median and spread over the repeats."""
@@ -179,7 +171,33 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR,
             ratios[f"{f}_loose_over_c_direct"] = paired(flavour_case(f, "loose"), "c_direct")
             if DEFAULT_FLAVOUR in flavours:
                 ratios[f"loose_over_{f}_loose"] = paired("loose", flavour_case(f, "loose"))
+    return ratios
+
+
+def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR,
+                flavours=(DEFAULT_FLAVOUR,)) -> Dict:
+    """(a) FMUs + master, strong; (b) the same, loose, for each flavour of the FMUs in
+    ``flavours`` (cases ``strong``, ``loose`` for python, ``standalone_strong`` ...); (c) the
+    libraries in one loop, with the compiled kernels as the FMUs use them (and, for what the
+    kernels buy, once more with the Python definitions); ``c_direct``: the plain-C kernels of
+    the standalone FMUs in one C loop, loose (c_direct.py). Ratios are the medians of the
+    per-repeat ratios.
+
+    Per step is the stepping loop (every communication point, recording and monitoring
+    included); what a run costs before its first step (instantiating the FMUs, parameters,
+    initialization) is reported apart, per run, as ``setup_ms``, and with it spread over the
+    run's steps as ``us_per_step_with_setup``. The direct loop has no setup to speak of."""
+    steps = int(round(t_end_s / BENCH_SCENARIO["step_s"]))
     fmu_cases = [flavour_case(f, c) for f in flavours for c in ("strong", "loose")]
+    cases = {flavour_case(f, c): _through_fmus(c, f, t_end_s, fmu_dir)
+             for f in flavours for c in ("strong", "loose")}
+    cases.update({"direct": _direct("loose", t_end_s), "direct_strong": _direct("strong", t_end_s),
+                  "direct_python": _direct("loose", t_end_s, compiled=False),
+                  "c_direct": _c_direct(t_end_s)})
+    samples, setups = _interleaved(cases, repeats, steps)
+    med = {k: statistics.median(v) for k, v in samples.items()}
+    setup = {k: statistics.median(v) for k, v in setups.items()}
+    ratios = _loop_ratios(samples, flavours)
     overhead = {}
     if DEFAULT_FLAVOUR in flavours:
         overhead = {"loose": (med["loose"] - med["direct"]) * 1e6,
