@@ -8,7 +8,8 @@ FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/fuzzy/*.py contr
                plant/dynamics_core.h $(wildcard controller/native/*.c controller/native/*.h) \
                harness/conformance/crosscheck.py
 FMUS   := fmus/build/ThreeLinkArm.fmu fmus/build/AfcaflController.fmu \
-          fmus/build/standalone/ThreeLinkArm.fmu fmus/build/standalone/AfcaflController.fmu
+          fmus/build/standalone/ThreeLinkArm.fmu fmus/build/standalone/AfcaflController.fmu \
+          fmus/build/standalone/Trajectory.fmu fmus/build/standalone/Disturbance.fmu
 
 .PHONY: run test fmus bench clean venv
 

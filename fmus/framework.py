@@ -68,6 +68,7 @@ UNITS: Dict[str, Dict[str, int]] = {
     "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
     "1/s": {"s": -1},
     "1/s2": {"s": -2},
+    "N/m": {"kg": 1, "s": -2},
 }
 
 #: Declared Real types: name -> (quantity, unit).
@@ -89,6 +90,8 @@ REAL_TYPES: Dict[str, Tuple[str, str]] = {
     "Gain": ("Gain", "1"),
     "StiffnessGain": ("ProportionalGain", "1/s2"),
     "DampingGain": ("DerivativeGain", "1/s"),
+    "Frequency": ("Frequency", "1/s"),
+    "Stiffness": ("TranslationalSpringConstant", "N/m"),
 }
 
 

@@ -91,9 +91,17 @@ SPECS = (
                    ("plant/dynamics_core.h",) + CONTROLLER_C,
                    ("in_diagonal.fis", "in_diagonal.fuzzy.json", "in_full.fis",
                     "in_full.fuzzy.json")),
+    # the sources of the master as FMUs (issue 13): standalone C only
+    StandaloneSpec("Trajectory", "fmus.trajectory_fmu", "fmus/native/standalone_trajectory.c",
+                   ("fmus/native/standalone_source_common.h", "controller/native/trajectory.c",
+                    "controller/native/trajectory.h")),
+    StandaloneSpec("Disturbance", "fmus.disturbance_fmu",
+                   "fmus/native/standalone_disturbance.c",
+                   ("fmus/native/standalone_source_common.h",)),
 )
 #: the FMUs' file names in STANDALONE_DIR
-STANDALONE_PLANT_FMU, STANDALONE_CONTROLLER_FMU = (f"{s.model}.fmu" for s in SPECS)
+(STANDALONE_PLANT_FMU, STANDALONE_CONTROLLER_FMU, STANDALONE_TRAJECTORY_FMU,
+ STANDALONE_DISTURBANCE_FMU) = (f"{s.model}.fmu" for s in SPECS)
 
 
 class BuildError(RuntimeError):

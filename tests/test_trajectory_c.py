@@ -74,7 +74,7 @@ TRAJECTORIES = [Circle(), Circle((0.45, 0.25), 0.07, -0.35), Line(),
 def test_the_same_doubles_as_python(lib, traj):
     s, out = _shape(lib, traj), Sample()
     rng = random.Random(1)
-    times = [k * 1e-4 for k in range(0, 31416, 7)] + [rng.uniform(-1, 10) for _ in range(500)]
+    times = [k * 1e-4 for k in range(0, 31416)] + [rng.uniform(-1, 10) for _ in range(500)]
     times += [0.0, -0.0, 0.7, 2.0, 1e6]
     for t in times:
         lib.traj_at(s, t, out)

@@ -1,6 +1,6 @@
 /* controller/trajectory.py in plain C99: see trajectory.h. Every expression below is the
  * Python one with its evaluation order made explicit (Python's a * b * c is (a * b) * c;
- * x ** n is pow(x, n), as CPython's float power calls libm's pow). */
+ * x ** n is py_pow(x, n), libm's pow as CPython's float power calls it). */
 #include "trajectory.h"
 
 #include <math.h>
@@ -9,6 +9,15 @@
 #ifndef M_PI
 #define M_PI 3.14159265358979323846  /* math.pi */
 #endif
+
+/* x ** y as CPython computes it: libm's pow. The exponent goes through a volatile so that the
+ * compiler cannot fold pow(x, 2.0) into x * x, which is not always libm's pow(x, 2.0)
+ * (measured: (1 - tau) ** 2 at t = 0.0727 s of the default line differs by one ulp). */
+static double py_pow(double x, double y)
+{
+    volatile double e = y;
+    return pow(x, e);
+}
 
 void traj_circle(traj_shape *tr, double cx, double cy, double radius, double speed)
 {
@@ -118,10 +127,10 @@ static void line_at(const traj_shape *tr, double t, traj_sample *o)
     double tau = t / d;
     if (0.0 > tau) tau = 0.0;  /* max(t / d, 0.0): the first unless the second is larger */
     if (1.0 < tau) tau = 1.0;  /* min(..., 1.0) */
-    double s = pow(tau, 3.0) * (10 - 15 * tau + 6 * tau * tau);
+    double s = py_pow(tau, 3.0) * (10 - 15 * tau + 6 * tau * tau);
     int inside = 0 < tau && tau < 1;
-    double sd = inside ? 30 * tau * tau * pow(1 - tau, 2.0) / d : 0.0;
-    double sdd = inside ? 60 * tau * (1 - tau) * (1 - 2 * tau) / pow(d, 2.0) : 0.0;
+    double sd = inside ? 30 * tau * tau * py_pow(1 - tau, 2.0) / d : 0.0;
+    double sdd = inside ? 60 * tau * (1 - tau) * (1 - 2 * tau) / py_pow(d, 2.0) : 0.0;
     double dx = tr->end[0] - tr->start[0], dy = tr->end[1] - tr->start[1];
     o->x = tr->start[0] + s * dx;
     o->y = tr->start[1] + s * dy;

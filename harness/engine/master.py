@@ -50,6 +50,10 @@ class Coupling:
     kind: str = "strong"                 # "strong" or "loose"
     order: Tuple[str, ...] = ()          # instances and sources, loose evaluation order
     jacobi: bool = False
+    # instances coupled as sources are (FMUs that stand for a Source: a reference, a load):
+    # in loose coupling, at initialization and in a Jacobi pass, each has its inputs set and
+    # then its outputs passed on before the other connections, as a Source's values are
+    source_instances: Tuple[str, ...] = ()
     tolerance: float = 1e-10             # on the loop residual, relative to 1 + |tear|
     max_iterations: int = 20
 
@@ -275,9 +279,22 @@ class Master:
                 reach |= nx.descendants(g, c.target) | {c.target}
             self._inside = [c for c in plain if c.source in reach]   # depend on the tears
             self._outside = [c for c in plain if c.source not in reach]
+            self._outside_stages = self._stages(g, self._outside)
         self._read_tear_sources = self._list_reader([c.source for c in self.tears])
         self._read_tears = self._list_reader([c.target for c in self.tears])
         self._write_tears = self._writer([c.target for c in self.tears])
+        unknown = set(self.coupling.source_instances) - set(self.instances)
+        if unknown:
+            raise ValueError(f"coupling source_instances names unknown {sorted(unknown)}; "
+                             f"have {list(self.instances)}")
+        # a source instance applied: its inputs set, then its outputs passed on
+        self._apply_source_instances = [
+            (self._transfer([c for c in self.connections if _split(c.target)[0] == n]),
+             self._transfer([c for c in self.connections if _split(c.source)[0] == n]))
+            for n in self.coupling.source_instances]
+        by_source = set(self.coupling.source_instances)
+        plain = [c for c in self.connections
+                 if _split(c.source)[0] not in by_source and _split(c.target)[0] not in by_source]
         # loose: connections grouped by target instance, sources by name
         self._by_target: Dict[str, List[Connection]] = {}
         for c in self.connections:
@@ -294,11 +311,34 @@ class Master:
         # the coupling passes, planned once: lists of functions to call at every point
         self._loose_pass = [self._transfer(self._by_target.get(n, [])) if n in self.instances
                             else appliers[n] for n in self.order]
-        self._jacobi = (self._list_reader([c.source for c in self.connections]),
-                        self._writer([c.target for c in self.connections]))
+        self._jacobi = (self._list_reader([c.source for c in plain]),
+                        self._writer([c.target for c in plain]))
         if self.coupling.kind == "strong":
-            self._transfer_outside = self._transfer(self._outside)
+            stages = [self._transfer(stage) for stage in self._outside_stages]
+            if len(stages) == 1:
+                self._transfer_outside = stages[0]
+            else:
+                def transfer_outside(clock=None):
+                    for stage in stages:
+                        stage()
+                self._transfer_outside = transfer_outside
             self._transfer_inside = self._transfer(self._inside)
+
+    @staticmethod
+    def _stages(g: nx.DiGraph, conns: Sequence[Connection]) -> List[List[Connection]]:
+        """Connections in topological order cut into stages that can each be read at once and
+        then written: a connection whose source an earlier target of its stage reaches
+        (through direct feedthrough: a chain such as plant.x -> load.x, load.F -> plant.F)
+        starts a new stage. One stage when there is no such chain."""
+        stages: List[List[Connection]] = []
+        reached: set = set()
+        for c in conns:
+            if not stages or c.source in reached:
+                stages.append([])
+                reached = set()
+            stages[-1].append(c)
+            reached |= nx.descendants(g, c.target) | {c.target}
+        return stages or [[]]
 
     # --- port helpers ------------------------------------------------------------------------
 
@@ -383,6 +423,9 @@ class Master:
             values = read()
             for apply in self._apply_sources:
                 apply(clock)
+            for into, out_of in self._apply_source_instances:
+                into()
+                out_of()
             write(values)
             return
         for step in self._loose_pass:
@@ -418,6 +461,9 @@ class Master:
             if initial:
                 for apply in self._apply_sources:
                     apply(clock)
+                for into, out_of in self._apply_source_instances:
+                    into()
+                    out_of()
             self._loose(clock)
 
     # --- running -----------------------------------------------------------------------------

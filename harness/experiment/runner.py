@@ -23,17 +23,22 @@ from controller.law import Mode
 from plant.kinematics import augmented_jacobian, inverse_kinematics
 from plant.params import PHI0_RAD, ArmParameters
 
+from fmus import disturbance_fmu, trajectory_fmu
 from fmus.build import BUILD_DIR, CONTROLLER_FMU, PLANT_FMU
+from fmus.standalone import (STANDALONE_DISTURBANCE_FMU, STANDALONE_SUBDIR,
+                             STANDALONE_TRAJECTORY_FMU)
 
 from ..engine.fmu import load
 from ..engine.master import Component, Connection, Coupling, Master, RunResult
 from .scenario import Scenario
-from .sources import DisturbanceSource, ReferenceSource, SensorNoise
+from .sources import (LOAD_INPUTS, REFERENCE_INPUTS, DisturbanceSource, ReferenceSource,
+                      SensorNoise)
 
 FMU_DIR = BUILD_DIR
 DIVERGENCE_BOUND_M = 0.5   # a tip this far from its reference has diverged
 SIGNALS = ("q", "qd", "qdd", "tau")
 ORDER = ("reference", "noise", "controller", "disturbance", "plant")  # loose: Gauss-Seidel
+SOURCE_INSTANCES = ("reference", "disturbance")  # sources = "fmu": coupled as the sources are
 RECORD = (["plant.x", "plant.y", "controller.x_ref", "controller.y_ref"]
           + [f"plant.q[{i}]" for i in (1, 2, 3)] + [f"controller.I[{i}]" for i in (1, 2, 3)]
           + [f"controller.IN[{i}]" for i in (1, 2, 3)]
@@ -225,16 +230,47 @@ def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None) -> Mast
     connections = [Connection(f"plant.{s}[{i}]", f"controller.{s}[{i}]")
                    for s in SIGNALS if s not in noisy for i in (1, 2, 3)]
     connections += [Connection(f"controller.I[{i}]", f"plant.I[{i}]") for i in (1, 2, 3)]
-    sources = [ReferenceSource(scenario.make_trajectory()),
-               DisturbanceSource(scenario.make_disturbance())]
+    if scenario.sources == "fmu":  # the same reference and load from the source FMUs
+        components += source_components(scenario, fmu_dir)
+        connections += source_connections()
+        sources = []
+    else:
+        sources = [ReferenceSource(scenario.make_trajectory()),
+                   DisturbanceSource(scenario.make_disturbance())]
     if noisy:  # the noisy signals reach the controller through the noise source instead
         sources.append(SensorNoise([(f"plant.{s}[{i}]", f"controller.{s}[{i}]", sd)
                                     for s, sd in noisy.items() for i in (1, 2, 3)],
                                    scenario.noise_seed))
-    present = {"plant", "controller"} | {s.name for s in sources}
+    present = {c.name for c in components} | {s.name for s in sources}
     coupling = Coupling(kind=scenario.coupling, order=tuple(n for n in ORDER if n in present),
-                        jacobi=scenario.jacobi)
+                        jacobi=scenario.jacobi,
+                        source_instances=SOURCE_INSTANCES if scenario.sources == "fmu" else ())
     return Master(components, connections, sources, coupling, pool=pool)
+
+
+def source_components(scenario: Scenario, fmu_dir: Path = FMU_DIR) -> List[Component]:
+    """The reference and the disturbance of the scenario as the standalone source FMUs
+    (``reference``: Trajectory.fmu, ``disturbance``: Disturbance.fmu, from
+    ``fmu_dir/standalone``), with the parameters that make them the Python sources: the
+    trajectory's and the disturbance's, the plant's link lengths and the controller's phi0
+    for the reach check, and the step the disturbance counts in."""
+    folder = Path(fmu_dir) / STANDALONE_SUBDIR
+    traj = trajectory_fmu.fmu_parameters(scenario.trajectory, dict(scenario.trajectory_params))
+    traj.update({f"l[{i + 1}]": v for i, v in enumerate(_plant_arm(scenario).lengths_m)})
+    if "phi0" in scenario.controller_parameters:
+        traj["phi0"] = scenario.controller_parameters["phi0"]
+    load = disturbance_fmu.fmu_parameters(scenario.disturbance,
+                                          dict(scenario.disturbance_params), scenario.step_s)
+    return [Component("reference", str(folder / STANDALONE_TRAJECTORY_FMU), traj),
+            Component("disturbance", str(folder / STANDALONE_DISTURBANCE_FMU), load)]
+
+
+def source_connections() -> List[Connection]:
+    """What the source FMUs write and read: the reference into the controller, the tip
+    position into the disturbance, its load into the plant (the targets of sources.py)."""
+    return ([Connection(f"reference.{v}", f"controller.{v}") for v in REFERENCE_INPUTS]
+            + [Connection(f"plant.{v}", f"disturbance.{v}") for v in ("x", "y")]
+            + [Connection(f"disturbance.{v}", f"plant.{v}") for v in LOAD_INPUTS])
 
 
 def run_scenario(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None, pool=None,

@@ -20,6 +20,9 @@ from . import disturbances
 
 PAPER_CAMPAIGN = Path(__file__).resolve().parent / "scenarios" / "paper.toml"
 START_CONDITIONS = ("rest", "on_path")
+#: where the reference and the disturbance come from: the master's Python sources
+#: (sources.py) or the standalone source FMUs (Trajectory.fmu, Disturbance.fmu)
+SOURCES = ("python", "fmu")
 DEFAULT_SETTLE_S = 0.1   # the settled error is the max over t >= this, unless settle_s is set
 
 
@@ -45,6 +48,7 @@ class Scenario:
     noise_seed: int = 0
     start: str = "rest"                        # rest | on_path (q0, qd0 on the reference at t=0)
     settle_s: Optional[float] = None           # settled error over t >= settle_s (None: 0.1 s)
+    sources: str = "python"                    # python | fmu (the reference and disturbance)
     controller_name: str = ""                  # the controller entry's name in a campaign
     disturbance_name: str = ""                 # the disturbance entry's name in a campaign
 
@@ -65,6 +69,9 @@ class Scenario:
         if self.start not in START_CONDITIONS:
             raise ScenarioError(f"start = {self.start!r} must be one of "
                                 f"{', '.join(repr(c) for c in START_CONDITIONS)}")
+        if self.sources not in SOURCES:
+            raise ScenarioError(f"sources = {self.sources!r} must be one of "
+                                f"{', '.join(repr(c) for c in SOURCES)}")
         if self.start == "on_path":
             given = sorted(k for k in self.plant_parameters if k.startswith(("q0[", "qd0[")))
             if given:

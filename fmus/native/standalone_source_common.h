@@ -1,0 +1,114 @@
+/*
+ * What the two source models (standalone_trajectory.c, standalone_disturbance.c) share: the
+ * hooks that are the same for a model that is one plain struct with no String variables
+ * (instantiate's table wiring, String refusal, FMU state as a struct copy), and the
+ * communication point of a step (the master's Clock).
+ *
+ * Include after <Model>_variables.h and standalone_common.h, with MODEL_DATA the model's
+ * struct type (its first members `double reals[N_REALS]; fmi2Integer ints[N_INTEGERS];`)
+ * and MODEL_EAGER the eagerOutputs flag.
+ */
+#ifndef AFCAFL_STANDALONE_SOURCE_COMMON_H
+#define AFCAFL_STANDALONE_SOURCE_COMMON_H
+
+typedef struct {
+    FmiInstance *inst;
+    MODEL_DATA d;
+} SourceModel;
+
+/* the number of the communication point t lands on with a fixed step h (rint: Python's
+ * round, half to even), if t is within 1e-6 steps of it (disturbances.steps_of's rule):
+ * 1 and *k, else 0 */
+static int sc_point(double t, double h, long long *k)
+{
+    double n = t / h;
+    double r = rint(n);
+    if (!(fabs(n - r) <= 1e-6 * (fabs(n) > 1.0 ? fabs(n) : 1.0))) return 0;
+    *k = (long long)r;
+    return 1;
+}
+
+static void sc_write_starts(MODEL_DATA *d)
+{
+    memcpy(d->reals, real_starts, sizeof d->reals);
+    for (int i = 0; i < N_INTEGERS; i++) d->ints[i] = int_starts[i];
+}
+
+static void *sc_instantiate(FmiInstance *inst, FmiModelInfo *info)
+{
+    SourceModel *p = calloc(1, sizeof *p);
+    if (!p) {
+        fmi_log(inst, fmi2Error, NULL, "instantiate: out of memory");
+        return NULL;
+    }
+    p->inst = inst;
+    sc_write_starts(&p->d);
+    memset(info, 0, sizeof *info);
+    info->reals = p->d.reals;
+    info->nReals = N_REALS;
+    info->realAccess = real_access;
+    info->realNames = real_names;
+    info->ints = p->d.ints;
+    info->nInts = N_INTEGERS;
+    info->intAccess = int_access;
+    info->intNames = int_names;
+    info->logCategories = log_categories;
+    info->eagerOutputs = MODEL_EAGER;
+    return p;
+}
+
+static void sc_free_model(void *m) { free(m); }
+
+static fmi2Status sc_no_strings(void *m, size_t n)
+{
+    if (n) fmi_log(((SourceModel *)m)->inst, fmi2Error, NULL, "%s has no String variables",
+                   MODEL_IDENTIFIER);
+    return n ? fmi2Error : fmi2OK;
+}
+
+static fmi2Status sc_get_strings(void *m, const fmi2ValueReference vr[], size_t n,
+                                 fmi2String value[])
+{
+    (void)vr; (void)value;
+    return sc_no_strings(m, n);
+}
+
+static fmi2Status sc_set_strings(void *m, const fmi2ValueReference vr[], size_t n,
+                                 const fmi2String value[])
+{
+    (void)vr; (void)value;
+    return sc_no_strings(m, n);
+}
+
+static fmi2Status sc_save_state(void *m, void **blob)
+{
+    SourceModel *p = m;
+    fmi2Status s = sa_save(&p->d, sizeof p->d, blob);
+    if (s != fmi2OK) fmi_log(p->inst, fmi2Error, NULL, "get_state: out of memory");
+    return s;
+}
+
+static fmi2Status sc_restore_state(void *m, const void *blob)
+{
+    SourceModel *p = m;
+    memcpy(&p->d, blob, sizeof p->d);
+    return fmi2OK;
+}
+
+static void sc_free_state(void *blob) { free(blob); }
+
+static fmi2Status sc_serialize(void *m, const void *blob, unsigned char **bytes, size_t *size)
+{
+    SourceModel *p = m;
+    fmi2Status s = sa_serialize(blob, sizeof p->d, bytes, size);
+    if (s != fmi2OK) fmi_log(p->inst, fmi2Error, NULL, "serialize: out of memory");
+    return s;
+}
+
+static fmi2Status sc_deserialize(void *m, const unsigned char *bytes, size_t size, void **blob)
+{
+    SourceModel *p = m;
+    return sa_deserialize(p->inst, bytes, size, sizeof p->d, blob);
+}
+
+#endif
