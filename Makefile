@@ -11,15 +11,17 @@ FMUS   := fmus/build/ThreeLinkArm.fmu fmus/build/AfcaflController.fmu \
           fmus/build/standalone/ThreeLinkArm.fmu fmus/build/standalone/AfcaflController.fmu \
           fmus/build/standalone/Trajectory.fmu fmus/build/standalone/Disturbance.fmu
 
+SSP    := fmus/build/AfcaflArm.ssp
+
 .PHONY: run test fmus bench clean venv
 
-run: $(FMUS)
+run: $(FMUS) $(SSP)
 	$(BIN)/afcafl campaign
 
-test: $(FMUS)
+test: $(FMUS) $(SSP)
 	$(BIN)/python -m pytest -q -n 2 tests
 
-fmus: $(FMUS)
+fmus: $(FMUS) $(SSP)
 
 bench: $(FMUS)
 	$(BIN)/afcafl bench
@@ -37,6 +39,11 @@ $(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics
 $(FMUS) &: $(STAMP) $(FMU_SOURCES)
 	$(BIN)/python -m fmus.build
 	$(BIN)/python -m harness.conformance.crosscheck
+
+# the whole loop as an SSP 1.0 archive of the standalone FMUs (harness/studies/ssp.py)
+$(SSP): $(FMUS) harness/studies/ssp.py harness/experiment/runner.py \
+        harness/experiment/scenarios/paper.toml controller/modes.py
+	$(BIN)/python -m harness.studies.ssp
 
 # the shipped fuzzy systems built into the C controller (the file is committed too)
 controller/native/builtin_systems.c: controller/native/gen_builtin.py controller/data/in_diagonal.fuzzy.json \

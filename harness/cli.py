@@ -55,10 +55,37 @@ def _find(scenarios, scenario: str, controller: str, coupling):
     return hits[0]
 
 
+def cmd_run_ssp(args) -> int:
+    from .engine.ssp import SspError
+    from .experiment.runner import run_ssp
+    if args.scenario is not None or args.controller is not None:
+        raise SystemExit("error: --ssp runs the archive's parameter set (--parameter-set), "
+                         "not --scenario / --controller")
+    coupling = args.coupling or "loose"
+    try:
+        result, summary, system = run_ssp(
+            args.ssp, args.parameter_set, args.step or 1e-4, args.t_end, coupling,
+            jacobi=coupling == "loose" and not args.gauss_seidel,
+            initial_passes=args.initial_passes)
+    except (SspError, ValueError) as e:
+        raise SystemExit(f"error: {e}") from None
+    print(json.dumps(summary.to_dict(), indent=2))
+    print(f"parameter set {system.parameter_set}; the archive has: "
+          + ", ".join(system.parameter_sets))
+    return 0
+
+
 def cmd_run(args) -> int:
     from dataclasses import replace
 
     from tqdm import tqdm
+
+    if args.ssp is not None:
+        return cmd_run_ssp(args)
+    if args.parameter_set is not None:
+        raise SystemExit("error: --parameter-set needs --ssp FILE")
+    if args.scenario is None or args.controller is None:
+        raise SystemExit("error: --scenario and --controller are required (or --ssp FILE)")
 
     from .studies.campaign import paper_scenarios
     from .experiment.runner import run_scenario, save_run
@@ -279,9 +306,10 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run one scenario of the campaign",
                        description="Run one disturbance/controller pair, e.g. "
                        "`afcafl run --scenario pulse --controller afcafl`.")
-    r.add_argument("--scenario", required=True, help="disturbance: none, torque, pulse, spring")
-    r.add_argument("--controller", required=True,
-                   help=f"controller entry: {modes.legend()}")
+    r.add_argument("--scenario", default=None,
+                   help="disturbance: none, torque, pulse, spring (required without --ssp)")
+    r.add_argument("--controller", default=None,
+                   help=f"controller entry: {modes.legend()} (required without --ssp)")
     r.add_argument("--coupling", choices=("strong", "loose"), default=None,
                    help="coupling (default: the first entry of that controller in the file)")
     r.add_argument("--step", type=_positive_step, default=None, help="communication step (s)")
@@ -295,6 +323,16 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--out", type=Path, default=Path("results/runs"), help="output folder")
     r.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help="folder of the built FMUs")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--ssp", type=Path, default=None,
+                   help="run an SSP archive instead (fmus/build/AfcaflArm.ssp): its components, "
+                   "connections and bound parameter set, loose Jacobi coupling by default")
+    r.add_argument("--parameter-set", default=None,
+                   help="with --ssp: the parameter set to apply (default: the bound one)")
+    r.add_argument("--gauss-seidel", action="store_true",
+                   help="with --ssp and loose coupling: Gauss-Seidel order instead of Jacobi")
+    r.add_argument("--initial-passes", type=int, default=1,
+                   help="with --ssp: coupling passes at initialization (libcosim makes 5 for "
+                   "this system: 5 reproduces its run)")
     r.set_defaults(func=cmd_run)
 
     a = sub.add_parser("analyze", help="loop analysis: stability limits and spectral radii")

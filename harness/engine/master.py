@@ -54,12 +54,17 @@ class Coupling:
     # in loose coupling, at initialization and in a Jacobi pass, each has its inputs set and
     # then its outputs passed on before the other connections, as a Source's values are
     source_instances: Tuple[str, ...] = ()
+    # loose coupling: passes at initialization (libcosim makes one per FMU there, which
+    # iterates a loop through direct feedthrough towards its solution at t = 0)
+    initial_passes: int = 1
     tolerance: float = 1e-10             # on the loop residual, relative to 1 + |tear|
     max_iterations: int = 20
 
     def __post_init__(self):
         if self.kind not in ("strong", "loose"):
             raise ValueError(f"coupling must be 'strong' or 'loose', got {self.kind!r}")
+        if not (isinstance(self.initial_passes, int) and self.initial_passes >= 1):
+            raise ValueError(f"initial_passes must be an integer >= 1, got {self.initial_passes!r}")
         if not (self.tolerance > 0 and self.max_iterations >= 1):
             raise ValueError("coupling tolerance must be > 0 and max_iterations >= 1")
 
@@ -464,6 +469,8 @@ class Master:
                 for into, out_of in self._apply_source_instances:
                     into()
                     out_of()
+                for _ in range(self.coupling.initial_passes - 1):
+                    self._loose(clock)
             self._loose(clock)
 
     # --- running -----------------------------------------------------------------------------

@@ -218,18 +218,32 @@ def start_parameters(scenario: Scenario) -> dict:
     return {f"q0[{i + 1}]": v for i, v in enumerate(scenario_start_q(scenario))}
 
 
-def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None) -> Master:
+def arm_components(scenario: Scenario, fmu_dir: Path = FMU_DIR,
+                   standalone: bool = False) -> List[Component]:
+    """The plant and the controller with the scenario's parameters (the Python FMUs in
+    fmu_dir, or with ``standalone`` the standalone C FMUs in fmu_dir/standalone)."""
     # the controller's q, qd inputs come from the plant's outputs at initialization (the
     # master's t = 0 coupling pass), so they start consistent with q0, qd0
     plant_params = {**dict(scenario.plant_parameters), **start_parameters(scenario)}
     controller_params = {"mode": Mode.from_label(scenario.mode).value,
                          **dict(scenario.controller_parameters)}
-    components = [Component("plant", str(Path(fmu_dir) / PLANT_FMU), plant_params),
-                  Component("controller", str(Path(fmu_dir) / CONTROLLER_FMU), controller_params)]
+    folder = Path(fmu_dir) / STANDALONE_SUBDIR if standalone else Path(fmu_dir)
+    return [Component("plant", str(folder / PLANT_FMU), plant_params),
+            Component("controller", str(folder / CONTROLLER_FMU), controller_params)]
+
+
+def arm_connections() -> List[Connection]:
+    """The measurements into the controller and its currents into the plant."""
+    return ([Connection(f"plant.{s}[{i}]", f"controller.{s}[{i}]")
+             for s in SIGNALS for i in (1, 2, 3)]
+            + [Connection(f"controller.I[{i}]", f"plant.I[{i}]") for i in (1, 2, 3)])
+
+
+def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None) -> Master:
+    components = arm_components(scenario, fmu_dir)
     noisy = {s: sd for s, sd in scenario.noise.items() if sd > 0}
-    connections = [Connection(f"plant.{s}[{i}]", f"controller.{s}[{i}]")
-                   for s in SIGNALS if s not in noisy for i in (1, 2, 3)]
-    connections += [Connection(f"controller.I[{i}]", f"plant.I[{i}]") for i in (1, 2, 3)]
+    connections = [c for c in arm_connections()
+                   if c.source.partition(".")[2].partition("[")[0] not in noisy]
     if scenario.sources == "fmu":  # the same reference and load from the source FMUs
         components += source_components(scenario, fmu_dir)
         connections += source_connections()
@@ -335,3 +349,40 @@ def save_run(out_dir: Path, scenario: Scenario, result: RunResult, summary: RunS
         {"scenario": scenario.to_dict(), "summary": summary.to_dict(),
          "versions": versions(fmu_dir)}, indent=2, default=float))
     return folder
+
+
+def run_ssp(path: Path, parameter_set: Optional[str] = None, step_s: float = 1e-4,
+            t_end_s: Optional[float] = None, coupling: str = "loose", jacobi: bool = True,
+            as_sources: bool = False, initial_passes: int = 1, progress=None):
+    """Run the system of an SSP archive (fmus/build/AfcaflArm.ssp or one like it) on the
+    master: its components with the parameter set bound (or ``parameter_set``), its
+    connections, loose Jacobi coupling by default (what libcosim and FMPy's simulate_ssp
+    do); ``as_sources``: the reference and disturbance components coupled as the master's
+    sources are (the same run as the scenario's). Returns (RunResult, RunSummary,
+    SspSystem); a bad archive or parameter set is an SspError before any FMU runs."""
+    import tempfile
+
+    from ..engine.ssp import read_ssp
+    with tempfile.TemporaryDirectory(prefix="afcafl_ssp_") as tmp:
+        system = read_ssp(path, tmp, parameter_set)
+        t_end = t_end_s if t_end_s is not None else (system.stop_s or math.pi)
+        present = {c.name for c in system.components}
+        sources = SOURCE_INSTANCES if as_sources else ()
+        master = Master(system.components, system.connections, (), Coupling(
+            kind=coupling, order=tuple(n for n in ORDER if n in present), jacobi=jacobi,
+            source_instances=tuple(n for n in sources if n in present),
+            initial_passes=initial_passes))
+        monitor = TrackingMonitor()
+        with master:
+            result = master.run(step_s, t_end, RECORD, 10, monitor=monitor, progress=progress)
+    finite = monitor.count > 0
+    summary = RunSummary(
+        scenario=system.parameter_set, controller=Path(path).name,
+        coupling=coupling + (" jacobi" if coupling == "loose" and jacobi else ""),
+        step_s=step_s, max_error_mm=monitor.max_m * 1e3 if finite else None,
+        rms_error_mm=monitor.rms_m * 1e3 if finite else None, diverged=result.diverged,
+        diverged_at_s=result.diverged_at_s,
+        IN_min=monitor.in_min if finite else [None] * 3,
+        IN_max=monitor.in_max if finite else [None] * 3, reason=result.reason,
+        steps=result.steps, wall_s=result.wall_s, run_id=f"ssp-{system.parameter_set}")
+    return result, summary, system
