@@ -207,3 +207,34 @@ def test_a_step_other_than_step_s(tmp_path):
 def test_trajectory_errors(tmp_path, values, what):
     lines = _messages(TRAJ, tmp_path, values)
     assert any(what in line for line in lines), lines
+
+
+@pytest.mark.parametrize("path", [TRAJ, DIST], ids=lambda p: p.stem)
+def test_fmpy_validates_the_source_fmus(path):
+    from fmpy.validation import validate_fmu
+    assert validate_fmu(str(path)) == []
+
+
+def test_disturbance_state_round_trip(tmp_path):
+    """FMU state: the step count is part of it (a pulse restored before its edge fires again)."""
+    d = Driven(DIST, tmp_path)
+    h = 1e-4
+    d.start(disturbance_fmu.fmu_parameters("pulse", {"first_s": 0.001, "width_s": 0.0005,
+                                                      "period_s": 0.002}, h))
+    names = ["F_tip[1]"]
+    for k in range(1, 9):
+        d.fmu.doStep((k - 1) * h, h)
+    state = d.fmu.getFMUstate()
+    seen = []
+    for k in range(9, 20):
+        d.fmu.doStep((k - 1) * h, h)
+        seen.append(d.get(names)[0])
+    d.fmu.setFMUstate(state)
+    again = []
+    for k in range(9, 20):
+        d.fmu.doStep((k - 1) * h, h)
+        again.append(d.get(names)[0])
+    assert seen == again and seen[:2] == [0.0, 100.0] and seen[6] == 0.0
+    d.fmu.freeFMUstate(state)
+    d.fmu.terminate()
+    d.fmu.freeInstance()
