@@ -15,6 +15,7 @@ from typing import Mapping, Optional
 
 from controller.law import Mode
 from controller.trajectory import TRAJECTORIES
+from fmus import disturbance_fmu, trajectory_fmu
 
 from . import disturbances
 
@@ -105,6 +106,10 @@ class Scenario:
         try:
             self.make_disturbance()
             self.make_trajectory()
+            if self.sources == "fmu":  # the source FMUs take every field of these
+                trajectory_fmu.fmu_parameters(self.trajectory, dict(self.trajectory_params))
+                disturbance_fmu.fmu_parameters(self.disturbance, dict(self.disturbance_params),
+                                               self.step_s)
         except (ValueError, TypeError) as e:
             raise ScenarioError(str(e)) from None
 
