@@ -95,15 +95,23 @@ SPECS = (
                    PLANT_PART),
     StandaloneSpec("AfcaflController", "fmus.controller_fmu",
                    "fmus/native/standalone_controller.c", CONTROLLER_PART, FUZZY_FILES),
-    # the closed loop in one FMU (fmus/loop_fmu.py): both parts, the loop solver
+    # the sources of the master as FMUs (issue 13): standalone C only
+    StandaloneSpec("Trajectory", "fmus.trajectory_fmu", "fmus/native/standalone_trajectory.c",
+                   ("fmus/native/standalone_source_common.h", "controller/native/trajectory.c",
+                    "controller/native/trajectory.h")),
+    StandaloneSpec("Disturbance", "fmus.disturbance_fmu",
+                   "fmus/native/standalone_disturbance.c",
+                   ("fmus/native/standalone_source_common.h",)),
+    # the closed loop in one FMU (fmus/loop_fmu.py): both parts, the loop solver, the
+    # reference
     StandaloneSpec("AfcaflArm", "fmus.loop_fmu", "fmus/native/standalone_loop.c",
                    ("fmus/native/standalone_plant.h", "fmus/native/loop_solver.h",
                     "controller/native/trajectory.c", "controller/native/trajectory.h")
                    + CONTROLLER_PART, FUZZY_FILES),
 )
 #: the FMUs' file names in STANDALONE_DIR
-STANDALONE_PLANT_FMU, STANDALONE_CONTROLLER_FMU, STANDALONE_LOOP_FMU = (
-    f"{s.model}.fmu" for s in SPECS)
+(STANDALONE_PLANT_FMU, STANDALONE_CONTROLLER_FMU, STANDALONE_TRAJECTORY_FMU,
+ STANDALONE_DISTURBANCE_FMU, STANDALONE_LOOP_FMU) = (f"{s.model}.fmu" for s in SPECS)
 
 
 class BuildError(RuntimeError):

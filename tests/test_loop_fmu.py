@@ -124,7 +124,7 @@ def runs():
             if (dist, name) == ("none", "pd"):
                 continue
             scenario = campaign_run(dist, name, coupling)
-            result, summary, track = run_tracked(scenario, STANDALONE_DIR)
+            result, summary, track = run_tracked(scenario.with_(fmus="standalone"))
             assert not summary.diverged, summary.reason
             out["master", dist, name] = (summary, track, result)
             out["arm", dist, name] = arm_run(scenario)

@@ -23,18 +23,23 @@ from controller.law import Mode
 from plant.kinematics import augmented_jacobian, inverse_kinematics
 from plant.params import PHI0_RAD, ArmParameters
 
+from fmus import disturbance_fmu, trajectory_fmu
 from fmus.build import BUILD_DIR, CONTROLLER_FMU, PLANT_FMU
+from fmus.standalone import (STANDALONE_DISTURBANCE_FMU, STANDALONE_SUBDIR,
+                             STANDALONE_TRAJECTORY_FMU)
 
 from ..engine.fmu import load
 from ..engine.master import Component, Connection, Coupling, Master, RunResult
 from .flavours import DEFAULT_FLAVOUR, flavour_dir, fmu_paths
 from .scenario import Scenario
-from .sources import DisturbanceSource, ReferenceSource, SensorNoise
+from .sources import (LOAD_INPUTS, REFERENCE_INPUTS, DisturbanceSource, ReferenceSource,
+                      SensorNoise)
 
 FMU_DIR = BUILD_DIR  # the build folder: a flavour's FMUs are in flavours.flavour_dir of it
 DIVERGENCE_BOUND_M = 0.5   # a tip this far from its reference has diverged
 SIGNALS = ("q", "qd", "qdd", "tau")
 ORDER = ("reference", "noise", "controller", "disturbance", "plant")  # loose: Gauss-Seidel
+SOURCE_INSTANCES = ("reference", "disturbance")  # sources = "fmu": coupled as the sources are
 RECORD = (["plant.x", "plant.y", "controller.x_ref", "controller.y_ref"]
           + [f"plant.q[{i}]" for i in (1, 2, 3)] + [f"controller.I[{i}]" for i in (1, 2, 3)]
           + [f"controller.IN[{i}]" for i in (1, 2, 3)]
@@ -215,29 +220,72 @@ def start_parameters(scenario: Scenario) -> dict:
     return {f"q0[{i + 1}]": v for i, v in enumerate(scenario_start_q(scenario))}
 
 
-def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None) -> Master:
+def arm_components(scenario: Scenario, fmu_dir: Path = FMU_DIR) -> List[Component]:
+    """The plant and the controller with the scenario's parameters (the FMUs of its flavour,
+    ``scenario.fmus``, in the build folder fmu_dir)."""
     # the controller's q, qd inputs come from the plant's outputs at initialization (the
     # master's t = 0 coupling pass), so they start consistent with q0, qd0
     plant_params = {**dict(scenario.plant_parameters), **start_parameters(scenario)}
     controller_params = {"mode": Mode.from_label(scenario.mode).value,
                          **dict(scenario.controller_parameters)}
     plant, controller = fmu_paths(scenario.fmus, fmu_dir)
-    components = [Component("plant", str(plant), plant_params),
-                  Component("controller", str(controller), controller_params)]
+    return [Component("plant", str(plant), plant_params),
+            Component("controller", str(controller), controller_params)]
+
+
+def arm_connections() -> List[Connection]:
+    """The measurements into the controller and its currents into the plant."""
+    return ([Connection(f"plant.{s}[{i}]", f"controller.{s}[{i}]")
+             for s in SIGNALS for i in (1, 2, 3)]
+            + [Connection(f"controller.I[{i}]", f"plant.I[{i}]") for i in (1, 2, 3)])
+
+
+def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None) -> Master:
+    components = arm_components(scenario, fmu_dir)
     noisy = {s: sd for s, sd in scenario.noise.items() if sd > 0}
-    connections = [Connection(f"plant.{s}[{i}]", f"controller.{s}[{i}]")
-                   for s in SIGNALS if s not in noisy for i in (1, 2, 3)]
-    connections += [Connection(f"controller.I[{i}]", f"plant.I[{i}]") for i in (1, 2, 3)]
-    sources = [ReferenceSource(scenario.make_trajectory()),
-               DisturbanceSource(scenario.make_disturbance())]
+    connections = [c for c in arm_connections()
+                   if c.source.partition(".")[2].partition("[")[0] not in noisy]
+    if scenario.sources == "fmu":  # the same reference and load from the source FMUs
+        components += source_components(scenario, fmu_dir)
+        connections += source_connections()
+        sources = []
+    else:
+        sources = [ReferenceSource(scenario.make_trajectory()),
+                   DisturbanceSource(scenario.make_disturbance())]
     if noisy:  # the noisy signals reach the controller through the noise source instead
         sources.append(SensorNoise([(f"plant.{s}[{i}]", f"controller.{s}[{i}]", sd)
                                     for s, sd in noisy.items() for i in (1, 2, 3)],
                                    scenario.noise_seed))
-    present = {"plant", "controller"} | {s.name for s in sources}
+    present = {c.name for c in components} | {s.name for s in sources}
     coupling = Coupling(kind=scenario.coupling, order=tuple(n for n in ORDER if n in present),
-                        jacobi=scenario.jacobi)
+                        jacobi=scenario.jacobi,
+                        source_instances=SOURCE_INSTANCES if scenario.sources == "fmu" else ())
     return Master(components, connections, sources, coupling, pool=pool)
+
+
+def source_components(scenario: Scenario, fmu_dir: Path = FMU_DIR) -> List[Component]:
+    """The reference and the disturbance of the scenario as the standalone source FMUs
+    (``reference``: Trajectory.fmu, ``disturbance``: Disturbance.fmu, from
+    ``fmu_dir/standalone``), with the parameters that make them the Python sources: the
+    trajectory's and the disturbance's, the plant's link lengths and the controller's phi0
+    for the reach check, and the step the disturbance counts in."""
+    folder = Path(fmu_dir) / STANDALONE_SUBDIR
+    traj = trajectory_fmu.fmu_parameters(scenario.trajectory, dict(scenario.trajectory_params))
+    traj.update({f"l[{i + 1}]": v for i, v in enumerate(_plant_arm(scenario).lengths_m)})
+    if "phi0" in scenario.controller_parameters:
+        traj["phi0"] = scenario.controller_parameters["phi0"]
+    load = disturbance_fmu.fmu_parameters(scenario.disturbance,
+                                          dict(scenario.disturbance_params), scenario.step_s)
+    return [Component("reference", str(folder / STANDALONE_TRAJECTORY_FMU), traj),
+            Component("disturbance", str(folder / STANDALONE_DISTURBANCE_FMU), load)]
+
+
+def source_connections() -> List[Connection]:
+    """What the source FMUs write and read: the reference into the controller, the tip
+    position into the disturbance, its load into the plant (the targets of sources.py)."""
+    return ([Connection(f"reference.{v}", f"controller.{v}") for v in REFERENCE_INPUTS]
+            + [Connection(f"plant.{v}", f"disturbance.{v}") for v in ("x", "y")]
+            + [Connection(f"disturbance.{v}", f"plant.{v}") for v in LOAD_INPUTS])
 
 
 def run_scenario(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None, pool=None,
@@ -310,3 +358,40 @@ def save_run(out_dir: Path, scenario: Scenario, result: RunResult, summary: RunS
         {"scenario": scenario.to_dict(), "summary": summary.to_dict(),
          "versions": versions(fmu_dir, scenario.fmus)}, indent=2, default=float))
     return folder
+
+
+def run_ssp(path: Path, parameter_set: Optional[str] = None, step_s: float = 1e-4,
+            t_end_s: Optional[float] = None, coupling: str = "loose", jacobi: bool = True,
+            as_sources: bool = False, initial_passes: int = 1, progress=None):
+    """Run the system of an SSP archive (fmus/build/AfcaflArm.ssp or one like it) on the
+    master: its components with the parameter set bound (or ``parameter_set``), its
+    connections, loose Jacobi coupling by default (what libcosim and FMPy's simulate_ssp
+    do); ``as_sources``: the reference and disturbance components coupled as the master's
+    sources are (the same run as the scenario's). Returns (RunResult, RunSummary,
+    SspSystem); a bad archive or parameter set is an SspError before any FMU runs."""
+    import tempfile
+
+    from ..engine.ssp import read_ssp
+    with tempfile.TemporaryDirectory(prefix="afcafl_ssp_") as tmp:
+        system = read_ssp(path, tmp, parameter_set)
+        t_end = t_end_s if t_end_s is not None else (system.stop_s or math.pi)
+        present = {c.name for c in system.components}
+        sources = SOURCE_INSTANCES if as_sources else ()
+        master = Master(system.components, system.connections, (), Coupling(
+            kind=coupling, order=tuple(n for n in ORDER if n in present), jacobi=jacobi,
+            source_instances=tuple(n for n in sources if n in present),
+            initial_passes=initial_passes))
+        monitor = TrackingMonitor()
+        with master:
+            result = master.run(step_s, t_end, RECORD, 10, monitor=monitor, progress=progress)
+    finite = monitor.count > 0
+    summary = RunSummary(
+        scenario=system.parameter_set, controller=Path(path).name,
+        coupling=coupling + (" jacobi" if coupling == "loose" and jacobi else ""),
+        step_s=step_s, max_error_mm=monitor.max_m * 1e3 if finite else None,
+        rms_error_mm=monitor.rms_m * 1e3 if finite else None, diverged=result.diverged,
+        diverged_at_s=result.diverged_at_s,
+        IN_min=monitor.in_min if finite else [None] * 3,
+        IN_max=monitor.in_max if finite else [None] * 3, reason=result.reason,
+        steps=result.steps, wall_s=result.wall_s, run_id=f"ssp-{system.parameter_set}")
+    return result, summary, system
