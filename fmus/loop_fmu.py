@@ -10,21 +10,22 @@ controller's state advances (afc_advance), as AfcaflController's doStep.
 This module declares the variables only (there is no Python FMU of it): the model
 description and the C tables (AfcaflArm_variables.h) are written from them by
 fmus/standalone.py; the C model is fmus/native/standalone_loop.c. The variables are the
-plant's and the controller's own ``Var`` records (same names, units, starts, descriptions),
-with the ModelStructure fields that must differ in a closed loop replaced; only the
-reference circle's, the tracking error's and the loop solver's are new.
+plant's, the controller's and the Trajectory FMU's own ``Var`` records (same names, units,
+starts, descriptions but the circle's), with the ModelStructure fields that must differ in a
+closed loop replaced; only the tracking error, the loop statistics and the loop solver's
+parameters are new.
 """
 import dataclasses
 
-from controller.trajectory import Circle
 from fmus.controller_fmu import AfcaflController
 from fmus.framework import FmuModel, Var
 from fmus.plant_fmu import ThreeLinkArm
+from fmus.trajectory_fmu import Trajectory
 
 VERSION = "0.1.0"
 PLANT = {v.name: v for v in ThreeLinkArm.VARIABLES}
 CONTROLLER = {v.name: v for v in AfcaflController.VARIABLES}
-CIRCLE = Circle()
+TRAJECTORY = {v.name: v for v in Trajectory.VARIABLES}
 #: the strong master's loop tolerance and iteration limit (harness.engine.master.Coupling's
 #: defaults: the FMU glue may not import the harness, tests/test_loop_fmu.py holds them equal)
 LOOP_TOLERANCE, LOOP_MAX_ITERATIONS = 1e-10, 20
@@ -82,13 +83,13 @@ class AfcaflArm(FmuModel):
             "and the control law) in the loop solves of the steps taken", type="Integer"),
         *(PLANT[n] for n in PLANT_PARAMETERS),
         *(CONTROLLER[n] for n in CONTROLLER_PARAMETERS),
-        Var("center", "parameter", "centre of the reference circle", declared_type="Length",
-            size=2, start=CIRCLE.center_m),
-        Var("radius", "parameter", "radius of the reference circle", declared_type="Length",
-            start=CIRCLE.radius_m, min=0.0),
-        Var("speed", "parameter", "tangential speed on the reference circle (counter-"
-            "clockwise from the start point centre + (radius, 0) at t = 0)",
-            declared_type="Velocity", start=CIRCLE.speed_m_s),
+        # the Trajectory FMU's circle (its line and figure8 are not offered here)
+        dataclasses.replace(TRAJECTORY["center"], description="reference circle: centre, x "
+                            "and y"),
+        dataclasses.replace(TRAJECTORY["radius"], description="reference circle: radius"),
+        dataclasses.replace(TRAJECTORY["speed"], description="reference circle: tangential "
+                            "speed (sign: direction; from the start point centre + (radius, "
+                            "0) at t = 0)"),
         Var("loop_tolerance", "parameter", "the algebraic loop is solved when its residual "
             "|I(u) - u| <= loop_tolerance (1 + |u|) (max norms, A)", declared_type="Gain",
             start=LOOP_TOLERANCE, min=0.0),
