@@ -35,6 +35,7 @@ from fmpy.validation import validate_fmu
 from controller.modes import Mode
 from fmus.build import (BUILD_DIR, CONTROLLER_FMU, PLANT_FMU, STANDALONE_CONTROLLER_FMU,
                         STANDALONE_DIR, STANDALONE_LOOP_FMU, STANDALONE_PLANT_FMU)
+from fmus.standalone import STANDALONE_TRAJECTORY_FMU
 from harness.engine.clock import Clock
 from harness.engine.fmu import FmuError, Instance
 from harness.engine.master import Coupling
@@ -221,6 +222,12 @@ def test_the_variables_are_the_plants_and_the_controllers():
                 == (o.type, o.unit, o.start, o.min, o.max, o.description, o.variability), name
             shared += 1
     assert shared >= 35, shared
+    traj = {v.name: v for v in read_model_description(
+        str(STANDALONE_DIR / STANDALONE_TRAJECTORY_FMU)).modelVariables}
+    for name in ("center[1]", "center[2]", "radius", "speed"):  # the Trajectory FMU's circle
+        v, o = arm[name], traj[name]
+        assert (v.type, v.unit, v.start, v.min, v.max, v.causality, v.variability) == \
+            (o.type, o.unit, o.start, o.min, o.max, o.causality, o.variability), name
     assert [n for n in INPUTS] == [n for n, v in arm.items() if v.causality == "input"]
     for name in OUTPUTS + ["loop_iterations", "loop_evaluations"]:
         assert arm[name].causality == "output", name
