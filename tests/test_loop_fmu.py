@@ -187,8 +187,8 @@ def test_loop_iterations_per_point_are_the_masters(runs):
     """The same quasi-Newton solve: one or two Broyden updates per point after the start.
     The count is sensitive to rounding (whether a residual lands just above or below
     1e-10 (1 + |u|)): measured, a reference time one ulp off moves AfcaflArm's from 1.048 to
-    1.144 per point over the run, and the master's moves by 1 % with PYTHONHASHSEED (the order
-    of the torn connections); hence 15 %."""
+    1.144 per point over the run (the master: 1.047), and the master's moved by 1 % with
+    PYTHONHASHSEED while its torn connections came in a set's order; hence 15 %."""
     _, _, result = runs["master", "pulse", "afcafl"]
     arm = runs["arm", "pulse", "afcafl"]
     steps = len(arm) - 1
