@@ -21,6 +21,28 @@
 
 #define SA_MESSAGE_SIZE 2048
 
+/* What the layer is told of a model's buffers: its generated tables, the same for every
+ * standalone model (eager: do_step leaves the new point's outputs in the buffers) */
+static void sa_model_info(FmiModelInfo *info, double *reals, fmi2Integer *ints, int eager)
+{
+    memset(info, 0, sizeof *info);
+    info->reals = reals;
+    info->nReals = N_REALS;
+    info->realAccess = real_access;
+    info->realNames = real_names;
+    info->ints = ints;
+    info->nInts = N_INTEGERS;
+    info->intAccess = int_access;
+    info->intNames = int_names;
+#if N_STRINGS > 0
+    info->nStrings = N_STRINGS;
+    info->stringAccess = str_access;
+    info->stringNames = str_names;
+#endif
+    info->logCategories = log_categories;
+    info->eagerOutputs = eager;
+}
+
 /* Python's repr of a float: 0.1, 800.0, 1e-05, 1e+16, inf, -inf, nan */
 static void sa_repr(double v, char *out, size_t size)
 {

@@ -147,21 +147,7 @@ static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo 
     c->inst = inst;
     write_starts(&c->d);
     clear_state(c);
-    memset(info, 0, sizeof *info);
-    info->reals = c->d.reals;
-    info->nReals = N_REALS;
-    info->realAccess = real_access;
-    info->realNames = real_names;
-    info->ints = c->d.ints;
-    info->nInts = N_INTEGERS;
-    info->intAccess = int_access;
-    info->intNames = int_names;
-    info->nStrings = N_STRINGS;
-    info->stringAccess = str_access;
-    info->stringNames = str_names;
-    info->nBooleans = 0;
-    info->logCategories = log_categories;
-    info->eagerOutputs = 0;  /* the inputs always change before the outputs are read */
+    sa_model_info(info, c->d.reals, c->d.ints, 0);  /* the inputs always change before the outputs are read */
     return c;
 }
 

@@ -329,21 +329,7 @@ static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo 
     m->inst = inst;
     write_starts(&m->d);
     clear_state(m);
-    memset(info, 0, sizeof *info);
-    info->reals = m->d.reals;
-    info->nReals = N_REALS;
-    info->realAccess = real_access;
-    info->realNames = real_names;
-    info->ints = m->d.ints;
-    info->nInts = N_INTEGERS;
-    info->intAccess = int_access;
-    info->intNames = int_names;
-    info->nStrings = N_STRINGS;
-    info->stringAccess = str_access;
-    info->stringNames = str_names;
-    info->nBooleans = 0;
-    info->logCategories = log_categories;
-    info->eagerOutputs = 0;  /* the outputs need the inputs of the new point */
+    sa_model_info(info, m->d.reals, m->d.ints, 0);  /* the outputs need the inputs of the new point */
     return m;
 }
 

@@ -120,19 +120,7 @@ static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo 
     p->inst = inst;
     write_starts(&p->d);
     clear_state(&p->d);
-    memset(info, 0, sizeof *info);
-    info->reals = p->d.reals;
-    info->nReals = N_REALS;
-    info->realAccess = real_access;
-    info->realNames = real_names;
-    info->ints = p->d.ints;
-    info->nInts = N_INTEGERS;
-    info->intAccess = int_access;
-    info->intNames = int_names;
-    info->nStrings = 0;
-    info->nBooleans = 0;
-    info->logCategories = log_categories;
-    info->eagerOutputs = 1;  /* a master reads q, qd and the tip after every step */
+    sa_model_info(info, p->d.reals, p->d.ints, 1);  /* a master reads q, qd and the tip after every step */
     return p;
 }
 

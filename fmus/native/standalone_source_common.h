@@ -43,17 +43,7 @@ static void *sc_instantiate(FmiInstance *inst, FmiModelInfo *info)
     }
     p->inst = inst;
     sc_write_starts(&p->d);
-    memset(info, 0, sizeof *info);
-    info->reals = p->d.reals;
-    info->nReals = N_REALS;
-    info->realAccess = real_access;
-    info->realNames = real_names;
-    info->ints = p->d.ints;
-    info->nInts = N_INTEGERS;
-    info->intAccess = int_access;
-    info->intNames = int_names;
-    info->logCategories = log_categories;
-    info->eagerOutputs = MODEL_EAGER;
+    sa_model_info(info, p->d.reals, p->d.ints, MODEL_EAGER);
     return p;
 }
 
