@@ -6,7 +6,9 @@
  *
  * Include after <Model>_variables.h and standalone_common.h, with MODEL_DATA the model's
  * struct type (its first members `double reals[N_REALS]; fmi2Integer ints[N_INTEGERS];`)
- * and MODEL_EAGER the eagerOutputs flag.
+ * and MODEL_EAGER the eagerOutputs flag. The model defines initialize (validate the
+ * parameters, set the state from them) and compute_outputs (write the outputs); the
+ * initialization and refresh hooks here call them.
  */
 #ifndef AFCAFL_STANDALONE_SOURCE_COMMON_H
 #define AFCAFL_STANDALONE_SOURCE_COMMON_H
@@ -15,6 +17,32 @@ typedef struct {
     FmiInstance *inst;
     MODEL_DATA d;
 } SourceModel;
+
+static fmi2Status initialize(SourceModel *p, const char *hook);
+static fmi2Status compute_outputs(SourceModel *p);
+
+/* initialize on entering and on exiting initialization mode, the outputs after it */
+static fmi2Status sc_enter_initialization(void *m)
+{
+    return initialize(m, "enter_initialization");
+}
+
+static fmi2Status sc_exit_initialization(void *m)
+{
+    fmi2Status s = initialize(m, "exit_initialization");
+    return s != fmi2OK ? s : compute_outputs(m);
+}
+
+/* in initialization mode the parameters may have changed: validate them again */
+static fmi2Status sc_refresh(void *m)
+{
+    SourceModel *p = m;
+    if (fmi_in_initialization(p->inst)) {
+        fmi2Status s = initialize(p, "refresh");
+        if (s != fmi2OK) return s;
+    }
+    return compute_outputs(p);
+}
 
 /* the number of the communication point t lands on with a fixed step h (rint: Python's
  * round, half to even), if t is within 1e-6 steps of it (disturbances.steps_of's rule):

@@ -117,27 +117,6 @@ static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo 
     return p;
 }
 
-static fmi2Status enter_initialization(void *m)
-{
-    return initialize(m, "enter_initialization");
-}
-
-static fmi2Status exit_initialization(void *m)
-{
-    fmi2Status s = initialize(m, "exit_initialization");
-    return s != fmi2OK ? s : compute_outputs(m);
-}
-
-static fmi2Status refresh(void *m)
-{
-    SourceModel *p = m;
-    if (fmi_in_initialization(p->inst)) {
-        fmi2Status s = initialize(p, "refresh");
-        if (s != fmi2OK) return s;
-    }
-    return compute_outputs(p);
-}
-
 static fmi2Status do_step(void *m, double t, double h)
 {
     SourceModel *p = m;
@@ -159,9 +138,9 @@ const FmiModelHooks fmi_model_hooks = {
     .instantiate = instantiate,
     .free_model = sc_free_model,
     .setup_experiment = NULL,
-    .enter_initialization = enter_initialization,
-    .exit_initialization = exit_initialization,
-    .refresh = refresh,
+    .enter_initialization = sc_enter_initialization,
+    .exit_initialization = sc_exit_initialization,
+    .refresh = sc_refresh,
     .do_step = do_step,
     .terminate = NULL,
     .reset = reset,
