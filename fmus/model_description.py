@@ -33,7 +33,11 @@ def model_description(cls, instance=None, guid: Optional[str] = None,
     model (the standalone C FMUs, fmus/standalone.py) passes its own ``guid`` and
     ``generation_tool`` and the C ``source_files`` (paths under sources/), listed in
     ``<SourceFiles>`` inside ``<CoSimulation>``; the variables are the same. ``instance`` is
-    not read: the declarations hold every start value (fmus/standalone.py still passes one)."""
+    not read: the declarations hold every start value. A class with a ``MODEL_EXCHANGE``
+    (fmus/standalone.py's ModelExchange: its continuous states) gets ``<ModelExchange>``
+    beside ``<CoSimulation>`` (one binary serves both), the ``derivative`` attributes and
+    ``<Derivatives>``."""
+    me = getattr(cls, "MODEL_EXCHANGE", None)
     now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     root = Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": cls.MODEL_NAME, "guid": guid or cls.guid_text(),
@@ -41,15 +45,23 @@ def model_description(cls, instance=None, guid: Optional[str] = None,
         "license": cls.LICENSE, "generationTool": generation_tool,
         "generationDateAndTime": now.replace("+00:00", "Z"),
         "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
-    SubElement(root, "CoSimulation", {
-        "modelIdentifier": cls.MODEL_NAME, "needsExecutionTool": "false",
-        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
-        "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false",
-        "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
-        "canSerializeFMUstate": "true", "providesDirectionalDerivative": "false"})
-    if source_files:
-        files = SubElement(root.find("CoSimulation"), "SourceFiles")
+    common = {"modelIdentifier": cls.MODEL_NAME, "needsExecutionTool": "false",
+              "canBeInstantiatedOnlyOncePerProcess": "false",
+              "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "true",
+              "canSerializeFMUstate": "true"}
+    interfaces = []
+    if me is not None:  # the schema's order: ModelExchange before CoSimulation
+        # the directional derivatives: central differences of the layer over the model's
+        # states and inputs
+        interfaces.append(SubElement(root, "ModelExchange", {
+            **common, "completedIntegratorStepNotNeeded": "true",
+            "providesDirectionalDerivative": "true"}))
+    interfaces.append(SubElement(root, "CoSimulation", {
+        **common, "canHandleVariableCommunicationStepSize": "true",
+        "canInterpolateInputs": "false", "maxOutputDerivativeOrder": "0",
+        "canRunAsynchronuously": "false", "providesDirectionalDerivative": "false"}))
+    for interface in interfaces if source_files else ():
+        files = SubElement(interface, "SourceFiles")
         for name in source_files:
             SubElement(files, "File", {"name": name})
 
@@ -61,9 +73,20 @@ def model_description(cls, instance=None, guid: Optional[str] = None,
     SubElement(root, "DefaultExperiment",
                {"startTime": _fmt(float(start)), "stopTime": _fmt(float(stop)),
                 "stepSize": _fmt(float(step))})
-    index = _model_variables(root, cls)
-    _model_structure(root, cls, index)
+    index = _model_variables(root, cls, _derivatives(cls, me))
+    _model_structure(root, cls, index, me)
     return root
+
+
+def _derivatives(cls, me) -> Dict[str, str]:
+    """Model Exchange: each derivative's scalar name -> its state's."""
+    if me is None:
+        return {}
+    slots, out = cls.slots(), {}
+    for state in me.states:
+        out.update(zip(slots[me.derivative_of(state)].var.element_names(),
+                       slots[state].var.element_names()))
+    return out
 
 
 def _units_and_types(root: Element, cls) -> None:
@@ -81,8 +104,9 @@ def _units_and_types(root: Element, cls) -> None:
                    {"quantity": quantity, "unit": unit})
 
 
-def _model_variables(root: Element, cls) -> Dict[str, int]:
-    """ModelVariables; returns scalar name -> its 1-based ScalarVariable index."""
+def _model_variables(root: Element, cls, derivatives: Dict[str, str]) -> Dict[str, int]:
+    """ModelVariables (``derivatives``: derivative scalar -> its state's, declared before
+    it); returns scalar name -> its 1-based ScalarVariable index."""
     slots = cls.slots()
     index: Dict[str, int] = {}
     mv = SubElement(root, "ModelVariables")
@@ -102,6 +126,8 @@ def _model_variables(root: Element, cls) -> Dict[str, int]:
                 tattrs["declaredType"] = v.declared_type
             if v.type == "Real" and v.declared_type:
                 tattrs["unit"] = REAL_TYPES[v.declared_type][1]
+            if name in derivatives:
+                tattrs["derivative"] = str(index[derivatives[name]])
             lo, hi = v.bounds()
             if lo is not None:
                 tattrs["min"] = _fmt(lo)
@@ -126,8 +152,9 @@ def _element_dependencies(slots, v: Var, k: int, names: Sequence[str]) -> List[s
     return out
 
 
-def _model_structure(root: Element, cls, index: Dict[str, int]) -> None:
-    """ModelStructure: Outputs and InitialUnknowns with their true dependencies."""
+def _model_structure(root: Element, cls, index: Dict[str, int], me=None) -> None:
+    """ModelStructure: Outputs, Derivatives (Model Exchange) and InitialUnknowns with their
+    true dependencies."""
     slots = cls.slots()
 
     def deps(v: Var, k: int, names: Sequence[str]):
@@ -136,6 +163,7 @@ def _model_structure(root: Element, cls, index: Dict[str, int]) -> None:
 
     structure = SubElement(root, "ModelStructure")
     outputs = SubElement(structure, "Outputs")
+    derivatives = SubElement(structure, "Derivatives") if me is not None else None
     initial = SubElement(structure, "InitialUnknowns")
     for s in slots.values():
         v = s.var
@@ -144,10 +172,20 @@ def _model_structure(root: Element, cls, index: Dict[str, int]) -> None:
         for k, name in enumerate(v.element_names()):
             SubElement(outputs, "Unknown", {"index": str(index[name]),
                                             "dependencies": deps(v, k, v.depends_on)})
+    # Model Exchange: the states' derivatives (on states and inputs), in the states' order;
+    # they and the states computed at initialization are initial unknowns too
+    me_unknowns = set()
+    for state in me.states if me is not None else ():
+        v = slots[me.derivative_of(state)].var
+        for k, name in enumerate(v.element_names()):
+            SubElement(derivatives, "Unknown", {"index": str(index[name]),
+                                                "dependencies": deps(v, k, v.depends_on)})
+        me_unknowns |= {state, me.derivative_of(state)}
     for s in slots.values():
         v = s.var
         if v.causality == "output" and v.resolved_initial in ("approx", "calculated") or \
-                v.causality == "calculatedParameter":
+                v.causality == "calculatedParameter" or \
+                (v.name in me_unknowns and v.resolved_initial != "exact"):
             for k, name in enumerate(v.element_names()):
                 SubElement(initial, "Unknown", {"index": str(index[name]),
                                                 "dependencies": deps(v, k, v.init_depends_on)})

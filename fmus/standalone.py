@@ -38,9 +38,10 @@ import xml.etree.ElementTree as ET
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 from fmus.platforms import PLATFORMS, Platform, PlatformError, compile_library
+from fmus.variables import Var
 
 ROOT = Path(__file__).resolve().parent.parent
 HERE = ROOT / "fmus"
@@ -63,11 +64,28 @@ RESOURCE_DATA = "afcafl/controller/data"   # under resources/
 
 
 @dataclass(frozen=True)
+class ModelExchange:
+    """A standalone model's Model Exchange side, in the same FMU as its Co-Simulation one:
+    its continuous states (vector variables, in the order of the C model's state arrays),
+    their derivatives (``der(x)`` of the same size, each ``der(x[i])`` declaring
+    ``derivative=`` the index of ``x[i]``) and the variables only this build declares (the
+    states that are no output, the derivatives, their parameters), appended after the
+    Python model's own so that no value reference moves."""
+
+    states: Tuple[str, ...]
+    variables: Tuple[Var, ...]
+
+    def derivative_of(self, state: str) -> str:
+        return f"der({state})"
+
+
+@dataclass(frozen=True)
 class StandaloneSpec:
     model: str                  # modelIdentifier, the Python class's name
     module: str                 # the Python module that defines its variables
     kernels: Tuple[str, ...]    # the C files and headers it needs (repository paths)
     data: Tuple[str, ...] = ()  # files of controller/data shipped under resources/
+    model_exchange: Optional[ModelExchange] = None  # None: Co-Simulation only
 
     @property
     def model_file(self) -> str:
@@ -75,8 +93,15 @@ class StandaloneSpec:
         return f"{MODELS}/{self.model}.c"
 
     def python_class(self):
+        """The Python model class, with a Model Exchange side's variables appended (a
+        subclass of the same name: the FMU's variables and GUID are this build's)."""
         import importlib
-        return getattr(importlib.import_module(self.module), self.model)
+        cls = getattr(importlib.import_module(self.module), self.model)
+        me = self.model_exchange
+        if me is None:
+            return cls
+        return type(cls.__name__, (cls,), {"VARIABLES": cls.VARIABLES + me.variables,
+                                           "MODEL_EXCHANGE": me, "__module__": cls.__module__})
 
     def files(self) -> List[str]:
         """Every file of sources/ but the generated header, as paths under sources/ (each at
@@ -99,8 +124,49 @@ SOURCE_PART = (f"{PARTS}/source_model.c", f"{PARTS}/source_model.h")
 TRAJECTORY_C = ("controller/native/trajectory.c", "controller/native/trajectory.h")
 #: the shipped systems under resources/ (the C reader takes .fis alone)
 FUZZY_FILES = ("in_diagonal.fis", "in_full.fis")
+#: the arm's continuous states in Model Exchange: q, qd and the lagged motor current i_a
+#: (the actuator lag's state; constant 0 without a lag), with their derivatives
+ARM_STATES = ("q", "qd", "i_a")
+_ARM_INPUTS = ("tau_d", "F_tip")
+_ARM_PARAMETERS = ("l", "m", "m_payload", "Kt", "q0", "qd0", "tau_a")
+
+
+def _arm_state_variables(current_inputs: Tuple[str, ...], qd_is_output: bool) -> Tuple[Var, ...]:
+    """The Model Exchange variables of a model with the arm's states: i_a (and qd where it
+    is no output), der(q), der(qd), der(i_a). ``current_inputs``: the inputs that drive the
+    motors directly (ThreeLinkArm's I; none for the closed loop, whose current is a
+    discrete state held between samples)."""
+    lag = "the actual motor current of the actuator lag (tau_a > 0: di_a/dt = (I - i_a)/tau_a " \
+          "from 0; tau_a = 0: constant 0, unused: the current is the command)"
+    out = []
+    if not qd_is_output:
+        out.append(Var("qd", "local", "joint velocity", declared_type="AngularVelocity",
+                       size=3, init_depends_on=("qd0",), elementwise=True))
+    out += [
+        Var("i_a", "local", lag, declared_type="Current", size=3),
+        Var("der(q)", "local", "derivative of the joint angle", declared_type="AngularVelocity",
+            size=3, depends_on=("qd",), init_depends_on=("qd0",), elementwise=True),
+        Var("der(qd)", "local", "derivative of the joint velocity (the joint acceleration)",
+            declared_type="AngularAcceleration", size=3,
+            depends_on=("q", "qd", "i_a") + current_inputs + _ARM_INPUTS,
+            init_depends_on=current_inputs + _ARM_INPUTS + _ARM_PARAMETERS),
+        Var("der(i_a)", "local", "derivative of the actual motor current",
+            declared_type="CurrentRate", size=3, depends_on=("i_a",) + current_inputs,
+            init_depends_on=current_inputs + ("tau_a",)),
+    ]
+    return tuple(out)
+
+
+PLANT_ME = ModelExchange(ARM_STATES, _arm_state_variables(("I",), qd_is_output=True))
+#: the closed loop's sampled controller in Model Exchange: it runs at time events every Ts
+#: (its output held between them), where Co-Simulation runs it at every communication point
+LOOP_ME = ModelExchange(ARM_STATES, _arm_state_variables((), qd_is_output=False) + (
+    Var("Ts", "parameter", "sample period of the controller in Model Exchange (time events "
+        "at k Ts, the current held between them; Co-Simulation samples at every "
+        "communication point)", declared_type="Time", start=1e-4, min=0.0),))
+
 SPECS = (
-    StandaloneSpec("ThreeLinkArm", "fmus.plant_fmu", PLANT_PART),
+    StandaloneSpec("ThreeLinkArm", "fmus.plant_fmu", PLANT_PART, model_exchange=PLANT_ME),
     StandaloneSpec("AfcaflController", "fmus.controller_fmu", CONTROLLER_PART, FUZZY_FILES),
     # the sources of the master as FMUs (issue 13): standalone C only
     StandaloneSpec("Trajectory", "fmus.trajectory_fmu", SOURCE_PART + TRAJECTORY_C),
@@ -109,7 +175,7 @@ SPECS = (
     # reference
     StandaloneSpec("AfcaflArm", "fmus.loop_fmu",
                    PLANT_PART + (f"{PARTS}/loop_solver.c", f"{PARTS}/loop_solver.h")
-                   + TRAJECTORY_C + CONTROLLER_PART, FUZZY_FILES),
+                   + TRAJECTORY_C + CONTROLLER_PART, FUZZY_FILES, model_exchange=LOOP_ME),
 )
 #: the FMUs' file names in STANDALONE_DIR
 (STANDALONE_PLANT_FMU, STANDALONE_CONTROLLER_FMU, STANDALONE_TRAJECTORY_FMU,
@@ -163,7 +229,8 @@ def _rows(items: Sequence[str], indent: str = "    ", numbered: bool = True) -> 
 def header(cls) -> str:
     """The C tables of an FmuModel class (see the module's docstring)."""
     return "".join(_preamble(cls) + _value_references(cls) + _variable_tables(cls)
-                   + _bounds(cls) + _choices(cls) + _log_categories(cls) + _model_info(cls))
+                   + _bounds(cls) + _choices(cls) + _log_categories(cls) + _states(cls)
+                   + _model_info(cls))
 
 
 def _preamble(cls) -> List[str]:
@@ -270,6 +337,23 @@ def _log_categories(cls) -> List[str]:
             f"AFCAFL_TABLE char *const log_categories[] = {{\n{_rows(names, numbered=False)}}};\n"]
 
 
+def _states(cls) -> List[str]:
+    """Model Exchange: the continuous states' and their derivatives' value references, in
+    the order of the model's state arrays."""
+    me = getattr(cls, "MODEL_EXCHANGE", None)
+    if me is None:
+        return []
+    slots = cls.slots()
+    states = [slots[n].first + k for n in me.states for k in range(slots[n].var.size)]
+    derivatives = [slots[me.derivative_of(n)].first + k for n in me.states
+                   for k in range(slots[n].var.size)]
+    return ["\n/* Model Exchange: the continuous states and their derivatives, by state */\n"
+            f"#define N_STATES {len(states)}\n"
+            f"AFCAFL_TABLE unsigned int state_refs[] = {{\n{_rows(map(str, states))}}};\n"
+            f"AFCAFL_TABLE unsigned int derivative_refs[] = {{\n"
+            f"{_rows(map(str, derivatives))}}};\n"]
+
+
 def _model_info(cls) -> List[str]:
     """The tables as the layer reads them: FmiModelInfo's fields (a model writes
     ``static const FmiModelInfo tables = {MODEL_INFO_TABLES};``), and the end of the header."""
@@ -282,6 +366,9 @@ def _model_info(cls) -> List[str]:
         fields += ["nStrings = N_STRINGS", "stringAccess = str_access",
                    "stringNames = str_names"]
     fields.append("logCategories = log_categories")
+    if getattr(cls, "MODEL_EXCHANGE", None) is not None:
+        fields += ["nStates = N_STATES", "stateRefs = state_refs",
+                   "derivativeRefs = derivative_refs"]
     lines = "".join(f" \\\n    .{f}," for f in fields)
     return ["\n/* the tables above as the layer reads them (fmi2_layer.h, FmiModelInfo) */\n"
             f"#define MODEL_INFO_TABLES{lines[:-1]}\n", "\n#endif\n"]
@@ -305,10 +392,8 @@ def model_description(cls, source_files: Sequence[str]) -> bytes:
     """The Python FMU's model description with this build's GUID, generationTool and
     <SourceFiles>."""
     from fmus.model_description import model_description as describe
-    with tempfile.TemporaryDirectory(prefix="afcafl_md_") as tmp:
-        instance = cls(instance_name="standalone-build", resources=tmp)
-        root = describe(cls, instance, guid=cls.guid_text(FLAVOUR),
-                        generation_tool=GENERATION_TOOL, source_files=source_files)
+    root = describe(cls, guid=cls.guid_text(FLAVOUR), generation_tool=GENERATION_TOOL,
+                    source_files=source_files)
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 

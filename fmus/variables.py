@@ -42,6 +42,7 @@ UNITS: Dict[str, Dict[str, int]] = {
     "kg": {"kg": 1},
     "kg.m2": {"kg": 1, "m": 2},
     "A": {"A": 1},
+    "A/s": {"A": 1, "s": -1},
     "N": {"kg": 1, "m": 1, "s": -2},
     "N.m": {"kg": 1, "m": 2, "s": -2},
     "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
@@ -63,6 +64,7 @@ REAL_TYPES: Dict[str, Tuple[str, str]] = {
     "Mass": ("Mass", "kg"),
     "Inertia": ("MomentOfInertia", "kg.m2"),
     "Current": ("ElectricCurrent", "A"),
+    "CurrentRate": ("ElectricCurrentRate", "A/s"),
     "Force": ("Force", "N"),
     "Torque": ("Torque", "N.m"),
     "TorqueConstant": ("TorqueConstant", "N.m/A"),
@@ -147,6 +149,8 @@ class Var:
     def element_names(self):
         if self.size == 1:
             return [self.name]
+        if self.name.startswith("der(") and self.name.endswith(")"):  # der(x[1]) .. der(x[n])
+            return [f"der({self.name[4:-1]}[{i}])" for i in range(1, self.size + 1)]
         return [f"{self.name}[{i}]" for i in range(1, self.size + 1)]
 
     def starts(self):

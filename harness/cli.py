@@ -179,6 +179,8 @@ def cmd_run(args) -> int:
     from dataclasses import replace
 
     if args.ssp is not None:
+        if args.interface != "cs":
+            raise BadInput("--ssp runs the archive in Co-Simulation: not with --interface me")
         return cmd_run_ssp(args)
     for given, option in ((args.parameter_set is not None, "--parameter-set"),
                           (args.gauss_seidel, "--gauss-seidel"),
@@ -198,6 +200,8 @@ def cmd_run(args) -> int:
     changes = {field: value for field, value in (
         ("step_s", args.step), ("t_end_s", args.t_end), ("start", args.start),
         ("settle_s", args.settle), ("fmus", args.fmus)) if value is not None}
+    if args.interface == "me":
+        return cmd_run_me(args, replace(s, **changes), fmu_dir)
     s = replace(s, **changes)  # together: settle_s is checked against the new t_end_s
     check_runs([s], fmu_dir, source)
     bar = _ProgressBar(args, s.run_id)
@@ -205,6 +209,30 @@ def cmd_run(args) -> int:
     bar.close()
     folder = save_run(Path(args.out), s, result, summary, fmu_dir)
     print(json.dumps(summary.to_dict(), indent=2))
+    print(f"results: {folder}")
+    return 0
+
+
+def cmd_run_me(args, s, fmu_dir: Path) -> int:
+    """`afcafl run --interface me`: the scenario on AfcaflArm's Model Exchange side (the
+    standalone FMUs' folder); its summary, result.csv and run.json in OUT/<run_id>-me."""
+    from dataclasses import replace
+    from .experiment import model_exchange as me
+    from .experiment.flavours import flavour_dir
+    from .experiment.runner import write_result_csv
+    if args.coupling == "loose":
+        raise BadInput("--interface me solves the loop inside AfcaflArm (as --coupling "
+                       "strong): not with --coupling loose")
+    flavour = args.fmus or me.ME_FLAVOUR
+    fmu = me.arm_fmu(flavour_dir(flavour, fmu_dir), flavour)
+    s = replace(s, fmus=me.ME_FLAVOUR)
+    rows, summary = me.run_model_exchange(s, fmu)
+    folder = Path(args.out) / f"{s.run_id}-me"
+    folder.mkdir(parents=True, exist_ok=True)
+    write_result_csv(folder / "result.csv", rows)
+    (folder / "run.json").write_text(json.dumps({"scenario": s.to_dict(), "summary": summary},
+                                                indent=2, default=float))
+    print(json.dumps(summary, indent=2))
     print(f"results: {folder}")
     return 0
 
@@ -328,6 +356,11 @@ def _add_run(sub) -> None:
     r.add_argument("--initial-passes", type=_count, default=1,
                    help="with --ssp: coupling passes at initialization (libcosim makes 5 for "
                    "this system: 5 reproduces its run)")
+    r.add_argument("--interface", choices=("cs", "me"), default="cs",
+                   help="cs: the plant and controller FMUs under our master (default); me: "
+                   "the closed loop AfcaflArm.fmu's Model Exchange side, integrated by "
+                   "FMPy's CVode (variable step; the controller sampled every --step), a "
+                   "reference for the fixed-step runs (standalone FMUs)")
     r.set_defaults(func=cmd_run)
 
 

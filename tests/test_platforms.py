@@ -55,14 +55,20 @@ def fmi2_functions() -> set:
 
 
 def expected_exports(model: str) -> set:
-    """The functions of the interfaces the model description declares."""
+    """Every function of both interfaces: the one FMI layer is every FMU's binary (as the
+    Reference-FMUs'); an FMU whose description has no <ModelExchange> refuses
+    fmi2ModelExchange at fmi2Instantiate (tests/test_model_exchange.py)."""
+    return fmi2_functions()
+
+
+ME_MODELS = {"ThreeLinkArm", "AfcaflArm"}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_the_interfaces_each_fmu_declares(model):
     md = read_model_description(str(fmu_path(model)), validate=False)
-    functions = fmi2_functions()
-    if md.modelExchange is None:
-        functions -= ME_ONLY
-    if md.coSimulation is None:
-        functions -= CS_ONLY
-    return functions
+    assert md.coSimulation is not None
+    assert (md.modelExchange is not None) == (model in ME_MODELS), model
 
 
 def test_the_standard_header_declares_what_we_expect():

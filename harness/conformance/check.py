@@ -11,7 +11,9 @@
   interpreter that lacks numpy for the failure path; and libcosim (FMI Library, via
   libcosimpy from PyPI) when it is installed;
 - the FMU Compliance Checker (modelica-tools/FMUComplianceChecker) when one is at hand (its
-  path in AFCAFL_FMUCHECK, or fmuCheck.linux64 on PATH; the project does not build it).
+  path in AFCAFL_FMUCHECK, or fmuCheck.linux64 on PATH; the project does not build it):
+  Co-Simulation, and ``-k me`` on every FMU of the folder with Model Exchange (the standalone
+  ThreeLinkArm and AfcaflArm).
 
 The same suite runs on either flavour (the folder of a flavour's two FMUs); the checks of the
 Python runtime (an interpreter without numpy, of another version, gone) only on the Python
@@ -332,4 +334,14 @@ def run_checks(fmu_dir: Path = FMU_DIR, native_runs: int = 10,
             if python:
                 add(hosts.foreign_python(p, work / p.stem))
             add(hosts.compliance_checker(p, work / p.stem))
+        for p in sorted(fmu_dir.glob("*.fmu")):
+            if has_model_exchange(p):
+                add(hosts.compliance_checker(p, work / f"{p.stem}-me", interface="me"))
     return checks
+
+
+def has_model_exchange(path: Path) -> bool:
+    """The FMU's model description declares <ModelExchange>."""
+    with zipfile.ZipFile(path) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    return root.find("ModelExchange") is not None

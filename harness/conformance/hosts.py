@@ -194,18 +194,22 @@ def _fmucheck() -> Optional[Path]:
     return Path(given) if given else None
 
 
-def compliance_checker(path: Path, work: Path, step_s: float = 1e-3, stop_s: float = 0.2):
+def compliance_checker(path: Path, work: Path, step_s: float = 1e-3, stop_s: float = 0.2,
+                       interface: str = "cs"):
     """The FMU Compliance Checker (FMI Library based) simulates the FMU with its start
-    values: 0 warnings and 0 errors from the FMU and from the checker."""
+    values through ``interface`` (its ``-k``: ``cs``, or ``me`` with its own explicit Euler
+    at ``step_s``): 0 warnings and 0 errors from the FMU and from the checker."""
     import re
-    name = "FMU Compliance Checker: 0 warnings, 0 errors"
+    name = "FMU Compliance Checker: 0 warnings, 0 errors" + \
+        (" (Model Exchange)" if interface == "me" else "")
     exe = _fmucheck()
     if exe is None or not exe.exists():
         return Check(path.stem, name, True, f"no checker here (set {FMUCHECK_ENV} to a built fmuCheck.linux64 of "
                      "modelica-tools/FMUComplianceChecker, or put it on PATH)", skipped=True)
     work.mkdir(parents=True, exist_ok=True)
-    p = subprocess.run([str(exe), "-h", repr(step_s), "-s", repr(stop_s), "-o",
-                        str(work / f"{path.stem}-fmucheck.csv"), "-t", str(work), str(path)],
+    p = subprocess.run([str(exe), "-k", interface, "-h", repr(step_s), "-s", repr(stop_s),
+                        "-o", str(work / f"{path.stem}-fmucheck-{interface}.csv"), "-t",
+                        str(work), str(path)],
                        capture_output=True, text=True, timeout=600, cwd=work)
     text = p.stdout + p.stderr
     fmu = re.search(r"FMU reported:\s*(\d+) warning\(s\) and error\(s\)", text)
@@ -216,5 +220,5 @@ def compliance_checker(path: Path, work: Path, step_s: float = 1e-3, stop_s: flo
     ok = p.returncode == 0 and counts == (0, 0, 0)
     problems = [l.strip() for l in text.splitlines() if "[WARNING]" in l or "[ERROR]" in l]
     return Check(path.stem, name, ok, f"FMU reported {counts[0]}, checker {counts[1]} warnings "
-                 f"and {counts[2]} errors ({stop_s:g} s at {step_s:g} s)"
+                 f"and {counts[2]} errors ({stop_s:g} s at {step_s:g} s, -k {interface})"
                  + (f"; {problems[:2]}" if problems else ""))

@@ -41,18 +41,25 @@ typedef enum {
     ST_STEP = 1 << 2,
     ST_STEP_FAILED = 1 << 3,
     ST_TERMINATED = 1 << 4,
-    ST_ERROR = 1 << 5
+    ST_ERROR = 1 << 5,
+    ST_EVENT = 1 << 6,     /* Model Exchange: event mode */
+    ST_CONT = 1 << 7       /* Model Exchange: continuous-time mode */
 } State;
 
-#define ST_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
-#define ST_GET (ST_INIT | ST_STEP | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
-#define ST_SET (ST_INSTANTIATED | ST_INIT | ST_STEP)
+#define ST_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR \
+                | ST_EVENT | ST_CONT)
+#define ST_GET (ST_INIT | ST_STEP | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR | ST_EVENT | ST_CONT)
+#define ST_SET (ST_INSTANTIATED | ST_INIT | ST_STEP | ST_EVENT | ST_CONT)
+/* the states of each interface (an FMU state of one is refused by an instance of the other) */
+#define ST_CS_ONLY (ST_STEP | ST_STEP_FAILED)
+#define ST_ME_ONLY (ST_EVENT | ST_CONT)
 
 struct FmiInstance {
     char *instanceName;
     char *guid;            /* the FMU's GUID: whose FMU states this instance accepts */
     fmi2CallbackFunctions cb;
     int loggingOn;
+    int me;                /* instantiated for Model Exchange */
     State state;
     double time;
     int dirty;             /* outputs in the buffers are stale */
@@ -126,6 +133,7 @@ double fmi_time(const FmiInstance *c) { return c->time; }
 const char *fmi_instance_name(const FmiInstance *c) { return c->instanceName; }
 const char *fmi_guid(const FmiInstance *c) { return c->guid; }
 int fmi_in_initialization(const FmiInstance *c) { return c->state == ST_INIT; }
+int fmi_model_exchange(const FmiInstance *c) { return c->me; }
 
 /* ------------------------------------------------------------------------------------------ */
 /* helpers                                                                                    */
@@ -139,6 +147,8 @@ static const char *state_name(State s)
     case ST_STEP_FAILED: return "step failed";
     case ST_TERMINATED: return "terminated";
     case ST_ERROR: return "error";
+    case ST_EVENT: return "event mode";
+    case ST_CONT: return "continuous-time mode";
     }
     return "unknown";
 }
@@ -188,6 +198,9 @@ static int set_bit_for_state(State s)
     case ST_INSTANTIATED: return FMI_SET_INSTANTIATED;
     case ST_INIT: return FMI_SET_INIT;
     case ST_STEP: return FMI_SET_STEP;
+    case ST_EVENT: return FMI_SET_STEP;
+    /* between events only the inputs may change (a tunable parameter waits for an event) */
+    case ST_CONT: return FMI_IS_INPUT;
     default: return 0;
     }
 }
@@ -214,7 +227,8 @@ static int check_set(FmiInstance *c, const char *fn, const Kind *k,
             LOG_ERROR(c, "%s: no %s variable has value reference %u", fn, k->kind, vr[i]);
             return 0;
         }
-        if (!(k->access[vr[i]] & bit)) {
+        if (!(k->access[vr[i]] & bit) ||
+            (bit == FMI_IS_INPUT && !(k->access[vr[i]] & FMI_SET_STEP))) {
             char buf[64];
             LOG_ERROR(c, "%s: %s may not be set in state '%s'", fn,
                       var_name(k, vr[i], buf, sizeof buf), state_name(c->state));
@@ -297,6 +311,14 @@ static const char *missing_hook(void)
     return NULL;
 }
 
+/* A Model Exchange model without what the layer needs of its states. */
+static int c_me_incomplete(const FmiModelInfo *i)
+{
+    if (!HOOKS.get_derivatives) return 0;
+    return !i->nStates || !i->stateRefs || !i->derivativeRefs || !HOOKS.get_states ||
+           !HOOKS.set_states;
+}
+
 /* What the model's description lacks for its variables, or NULL. */
 static const char *incomplete_info(const FmiModelInfo *i)
 {
@@ -307,6 +329,8 @@ static const char *incomplete_info(const FmiModelInfo *i)
     if (i->nBooleans && (!i->booleanAccess || !HOOKS.get_booleans || !HOOKS.set_booleans))
         return "Boolean access masks or hooks";
     const FmiModelHooks *h = &HOOKS;
+    if (c_me_incomplete(i)) return "continuous states (their count, value references and "
+                                   "the get_states / set_states hooks)";
     if (i->state ? !i->stateSize
                  : !h->save_state || !h->restore_state || !h->free_state || !h->serialize ||
                    !h->deserialize)
@@ -328,6 +352,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->instanceName = host_text(instanceName); /* it is only ever part of messages */
     c->guid = strdup(fmuGUID ? fmuGUID : "");
     c->loggingOn = loggingOn == fmi2True;
+    c->me = fmuType == fmi2ModelExchange;
     c->state = ST_INSTANTIATED;
     c->dirty = 1;
     if (!c->instanceName || !c->guid) {
@@ -336,7 +361,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
     const char *problem = NULL, *hook = missing_hook();
     if (!*c->instanceName) problem = "instanceName must not be empty";
-    else if (fmuType != fmi2CoSimulation) problem = "this FMU supports Co-Simulation only";
+    else if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange)
+        problem = "fmuType must be fmi2ModelExchange or fmi2CoSimulation";
+    else if (c->me && !HOOKS.get_derivatives)
+        problem = "this FMU supports Co-Simulation only (its modelDescription.xml has no "
+                  "<ModelExchange>)";
     else if (!*c->guid) problem = "fmuGUID is empty; pass the guid of modelDescription.xml";
     if (problem || hook) {
         if (problem) LOG_ERROR(c, "fmi2Instantiate: %s", problem);
@@ -462,7 +491,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     if (!allowed(m, "fmi2ExitInitializationMode", ST_INIT)) return fmi2Error;
     fmi2Status s = HOOKS.exit_initialization(m->model);
     m->dirty = 1;
-    if (s <= fmi2Warning) m->state = ST_STEP;
+    if (s <= fmi2Warning) m->state = m->me ? ST_EVENT : ST_STEP;
     return fail(m, s);
 }
 
@@ -470,7 +499,8 @@ fmi2Status fmi2Terminate(fmi2Component c)
 {
     CHECK_COMP(c);
     FmiInstance *m = INST(c);
-    if (!allowed(m, "fmi2Terminate", ST_STEP | ST_STEP_FAILED)) return fmi2Error;
+    if (!allowed(m, "fmi2Terminate", ST_STEP | ST_STEP_FAILED | ST_EVENT | ST_CONT))
+        return fmi2Error;
     fmi2Status s = HOOKS.terminate ? HOOKS.terminate(m->model) : fmi2OK;
     if (s <= fmi2Warning) m->state = ST_TERMINATED;
     return fail(m, s);
@@ -874,6 +904,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     (void)noSetFMUStatePriorToCurrentPoint;
     CHECK_COMP(c);
     FmiInstance *m = INST(c);
+    if (m->me) {
+        LOG_ERROR(m, "fmi2DoStep: this instance was made for Model Exchange (fmi2Instantiate "
+                     "with fmi2ModelExchange): its host integrates it");
+        return fmi2Error;
+    }
     if (!allowed(m, "fmi2DoStep", ST_STEP)) return fmi2Error;
     if (!(communicationStepSize > 0) || !isfinite(communicationStepSize)) {
         LOG_ERROR(m, "fmi2DoStep: the communication step size must be positive and finite, "
@@ -1158,6 +1193,12 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     FmiInstance *m = INST(c);
     SavedState *st = as_saved(m, FMUstate, "fmi2SetFMUstate");
     if (!st) return fmi2Error;
+    if (st->state & (m->me ? ST_CS_ONLY : ST_ME_ONLY)) {
+        LOG_ERROR(m, "fmi2SetFMUstate: the FMU state is one of a %s instance (in state '%s'); "
+                     "this instance was made for %s", m->me ? "Co-Simulation" : "Model Exchange",
+                  state_name(st->state), m->me ? "Model Exchange" : "Co-Simulation");
+        return fmi2Error;
+    }
     fmi2Status s = restore(m, st);
     if (s <= fmi2Warning) {
         m->state = st->state;
@@ -1314,7 +1355,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
 static int is_state(uint32_t s)
 {
     return s == ST_INSTANTIATED || s == ST_INIT || s == ST_STEP || s == ST_STEP_FAILED ||
-           s == ST_TERMINATED;
+           s == ST_TERMINATED || s == ST_EVENT || s == ST_CONT;
 }
 
 /* Why these bytes are not a state this instance may deserialize (one line into why), or 0;
@@ -1439,19 +1480,319 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
 }
 
 /* ------------------------------------------------------------------------------------------ */
-/* not provided                                                                               */
+/* Model Exchange                                                                             */
+
+/* An ME function's checks: a Model Exchange instance in one of `states`. */
+static int me_allowed(FmiInstance *m, const char *fn, int states)
+{
+    if (!m->me) {
+        LOG_ERROR(m, "%s: this instance was made for Co-Simulation (fmi2Instantiate with "
+                     "fmi2CoSimulation): Model Exchange functions are refused", fn);
+        return 0;
+    }
+    return allowed(m, fn, states);
+}
+
+/* the host's array length against the model's count of continuous states */
+static int me_count(FmiInstance *m, const char *fn, size_t nx)
+{
+    if (nx == m->info.nStates) return 1;
+    LOG_ERROR(m, "%s: nx is %zu, but this FMU has %zu continuous states "
+                 "(numberOfContinuousStates)", fn, nx, m->info.nStates);
+    return 0;
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!me_allowed(m, "fmi2EnterEventMode", ST_EVENT | ST_CONT)) return fmi2Error;
+    m->state = ST_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!me_allowed(m, "fmi2NewDiscreteStates", ST_EVENT)) return fmi2Error;
+    CHECK_ARRAY(c, "fmi2NewDiscreteStates", eventInfo, 1);
+    FmiEventUpdate e;
+    memset(&e, 0, sizeof e);
+    fmi2Status s = HOOKS.update_discrete ? HOOKS.update_discrete(m->model, &e) : fmi2OK;
+    m->dirty = 1;
+    if (s > fmi2Warning) return fail(m, s);
+    /* the model's update is complete in one call: no further iteration is needed */
+    eventInfo->newDiscreteStatesNeeded = fmi2False;
+    eventInfo->terminateSimulation = e.terminate ? fmi2True : fmi2False;
+    eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
+    eventInfo->valuesOfContinuousStatesChanged = e.statesChanged ? fmi2True : fmi2False;
+    int next = e.nextEventDefined && isfinite(e.nextEventTime);
+    eventInfo->nextEventTimeDefined = next ? fmi2True : fmi2False;
+    eventInfo->nextEventTime = next ? e.nextEventTime : 0.0;
+    return s;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!me_allowed(m, "fmi2EnterContinuousTimeMode", ST_EVENT)) return fmi2Error;
+    m->state = ST_CONT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c,
+                                       fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode,
+                                       fmi2Boolean *terminateSimulation)
+{
+    (void)noSetFMUStatePriorToCurrentPoint;
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!me_allowed(m, "fmi2CompletedIntegratorStep", ST_CONT)) return fmi2Error;
+    CHECK_ARRAY(c, "fmi2CompletedIntegratorStep", enterEventMode, 1);
+    CHECK_ARRAY(c, "fmi2CompletedIntegratorStep", terminateSimulation, 1);
+    /* no step events: the models' events are time events the host was told of */
+    *enterEventMode = fmi2False;
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!me_allowed(m, "fmi2SetTime", ST_EVENT | ST_CONT)) return fmi2Error;
+    if (!isfinite(time)) {
+        LOG_ERROR(m, "fmi2SetTime: the time must be finite, got %g", time);
+        return fmi2Error;
+    }
+    if (time != m->time) m->dirty = 1;
+    m->time = time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!me_allowed(m, "fmi2SetContinuousStates", ST_CONT)) return fmi2Error;
+    CHECK_ARRAY(c, "fmi2SetContinuousStates", x, nx);
+    if (!me_count(m, "fmi2SetContinuousStates", nx))
+        return fmi2Error;
+    for (size_t i = 0; i < nx; i++) {
+        if (!isfinite(x[i])) {
+            char buf[64], v[40];
+            Kind k = kind_of(m, 'r');
+            fmi_repr_double(x[i], v, sizeof v);
+            LOG_ERROR(m, "fmi2SetContinuousStates: %s = %s is not finite (state %zu of %zu); "
+                         "the states are unchanged",
+                      var_name(&k, m->info.stateRefs[i], buf, sizeof buf), v, i + 1, nx);
+            return fmi2Error;
+        }
+    }
+    fmi2Status s = HOOKS.set_states(m->model, x);
+    m->dirty = 1;
+    return fail(m, s);
+}
+
+#define ST_ME_GET (ST_INIT | ST_EVENT | ST_CONT | ST_TERMINATED | ST_ERROR)
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!me_allowed(m, "fmi2GetDerivatives", ST_ME_GET)) return fmi2Error;
+    CHECK_ARRAY(c, "fmi2GetDerivatives", derivatives, nx);
+    if (!me_count(m, "fmi2GetDerivatives", nx)) return fmi2Error;
+    fmi2Status s = HOOKS.get_derivatives(m->model, derivatives);
+    return m->state == ST_ERROR ? s : fail(m, s);
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
+{
+    (void)eventIndicators;
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!me_allowed(m, "fmi2GetEventIndicators", ST_ME_GET)) return fmi2Error;
+    if (ni != 0) {  /* no state events: numberOfEventIndicators is 0 */
+        LOG_ERROR(m, "fmi2GetEventIndicators: ni is %zu, but this FMU has no event indicators "
+                     "(numberOfEventIndicators 0)", ni);
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!me_allowed(m, "fmi2GetContinuousStates", ST_ME_GET)) return fmi2Error;
+    CHECK_ARRAY(c, "fmi2GetContinuousStates", x, nx);
+    if (!me_count(m, "fmi2GetContinuousStates", nx))
+        return fmi2Error;
+    return HOOKS.get_states(m->model, x);
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx)
+{
+    CHECK_COMP(c);
+    FmiInstance *m = INST(c);
+    if (!me_allowed(m, "fmi2GetNominalsOfContinuousStates", ST_INSTANTIATED | ST_ME_GET))
+        return fmi2Error;
+    CHECK_ARRAY(c, "fmi2GetNominalsOfContinuousStates", x_nominal, nx);
+    if (!me_count(m, "fmi2GetNominalsOfContinuousStates", nx))
+        return fmi2Error;
+    if (HOOKS.nominals) return HOOKS.nominals(m->model, x_nominal);
+    for (size_t i = 0; i < nx; i++) x_nominal[i] = 1.0;
+    return fmi2OK;
+}
+
+/* Directional derivatives (Model Exchange): d(unknowns)/d(knowns) . dvKnown by central
+ * differences over the model's hooks, the knowns being continuous states or Real inputs and
+ * the unknowns state derivatives or any Real (outputs through a refresh). The instance is
+ * left as it was (states, inputs, outputs refreshed on the next get). */
+
+/* the index of vr among the model's states (or derivatives), or -1 */
+static long state_index(const unsigned int *refs, size_t n, fmi2ValueReference vr)
+{
+    for (size_t i = 0; i < n; i++)
+        if (refs[i] == vr) return (long)i;
+    return -1;
+}
+
+#define DD_MAX_STATES 64  /* the most states a directional derivative handles */
+
+/* the unknowns at the states x and the knowns' inputs moved by `shift` dvKnown */
+static fmi2Status dd_evaluate(FmiInstance *m, const double *x, const double *inputs,
+                              const fmi2ValueReference known[], size_t nKnown,
+                              const fmi2Real dv[], double shift,
+                              const fmi2ValueReference unknown[], size_t nUnknown, double *out)
+{
+    size_t n = m->info.nStates;
+    double xs[DD_MAX_STATES], dx[DD_MAX_STATES];
+    memcpy(xs, x, n * sizeof *x);
+    for (size_t j = 0; j < nKnown; j++) {
+        long i = state_index(m->info.stateRefs, n, known[j]);
+        if (i >= 0) xs[i] += shift * dv[j];
+        else m->info.reals[known[j]] = inputs[j] + shift * dv[j];
+    }
+    fmi2Status s = HOOKS.set_states(m->model, xs);
+    if (s > fmi2Warning) return s;
+    m->dirty = 1;
+    fmi2Status d = HOOKS.get_derivatives(m->model, dx);
+    if (d > s) s = d;
+    if (s > fmi2Warning) return s;
+    int outputs = 0;
+    for (size_t k = 0; k < nUnknown; k++) {
+        long i = state_index(m->info.derivativeRefs, n, unknown[k]);
+        if (i >= 0) out[k] = dx[i];
+        else outputs = 1;
+    }
+    if (outputs) {
+        fmi2Status r = refresh(m);
+        if (r > s) s = r;
+        if (s > fmi2Warning) return s;
+        for (size_t k = 0; k < nUnknown; k++)
+            if (state_index(m->info.derivativeRefs, n, unknown[k]) < 0)
+                out[k] = m->info.reals[unknown[k]];
+    }
+    return s;
+}
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
                                         size_t nUnknown, const fmi2ValueReference vKnown_ref[],
                                         size_t nKnown, const fmi2Real dvKnown[],
                                         fmi2Real dvUnknown[])
 {
-    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown,
-        (void)dvUnknown;
+    static const char *fn = "fmi2GetDirectionalDerivative";
     CHECK_COMP(c);
-    LOG_ERROR(INST(c), "fmi2GetDirectionalDerivative: providesDirectionalDerivative is false");
-    return fmi2Error;
+    FmiInstance *m = INST(c);
+    if (!m->me) {
+        LOG_ERROR(m, "%s: providesDirectionalDerivative is false for Co-Simulation (a Model "
+                     "Exchange instance of this FMU provides it)", fn);
+        return fmi2Error;
+    }
+    if (!me_allowed(m, fn, ST_EVENT | ST_CONT)) return fmi2Error;
+    CHECK_ARRAY(c, fn, vUnknown_ref, nUnknown);
+    CHECK_ARRAY(c, fn, dvUnknown, nUnknown);
+    CHECK_ARRAY(c, fn, vKnown_ref, nKnown);
+    CHECK_ARRAY(c, fn, dvKnown, nKnown);
+    size_t n = m->info.nStates;
+    Kind k = kind_of(m, 'r');
+    if (n > DD_MAX_STATES) {
+        LOG_ERROR(m, "%s: %zu continuous states are more than it handles (%d)", fn, n,
+                  DD_MAX_STATES);
+        return fmi2Error;
+    }
+    if (!check_get(m, fn, &k, vUnknown_ref, nUnknown) ||
+        !check_get(m, fn, &k, vKnown_ref, nKnown))
+        return fmi2Error;
+    double scale = 0.0;
+    for (size_t j = 0; j < nKnown; j++) {
+        fmi2ValueReference vr = vKnown_ref[j];
+        if (state_index(m->info.stateRefs, n, vr) < 0 && !(k.access[vr] & FMI_IS_INPUT)) {
+            char buf[64];
+            LOG_ERROR(m, "%s: %s is neither a continuous state nor an input (the knowns of a "
+                         "directional derivative)", fn, var_name(&k, vr, buf, sizeof buf));
+            return fmi2Error;
+        }
+        if (!isfinite(dvKnown[j])) {
+            LOG_ERROR(m, "%s: dvKnown[%zu] is not finite", fn, j);
+            return fmi2Error;
+        }
+        if (fabs(dvKnown[j]) > scale) scale = fabs(dvKnown[j]);
+    }
+    if (scale == 0.0) {  /* no direction: no change */
+        for (size_t i = 0; i < nUnknown; i++) dvUnknown[i] = 0.0;
+        return fmi2OK;
+    }
+    if (nKnown > DD_MAX_STATES) {
+        LOG_ERROR(m, "%s: %zu knowns are more than it handles (%d)", fn, nKnown, DD_MAX_STATES);
+        return fmi2Error;
+    }
+    double x[DD_MAX_STATES], inputs[DD_MAX_STATES], size = 0.0;
+    double *plus = malloc(2 * (nUnknown ? nUnknown : 1) * sizeof *plus);
+    if (!plus) {
+        LOG_ERROR(m, "%s: out of memory", fn);
+        return fmi2Error;
+    }
+    fmi2Status s = HOOKS.get_states(m->model, x);
+    if (s > fmi2Warning) {
+        free(plus);
+        return fail(m, s);
+    }
+    for (size_t j = 0; j < nKnown; j++) {
+        long i = state_index(m->info.stateRefs, n, vKnown_ref[j]);
+        inputs[j] = i >= 0 ? x[i] : m->info.reals[vKnown_ref[j]];
+        if (fabs(inputs[j]) > size) size = fabs(inputs[j]);
+    }
+    /* the step along dvKnown: the cube root of the rounding error, relative to the knowns'
+     * size (central differences: truncation and rounding balanced) */
+    double eps = 6e-6 * (1.0 + size) / scale;
+    double *minus = plus + (nUnknown ? nUnknown : 1);
+    fmi2Status a = dd_evaluate(m, x, inputs, vKnown_ref, nKnown, dvKnown, eps, vUnknown_ref,
+                               nUnknown, plus);
+    fmi2Status b = a > fmi2Warning ? a
+                   : dd_evaluate(m, x, inputs, vKnown_ref, nKnown, dvKnown, -eps,
+                                 vUnknown_ref, nUnknown, minus);
+    /* the instance as it was: its states, its inputs, outputs made again on the next get */
+    fmi2Status r = HOOKS.set_states(m->model, x);
+    for (size_t j = 0; j < nKnown; j++)
+        if (state_index(m->info.stateRefs, n, vKnown_ref[j]) < 0)
+            m->info.reals[vKnown_ref[j]] = inputs[j];
+    m->dirty = 1;
+    s = a > b ? a : b;
+    if (r > s) s = r;
+    if (s <= fmi2Warning)
+        for (size_t i = 0; i < nUnknown; i++) dvUnknown[i] = (plus[i] - minus[i]) / (2.0 * eps);
+    free(plus);
+    return fail(m, s);
 }
+
+/* ------------------------------------------------------------------------------------------ */
+/* not provided                                                                               */
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[])

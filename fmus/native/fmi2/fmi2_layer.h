@@ -1,5 +1,5 @@
 /*
- * The project's one FMI 2.0 Co-Simulation layer, shared by every FMU it builds (in the spirit
+ * The project's one FMI 2.0 layer (Co-Simulation and Model Exchange), shared by every FMU it builds (in the spirit
  * of the Reference-FMUs' src/fmi2Functions.c): the fmi2* functions, the state machine and
  * call-sequence checks, logging (errors and warnings reach the host with debug logging off),
  * the fixed/tunable parameter rules (from per-variable access masks), the declared range of
@@ -85,7 +85,22 @@ typedef struct {
      * and frees states by copying these bytes. NULL: the state hooks below instead. */
     void *state;
     size_t stateSize;
+    /* Model Exchange (a model that offers it has the continuous-state hooks below): its
+     * nStates continuous states and their derivatives as Real value references, in the
+     * order of the state hooks' arrays (the model description's <Derivatives>); the layer
+     * reads them for directional derivatives. 0: Co-Simulation only. */
+    size_t nStates;
+    const unsigned int *stateRefs, *derivativeRefs;
 } FmiModelInfo;
+
+/* What a model's event update did (FmiModelHooks.update_discrete): the layer turns it into
+ * the FMI version's event information. */
+typedef struct {
+    int statesChanged;        /* it changed the continuous states (a re-initialization) */
+    int nextEventDefined;     /* nextEventTime is the next time event */
+    double nextEventTime;
+    int terminate;            /* the model asks the host to stop */
+} FmiEventUpdate;
 
 /* The model's hooks. Each returns an FMI status and logs why when it is not fmi2OK (with
  * fmi_log); the layer changes the FMI state from the status. A NULL hook is "nothing to do"
@@ -146,6 +161,22 @@ typedef struct {
     fmi2Status (*serialize)(void *m, const void *blob, unsigned char **bytes, size_t *size);
     fmi2Status (*deserialize)(void *m, const unsigned char *bytes, size_t size, void **blob);
 
+    /* Model Exchange (optional: a model without get_derivatives offers Co-Simulation
+     * alone). The layer owns the interface's modes and call-sequence checks; the model holds
+     * the physics. n is info.nStates. get_states / set_states: the continuous states in the
+     * order of info.stateRefs (set_states sees finite values only; it leaves the outputs to
+     * the next refresh); get_derivatives: their derivatives at the FMU's time (fmi_time), the
+     * states set and the inputs held; nominals (optional, 1.0 each without it): the states'
+     * typical magnitudes; update_discrete (optional: no discrete state without it): at an
+     * event at the FMU's time, the discrete states (samplers, held outputs) updated, what
+     * changed and the next time event in *e (zeroed by the layer). A model whose refresh
+     * differs between the interfaces asks fmi_model_exchange. */
+    fmi2Status (*get_states)(void *m, double x[]);
+    fmi2Status (*set_states)(void *m, const double x[]);
+    fmi2Status (*get_derivatives)(void *m, double dx[]);
+    fmi2Status (*nominals)(void *m, double x[]);
+    fmi2Status (*update_discrete)(void *m, FmiEventUpdate *e);
+
     /* The FMU's GUID: fmi2Instantiate refuses another before the model is made. NULL for a
      * binary that serves several FMUs (the Python bridge: its bootstrap checks the GUID
      * against the FMU's resources). */
@@ -185,6 +216,8 @@ int fmi_read_file(const char *path, size_t max_bytes, char **text, size_t *len, 
 const char *fmi_guid(const FmiInstance *inst);
 /* 1 in initialization mode (a refresh must re-validate the parameters) */
 int fmi_in_initialization(const FmiInstance *inst);
+/* 1 when the instance was made for Model Exchange (known from instantiate on) */
+int fmi_model_exchange(const FmiInstance *inst);
 
 #ifdef __cplusplus
 }

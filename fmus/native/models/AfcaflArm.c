@@ -27,6 +27,13 @@
  * first two links' reach), then the loop solver's. Everything but the bound estimator is one
  * plain struct of fixed-width fields, the FMU state the layer copies (check_state: a
  * deserialized one's solver size, iteration limit, history count and flags in range).
+ *
+ * Model Exchange (the same binary): the plant's states q, qd, i_a are continuous, the host
+ * integrates them; the sampled controller runs at time events k Ts (the parameter Ts): at
+ * each the loop is solved as at a Co-Simulation point (the same guess, solver and commit)
+ * and its solution is held until the next, the controller's state advanced by Ts. The
+ * outputs I, IN and Td_est are the held sample's; the tip, the reference and the error are
+ * those of the states at the FMU's time.
  */
 #include <math.h>
 #include <stdio.h>
@@ -99,6 +106,8 @@ typedef struct {
     LoopSolver solver;              /* the solver after it */
 } Solve;
 
+typedef char me_states[(N_STATES == PLANT_N_STATES) ? 1 : -1];  /* the plant's */
+
 typedef struct {
     double reals[N_REALS];
     fmi2Integer ints[N_INTEGERS];
@@ -115,6 +124,11 @@ typedef struct {
     double history[2][N_TEAR];
     int32_t has_pending;
     Solve pending;                  /* the last solve for the outputs, not yet committed */
+    /* Model Exchange: the sample held (its solve, committed at its event) and the next */
+    int32_t has_held;
+    Solve held;
+    double first_sample;            /* the time of sample 0 (the start time) */
+    int64_t samples;                /* samples taken: the next is at first_sample + samples Ts */
 } LoopData;
 
 typedef struct {
@@ -145,6 +159,9 @@ static void clear_state(Loop *m)
     d->t = 0.0;
     d->n_history = 0;
     d->has_pending = 0;
+    d->has_held = 0;
+    d->first_sample = 0.0;
+    d->samples = 0;
     d->ints[VR_loop_iterations] = d->ints[VR_loop_evaluations] = 0;
 }
 
@@ -169,6 +186,13 @@ static int configure(Loop *m, int reread, char *err, size_t size)
         return 1;
     }
     /* loop_max_iterations: its declared range (1 to 10000), the layer's */
+    double ts = d->reals[VR_Ts];
+    if (!(isfinite(ts) && ts > 0)) {
+        char r[40];
+        sa_repr(ts, r, sizeof r);
+        snprintf(err, size, "Ts = %s must be positive and finite", r);
+        return 1;
+    }
     d->cfg = cfg;
     d->tr = tr;
     d->configured = 1;
@@ -191,6 +215,9 @@ static fmi2Status initialize(Loop *m, const char *hook, int reread)
     d->t = fmi_time(m->inst);
     d->n_history = 0;
     d->has_pending = 0;
+    d->has_held = 0;
+    d->first_sample = d->t;
+    d->samples = 0;
     d->ints[VR_loop_iterations] = d->ints[VR_loop_evaluations] = 0;
     return fmi2OK;
 }
@@ -288,12 +315,29 @@ static void not_solved_text(const Solve *s, char *msg, size_t size)
              "%s A (tolerance %g)", t, s->solver.max_iterations, r, s->solver.tolerance);
 }
 
+/* the Model Exchange variables (qd, i_a, the states' derivatives) with the current of the
+ * solve s held: its solution, NaN when it did not converge */
+static void me_variables(Loop *m, const Solve *s)
+{
+    LoopData *d = &m->d;
+    double dx[N_STATES], nan3[3] = {NAN, NAN, NAN};
+    const double *v = &d->reals[VR_tau_d];
+    if (plant_derivatives(&d->plant, s->converged ? s->u : nan3, v, v + 3, dx, NULL) < 0)
+        for (int i = 3; i < 6; i++) dx[i] = NAN;
+    for (int i = 0; i < 3; i++) {
+        d->reals[VR_qd + i] = d->plant.qd[i];
+        d->reals[VR_i_a + i] = d->plant.ia[i];
+    }
+    for (int i = 0; i < N_STATES; i++) d->reals[derivative_refs[i]] = dx[i];
+}
+
 /* the outputs at the state's time: the tip, the reference and the error from the state; I,
  * IN, Td_est from the loop solved with the inputs */
 static fmi2Status compute_outputs(Loop *m)
 {
     LoopData *d = &m->d;
-    double t = d->t;
+    int me = fmi_model_exchange(m->inst);
+    double t = me ? fmi_time(m->inst) : d->t;
     double v[N_INPUTS];  /* finite: the layer refuses any other */
     memcpy(v, &d->reals[VR_tau_d], sizeof v);
     TipTerms kin;
@@ -308,7 +352,10 @@ static fmi2Status compute_outputs(Loop *m)
     o[3] = ref.y;
     o[4] = hypot(kin.x - ref.x, kin.y - ref.y);
     for (int i = 0; i < 3; i++) o[14 + i] = d->plant.q[i];
-    const Solve *s = solved(m, t, v);
+    /* Model Exchange: the sample held (before the first: the loop at this time, as a
+     * Co-Simulation point's) */
+    const Solve *s = me && d->has_held ? &d->held : solved(m, t, v);
+    me_variables(m, s);
     fmi2Status status = fmi2OK;
     if (s->converged) {
         for (int i = 0; i < 3; i++) {
@@ -419,6 +466,101 @@ static fmi2Status do_step(void *p, double t, double h)
     return fmi2OK;
 }
 
+/* --- Model Exchange ------------------------------------------------------------------- */
+
+static fmi2Status get_states(void *p, double x[])
+{
+    plant_get_states(&((Loop *)p)->d.plant, x);
+    return fmi2OK;
+}
+
+static fmi2Status set_states(void *p, const double x[])
+{
+    plant_set_states(&((Loop *)p)->d.plant, x);
+    return fmi2OK;
+}
+
+/* the parameters (re-)checked in initialization mode, as a refresh does */
+static fmi2Status configured(Loop *m, const char *hook)
+{
+    if (fmi_in_initialization(m->inst) || !m->b.bound) return initialize(m, hook, 0);
+    return fmi2OK;
+}
+
+/* the plant's derivatives with the held current (before the first sample: the loop's
+ * solution at this time, not committed) */
+static fmi2Status get_derivatives(void *p, double dx[])
+{
+    Loop *m = p;
+    fmi2Status st = configured(m, "get_derivatives");
+    if (st != fmi2OK) return st;
+    LoopData *d = &m->d;
+    const double *v = &d->reals[VR_tau_d];
+    const Solve *s = d->has_held ? &d->held : solved(m, fmi_time(m->inst), v);
+    if (!s->converged) {
+        char msg[SA_MESSAGE_SIZE];
+        not_solved_text(s, msg, sizeof msg);
+        fmi_log(m->inst, fmi2Error, NULL, "get_derivatives: %s", msg);
+        return fmi2Error;
+    }
+    int e = plant_derivatives(&d->plant, s->u, v, v + 3, dx, NULL);
+    if (e < 0) {
+        fmi_log(m->inst, fmi2Error, NULL, "get_derivatives: %s", plant_error_text(e));
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+/* The time of sample k: k Ts after the first (a product, not a sum of periods). */
+static double sample_time(const LoopData *d, int64_t k)
+{
+    return d->first_sample + (double)k * d->reals[VR_Ts];
+}
+
+/* An event: when a sample is due (its time reached, to 1e-9 Ts), the loop solved at the
+ * FMU's time with the inputs now (the committed solver, the master's guess), its solution
+ * held, the controller advanced by Ts; the next sample's time is the next time event. A
+ * second call at the same time takes no second sample. */
+static fmi2Status update_discrete(void *p, FmiEventUpdate *e)
+{
+    Loop *m = p;
+    fmi2Status st = configured(m, "update_discrete");
+    if (st != fmi2OK) return st;
+    LoopData *d = &m->d;
+    double t = fmi_time(m->inst), ts = d->reals[VR_Ts];
+    if (t >= sample_time(d, d->samples) - 1e-9 * ts) {
+        double v[N_INPUTS];
+        memcpy(v, &d->reals[VR_tau_d], sizeof v);
+        const Solve *s = solved(m, t, v);
+        if (!s->converged) {
+            char msg[SA_MESSAGE_SIZE];
+            not_solved_text(s, msg, sizeof msg);
+            fmi_log(m->inst, fmi2Error, NULL, "update_discrete: %s: no current to hold", msg);
+            return fmi2Error;
+        }
+        /* committed, as a Co-Simulation step commits its point's solve */
+        d->held = *s;
+        d->has_held = 1;
+        afc_advance(&m->b.ctl, &d->ctl, &s->out, s->t, ts);
+        d->ints[VR_loop_iterations] += (fmi2Integer)(s->solver.iterations -
+                                                     d->solver.iterations);
+        d->ints[VR_loop_evaluations] += (fmi2Integer)(s->solver.evaluations -
+                                                      d->solver.evaluations);
+        d->solver = s->solver;
+        if (d->n_history == 2) memcpy(d->history[0], d->history[1], sizeof d->history[0]);
+        memcpy(d->history[d->n_history == 2 ? 1 : d->n_history], s->u, sizeof d->history[0]);
+        if (d->n_history < 2) d->n_history++;
+        d->has_pending = 0;
+        /* the next sample after t (a host that arrives late skips none it has passed) */
+        do d->samples++;
+        while (sample_time(d, d->samples) <= t + 1e-9 * ts);
+        st = ctl_jacobian_warning(m->inst, &d->singular, t, &s->in, &s->out);
+    }
+    e->nextEventDefined = 1;
+    e->nextEventTime = sample_time(d, d->samples);
+    return st;
+}
+
 static fmi2Status reset(void *p)
 {
     Loop *m = p;
@@ -457,7 +599,10 @@ static fmi2Status check_state(void *p, const void *state)
              (d->has_pending && !loop_fits(&d->pending.solver, N_TEAR, MAX_ITERATIONS)))
         bad = "pending solve";
     else if (d->n_history < 0 || d->n_history > 2) bad = "count of past solutions";
-    else if (!flag(d->configured) || !flag(d->singular)) bad = "flags";
+    else if (!flag(d->configured) || !flag(d->singular) || !flag(d->has_held)) bad = "flags";
+    else if (d->has_held && !loop_fits(&d->held.solver, N_TEAR, MAX_ITERATIONS))
+        bad = "held sample";
+    else if (d->samples < 0) bad = "count of samples";
     if (!bad) return fmi2OK;
     fmi_log(m->inst, fmi2Error, NULL, "fmi2DeSerializeFMUstate: the state has its %s out of "
             "range: it was not made by this FMU", bad);
@@ -502,5 +647,10 @@ const FmiModelHooks fmi_model_hooks = {
     .set_booleans = NULL,
     .check_state = check_state,
     .state_restored = state_restored,
+    .get_states = get_states,
+    .set_states = set_states,
+    .get_derivatives = get_derivatives,
+    .nominals = NULL,          /* 1 rad, 1 rad/s, 1 A */
+    .update_discrete = update_discrete,
     .guid = MODEL_GUID,
 };

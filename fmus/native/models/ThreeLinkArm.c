@@ -7,6 +7,11 @@
  * Everything an instance has is one PlantData (buffers, parameters in use, state): a plain
  * struct of fixed-width fields, the FMU state the layer copies and serializes. The solver is
  * rk4 alone (bit for bit with the Python FMU); dop853 / lsoda need the Python FMU.
+ *
+ * Model Exchange (the same binary): the continuous states q, qd, i_a (state_refs: the lag's
+ * current, constant 0 with tau_a = 0) and their derivatives qd, qdd and (I - i_a) / tau_a;
+ * the host integrates them. The Co-Simulation outputs and numbers are untouched: the
+ * variables only this build has (i_a, der(...)) are written beside them.
  */
 #include <math.h>
 #include <stdio.h>
@@ -22,6 +27,7 @@
  * yd one span (in the order written below) */
 typedef char inputs_contiguous[(VR_tau_d == VR_I + 3 && VR_F_tip == VR_tau_d + 3 &&
                                 SIZE_F_tip == 2) ? 1 : -1];
+typedef char me_states[(N_STATES == PLANT_N_STATES) ? 1 : -1];  /* q, qd, i_a */
 typedef char outputs_contiguous[(VR_qd == VR_q + 3 && VR_qdd == VR_qd + 3 &&
                                  VR_tau == VR_qdd + 3 && VR_x == VR_tau + 3 &&
                                  VR_y == VR_x + 1 && VR_xd == VR_y + 1 && VR_yd == VR_xd + 1)
@@ -81,19 +87,29 @@ static fmi2Status initialize(Plant *p, const char *hook)
     return fmi2OK;
 }
 
-/* plant_fmu.compute_outputs: q .. yd of the state and the inputs held */
+/* the derivatives of the states (q, qd, i_a) with the inputs held, and the torque of the
+ * actual current; `hook` names the call in a message */
+static fmi2Status derivatives(Plant *p, const char *hook, double dx[N_STATES],
+                              double torque[3])
+{
+    const double *v = &p->d.reals[VR_I];  /* finite: the layer refuses any other */
+    int e = plant_derivatives(&p->d.c, v, v + 3, v + 6, dx, torque);
+    if (e < 0) {
+        fmi_log(p->inst, fmi2Error, NULL, "%s: %s", hook, plant_error_text(e));
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+/* plant_fmu.compute_outputs: q .. yd of the state and the inputs held (and the Model
+ * Exchange variables: i_a, the derivatives) */
 static fmi2Status compute_outputs(Plant *p)
 {
     PlantData *d = &p->d;
-    const double *v = &d->reals[VR_I];  /* finite: the layer refuses any other */
-    Load u;  /* the torque of the actual current */
-    plant_load(&d->c, v, v + 3, v + 6, 1, &u);
-    double qdd[3];
-    int e = joint_accelerations(&d->c.k, d->c.q, d->c.qd, &u, qdd);
-    if (e < 0) {
-        fmi_log(p->inst, fmi2Error, NULL, "refresh: %s", plant_error_text(e));
-        return fmi2Error;
-    }
+    double dx[N_STATES], torque[3];
+    fmi2Status s = derivatives(p, "refresh", dx, torque);
+    if (s != fmi2OK) return s;
+    const double *qdd = dx + 3;
     TipTerms kin;  /* of the arm in use: its lengths are k's */
     double l[3] = {d->c.k.l1, d->c.k.l2, d->c.k.l3};
     tip_terms(l, d->c.q, d->c.qd, &kin);
@@ -102,12 +118,14 @@ static fmi2Status compute_outputs(Plant *p)
         o[i] = d->c.q[i];
         o[3 + i] = d->c.qd[i];
         o[6 + i] = qdd[i];
-        o[9 + i] = u.kt * u.current[i];
+        o[9 + i] = torque[i];
+        d->reals[VR_i_a + i] = d->c.ia[i];
     }
     o[12] = kin.x;
     o[13] = kin.y;
     o[14] = kin.xd;
     o[15] = kin.yd;
+    for (int i = 0; i < N_STATES; i++) d->reals[derivative_refs[i]] = dx[i];
     return fmi2OK;
 }
 
@@ -179,6 +197,31 @@ static fmi2Status reset(void *m)
     return fmi2OK;
 }
 
+/* --- Model Exchange: the states q, qd, i_a (state_refs' order) ------------------------- */
+
+static fmi2Status get_states(void *m, double x[])
+{
+    plant_get_states(&((Plant *)m)->d.c, x);
+    return fmi2OK;
+}
+
+static fmi2Status set_states(void *m, const double x[])
+{
+    plant_set_states(&((Plant *)m)->d.c, x);
+    return fmi2OK;
+}
+
+static fmi2Status get_derivatives(void *m, double dx[])
+{
+    Plant *p = m;
+    if (fmi_in_initialization(p->inst)) {  /* the parameters may have changed */
+        fmi2Status s = initialize(p, "get_derivatives");
+        if (s != fmi2OK) return s;
+    }
+    double torque[3];
+    return derivatives(p, "get_derivatives", dx, torque);
+}
+
 /* no check_state: no field of PlantData is an index, a loop bound or a choice (the sub-step
  * count from max_substep is capped in plant_advance) */
 const FmiModelHooks fmi_model_hooks = {
@@ -195,5 +238,10 @@ const FmiModelHooks fmi_model_hooks = {
     .set_strings = NULL,
     .get_booleans = NULL,
     .set_booleans = NULL,
+    .get_states = get_states,
+    .set_states = set_states,
+    .get_derivatives = get_derivatives,
+    .nominals = NULL,          /* 1 rad, 1 rad/s, 1 A */
+    .update_discrete = NULL,   /* no discrete state: no events */
     .guid = MODEL_GUID,
 };

@@ -194,3 +194,32 @@ fmi2Status plant_advance(FmiInstance *inst, PlantCore *c, const Load *u, double 
     if (c->lagged) memcpy(c->ia, ia, sizeof ia);
     return fmi2OK;
 }
+
+void plant_get_states(const PlantCore *c, double x[PLANT_N_STATES])
+{
+    memcpy(x, c->q, sizeof c->q);
+    memcpy(x + 3, c->qd, sizeof c->qd);
+    memcpy(x + 6, c->ia, sizeof c->ia);
+}
+
+void plant_set_states(PlantCore *c, const double x[PLANT_N_STATES])
+{
+    memcpy(c->q, x, sizeof c->q);
+    memcpy(c->qd, x + 3, sizeof c->qd);
+    memcpy(c->ia, x + 6, sizeof c->ia);
+}
+
+int plant_derivatives(const PlantCore *c, const double current[3], const double tau_d[3],
+                      const double f_tip[2], double dx[PLANT_N_STATES], double torque[3])
+{
+    Load u;  /* the torque of the actual current */
+    plant_load(c, current, tau_d, f_tip, 1, &u);
+    int e = joint_accelerations(&c->k, c->q, c->qd, &u, dx + 3);
+    if (e < 0) return e;
+    for (int i = 0; i < 3; i++) {
+        dx[i] = c->qd[i];
+        dx[6 + i] = c->lagged ? (current[i] - c->ia[i]) / c->tau_a : 0.0;
+        if (torque) torque[i] = u.kt * u.current[i];
+    }
+    return 0;
+}

@@ -58,4 +58,15 @@ const char *plant_error_text(int e);
  * the actual current); fmi2Discard with one line and the state unchanged when it cannot */
 fmi2Status plant_advance(FmiInstance *inst, PlantCore *c, const Load *u, double t, double h);
 
+/* Model Exchange: the plant's continuous states, in this order: q, qd, i_a (the lag's
+ * actual current; constant 0 without a lag) */
+#define PLANT_N_STATES 9
+void plant_get_states(const PlantCore *c, double x[PLANT_N_STATES]);
+void plant_set_states(PlantCore *c, const double x[PLANT_N_STATES]);
+/* their derivatives with the commanded current, tau_d and F_tip held: qd, the joint
+ * accelerations of the actual current, (current - i_a) / tau_a (0 without a lag); torque
+ * (NULL: not wanted): Kt times the actual current. 0, or joint_accelerations' error */
+int plant_derivatives(const PlantCore *c, const double current[3], const double tau_d[3],
+                      const double f_tip[2], double dx[PLANT_N_STATES], double torque[3]);
+
 #endif
