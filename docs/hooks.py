@@ -109,7 +109,9 @@ def fmu_page(model: str) -> str:
     start, stop, step = (root.find("DefaultExperiment").get(k)
                          for k in ("startTime", "stopTime", "stepSize"))
     parts = [_cell(root.get("description")), "",
-             f"- interface: FMI {root.get('fmiVersion')} Co-Simulation",
+             f"- interface: FMI {root.get('fmiVersion')} "
+             + ("Co-Simulation and Model Exchange (standalone C)"
+                if root.find("ModelExchange") is not None else "Co-Simulation"),
              f"- flavours and platforms: {'; '.join(flavours)}",
              f"- default experiment: {start} to {stop} s, step {step} s",
              f"- version {root.get('version')}, licence {root.get('license')}", "",

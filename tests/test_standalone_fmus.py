@@ -171,12 +171,24 @@ def _structure(md):
 @pytest.mark.parametrize("model", list(PAIRS))
 def test_the_variables_are_the_python_fmus(model):
     py, sa = (read_model_description(str(p)) for p in PAIRS[model])
-    assert _variables(sa) == _variables(py)
+    # the Python FMU's variables, then those of the standalone's Model Exchange side alone
+    # (tests/test_model_exchange.py), whose value references follow
+    me = next(spec for spec in SPECS if spec.model == model).model_exchange
+    me_names = [n for v in (me.variables if me else ()) for n in v.element_names()]
+    n = len(_variables(py))
+    assert _variables(sa)[:n] == _variables(py)
+    assert [v[0] for v in _variables(sa)[n:]] == me_names
     assert len(_variables(sa)) > 20
-    assert _structure(sa) == _structure(py)
-    assert [(t.name, t.quantity, t.unit) for t in sa.typeDefinitions] == \
+    outputs, initial = _structure(sa)
+    assert [outputs, [u for u in initial if u[0] not in me_names]] == _structure(py)
+    me_types = {v.declared_type for v in me.variables} if me else set()
+    py_types = {t.name for t in py.typeDefinitions}
+    assert [(t.name, t.quantity, t.unit) for t in sa.typeDefinitions
+            if t.name in py_types or t.name not in me_types] == \
         [(t.name, t.quantity, t.unit) for t in py.typeDefinitions]
-    assert [u.name for u in sa.unitDefinitions] == [u.name for u in py.unitDefinitions]
+    me_units = {t.unit for t in sa.typeDefinitions if t.name not in py_types}
+    assert [u.name for u in sa.unitDefinitions if u.name not in me_units] == \
+        [u.name for u in py.unitDefinitions]
     assert sa.coSimulation.modelIdentifier == py.coSimulation.modelIdentifier == model
     assert sa.modelName == py.modelName
     assert sa.guid != py.guid
@@ -200,8 +212,13 @@ def test_source_files_list_every_c_file_and_no_python_is_shipped(model):
     model_file = next(s.model_file for s in SPECS if s.model == model)
     assert sorted(files) == shipped_c and model_file in files
     assert "fmus/native/fmi2/fmi2_layer.c" in files
-    assert xml.index("<SourceFiles>") > xml.index("<CoSimulation")
-    assert xml.index("</SourceFiles>") < xml.index("</CoSimulation>")
+    import xml.etree.ElementTree as ET
+    root = ET.fromstring(xml)
+    for interface in ("CoSimulation", "ModelExchange"):  # the same list in each it declares
+        element = root.find(interface)
+        if element is not None:
+            assert [f.get("name") for f in element.find("SourceFiles")] == files, interface
+    assert root.find("CoSimulation") is not None
     assert f"sources/{model}_variables.h" in names
     assert not [n for n in names if n.endswith((".py", ".pyc"))]
     # one binary per platform (tests/test_platforms.py checks each of them)
