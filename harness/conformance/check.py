@@ -134,8 +134,18 @@ def validation(path: Path) -> List[Check]:
         if u.get("dependencies") is None:
             issues.append(f"output {u.get('index')} has no dependencies attribute")
     initial = [int(u.get("index")) for u in root.find("ModelStructure/InitialUnknowns")]
-    if sorted(initial) != outputs:
-        issues.append("InitialUnknowns do not list the outputs")
+    # Model Exchange adds the derivatives and the states computed at initialization
+    derivatives = [i + 1 for i, sv in enumerate(variables)
+                   if sv.find("Real") is not None and sv.find("Real").get("derivative")]
+    states = [int(variables[i - 1].find("Real").get("derivative")) for i in derivatives]
+    computed = [i for i in states if variables[i - 1].get("initial") != "exact"]
+    if sorted(initial) != sorted(set(outputs + derivatives + computed)):
+        issues.append("InitialUnknowns do not list the outputs" +
+                      (", the derivatives and the states computed" if derivatives else ""))
+    if root.find("ModelExchange") is not None:
+        listed = [int(u.get("index")) for u in root.find("ModelStructure/Derivatives")]
+        if listed != derivatives:
+            issues.append("ModelStructure/Derivatives does not list every derivative in order")
     out.append(Check(model, "model description complete", not issues,
                      "; ".join(issues) or f"{len(variables)} variables with units, "
                      "descriptions, causality/variability/initial, dependencies"))
