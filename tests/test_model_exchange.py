@@ -344,6 +344,11 @@ def test_the_controller_samples_at_time_events_and_holds_its_output(tmp_path):
     info = m.fmu.newDiscreteStates()
     assert info[5] == pytest.approx(2e-3, abs=0) and m.fmu.getReal(i_vr) != held
     assert m.fmu.getInteger([m.vr["loop_iterations"]])[0] > 0
+    # a host that comes late gets the next sample after its time, not the ones it passed
+    m.fmu.enterContinuousTimeMode()
+    m.fmu.setTime(10.5e-3)
+    m.fmu.enterEventMode()
+    assert m.fmu.newDiscreteStates()[5] == pytest.approx(11e-3, rel=1e-12)
     m2 = Me(ARM, tmp_path, name="bad")
     m2.fmu.setupExperiment(startTime=0.0)
     m2.fmu.setReal([m2.vr["Ts"]], [0.0])

@@ -551,9 +551,11 @@ static fmi2Status update_discrete(void *p, FmiEventUpdate *e)
         memcpy(d->history[d->n_history == 2 ? 1 : d->n_history], s->u, sizeof d->history[0]);
         if (d->n_history < 2) d->n_history++;
         d->has_pending = 0;
-        /* the next sample after t (a host that arrives late skips none it has passed) */
-        do d->samples++;
-        while (sample_time(d, d->samples) <= t + 1e-9 * ts);
+        /* the next sample after t: a host that arrives late skips those it has passed
+         * (computed, not counted: a time far ahead costs nothing) */
+        double next = floor((t - d->first_sample) / ts + 1e-9) + 1.0;
+        d->samples = isfinite(next) && next > (double)d->samples && next < 9e15
+                     ? (int64_t)next : d->samples + 1;
         st = ctl_jacobian_warning(m->inst, &d->singular, t, &s->in, &s->out);
     }
     e->nextEventDefined = 1;
@@ -602,7 +604,9 @@ static fmi2Status check_state(void *p, const void *state)
     else if (!flag(d->configured) || !flag(d->singular) || !flag(d->has_held)) bad = "flags";
     else if (d->has_held && !loop_fits(&d->held.solver, N_TEAR, MAX_ITERATIONS))
         bad = "held sample";
-    else if (d->samples < 0) bad = "count of samples";
+    else if (d->samples < 0 || d->samples > (int64_t)9e15) bad = "count of samples";
+    else if (d->configured && !(isfinite(d->reals[VR_Ts]) && d->reals[VR_Ts] > 0))
+        bad = "sample period";
     if (!bad) return fmi2OK;
     fmi_log(m->inst, fmi2Error, NULL, "fmi2DeSerializeFMUstate: the state has its %s out of "
             "range: it was not made by this FMU", bad);
