@@ -355,6 +355,30 @@ def test_the_controller_samples_at_time_events_and_holds_its_output(tmp_path):
     assert "Ts = 0.0 must be positive and finite" in m2.refused(m2.fmu.enterInitializationMode)
 
 
+def test_afcafl_arm_fmu_states_hold_the_sample_and_the_next_event(tmp_path):
+    m = Me(ARM, tmp_path)
+    m.start({"Ts": 1e-3})
+    m.fmu.newDiscreteStates()
+    m.fmu.enterContinuousTimeMode()
+    i_vr = [m.vr[f"I[{i}]"] for i in (1, 2, 3)]
+    saved, held, x = m.fmu.getFMUstate(), m.fmu.getReal(i_vr), m.states()
+    m.fmu.setTime(1e-3)
+    m.set_states(x + 1e-4)
+    m.fmu.enterEventMode()
+    after = m.fmu.newDiscreteStates()[5], m.fmu.getReal(i_vr)
+    m.fmu.setFMUstate(saved)  # back before the second sample: it is taken again, the same
+    assert m.fmu.getReal(i_vr) == held and np.array_equal(m.states(), x)
+    m.fmu.setTime(1e-3)
+    m.set_states(x + 1e-4)
+    m.fmu.enterEventMode()
+    assert (m.fmu.newDiscreteStates()[5], m.fmu.getReal(i_vr)) == after
+    other = Me(ARM, tmp_path, name="other")
+    other.fmu.setFMUstate(other.fmu.deSerializeFMUstate(m.fmu.serializeFMUstate(saved)))
+    assert other.fmu.getReal(i_vr) == held
+
+
+
+
 # --- the compliance checker and the command line ---------------------------------------------
 
 @pytest.mark.skipif(not os.environ.get("AFCAFL_FMUCHECK"),

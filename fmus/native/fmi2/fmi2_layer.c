@@ -1,7 +1,8 @@
 /*
- * The project's one FMI 2.0 Co-Simulation layer (fmi2_layer.h): the fmi2* functions over the
- * model hooks of the binary (fmi_model_hooks). It owns the FMI state machine and the
- * call-sequence checks, logging with debug categories, the value-reference and set-ability
+ * The project's one FMI 2.0 layer (fmi2_layer.h): the fmi2* functions of Co-Simulation and
+ * Model Exchange over the model hooks of the binary (fmi_model_hooks). It owns the FMI state
+ * machines (Model Exchange's event and continuous-time modes too) and the call-sequence
+ * checks, the directional derivatives (central differences over the model's state hooks), logging with debug categories, the value-reference and set-ability
  * checks from the model's access masks, the declared range of every set (finite, min, max),
  * the lazy refresh of the outputs, the doStep time checks, the status functions, the fmuGUID
  * check, FMU state get/set/free/serialize (one checked format for every model; the registry
