@@ -408,6 +408,18 @@ def test_afcafl_run_interface_me(tmp_path, capsys):
     assert (folder / "result.csv").is_file() and (folder / "run.json").is_file()
 
 
+def test_a_model_exchange_run_that_fails_says_why_in_one_line():
+    from dataclasses import replace
+    from harness.engine.errors import BadInput, RunFailed
+    s = campaign_run("pulse", "afcafl", "strong")
+    bad = replace(s, plant_parameters={**s.plant_parameters, "Kt": -1.0})
+    with pytest.raises(RunFailed, match=r"in Model Exchange: fmi2SetReal: Kt = -1.0 is below"):
+        run_model_exchange(bad, ARM)
+    unknown = replace(s, controller_parameters={**s.controller_parameters, "nope": 1.0})
+    with pytest.raises(BadInput, match="AfcaflArm.fmu has no variable nope"):
+        run_model_exchange(unknown, ARM)
+
+
 @pytest.mark.parametrize("extra, why", [
     (["--fmus", "python"], "the python FMUs have no Model Exchange"),
     (["--fmus", "standalone", "--coupling", "loose"], "--interface me solves the loop"),

@@ -18,7 +18,7 @@ from controller.law import Mode
 from fmus.standalone import STANDALONE_LOOP_FMU
 
 from ..engine.clock import Clock
-from ..engine.errors import BadInput
+from ..engine.errors import BadInput, RunFailed
 from .runner import start_parameters
 from .scenario import Scenario
 
@@ -87,13 +87,30 @@ def run_model_exchange(scenario: Scenario, fmu: Path,
                        ) -> Tuple[np.ndarray, dict]:
     """The scenario from 0 to its end on AfcaflArm's Model Exchange side with CVode: the
     recorded outputs at every communication point and a summary (max and RMS error)."""
-    from fmpy import simulate_fmu
+    from fmpy import read_model_description, simulate_fmu
     stop = scenario.t_end_s
+    values = start_values(scenario)
+    names = {v.name for v in read_model_description(str(fmu)).modelVariables}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise BadInput(f"--interface me: {fmu.name} has no variable {', '.join(unknown)} "
+                       f"(run {scenario.run_id})")
+    said = []  # the FMU's errors and warnings: a failed run ends with the last one
+
+    def logger(env, name, status, category, message):
+        if status >= 1:
+            said.append(message.decode("utf-8", "replace"))
+
     started = time.perf_counter()
-    rows = simulate_fmu(str(fmu), fmi_type="ModelExchange", solver="CVode",
-                        relative_tolerance=relative_tolerance, stop_time=stop,
-                        output_interval=scenario.step_s, start_values=start_values(scenario),
-                        input=disturbance_signal(scenario, stop), output=list(OUTPUTS))
+    try:
+        rows = simulate_fmu(str(fmu), fmi_type="ModelExchange", solver="CVode",
+                            relative_tolerance=relative_tolerance, stop_time=stop,
+                            output_interval=scenario.step_s, start_values=values,
+                            input=disturbance_signal(scenario, stop), output=list(OUTPUTS),
+                            logger=logger)
+    except Exception as e:  # FMPy's: an FMU's fmi2Error, or CVode giving up
+        why = said[-1] if said else " ".join(str(e).split())
+        raise RunFailed(f"{scenario.run_id} in Model Exchange: {why}") from None
     wall = time.perf_counter() - started
     error = rows["error"]
     summary = {"scenario": scenario.scenario, "controller": scenario.controller,
