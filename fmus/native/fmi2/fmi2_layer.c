@@ -2,8 +2,9 @@
  * The project's one FMI 2.0 layer (fmi2_layer.h): the fmi2* functions of Co-Simulation and
  * Model Exchange over the model hooks of the binary (fmi_model_hooks). It owns the FMI state
  * machines (Model Exchange's event and continuous-time modes too) and the call-sequence
- * checks, the directional derivatives (central differences over the model's state hooks), logging with debug categories, the value-reference and set-ability
- * checks from the model's access masks, the declared range of every set (finite, min, max),
+ * checks, the directional derivatives (central differences over the model's state hooks),
+ * logging with debug categories, the value-reference and set-ability checks from the
+ * model's access masks, the declared range of every set (finite, min, max),
  * the lazy refresh of the outputs, the doStep time checks, the status functions, the fmuGUID
  * check, FMU state get/set/free/serialize (one checked format for every model; the registry
  * of live states, freed with their instance), fmi2Reset, the reading of files named by a
@@ -313,7 +314,7 @@ static const char *missing_hook(void)
 }
 
 /* A Model Exchange model without what the layer needs of its states. */
-static int c_me_incomplete(const FmiModelInfo *i)
+static int me_incomplete(const FmiModelInfo *i)
 {
     if (!HOOKS.get_derivatives) return 0;
     return !i->nStates || !i->stateRefs || !i->derivativeRefs || !HOOKS.get_states ||
@@ -330,7 +331,7 @@ static const char *incomplete_info(const FmiModelInfo *i)
     if (i->nBooleans && (!i->booleanAccess || !HOOKS.get_booleans || !HOOKS.set_booleans))
         return "Boolean access masks or hooks";
     const FmiModelHooks *h = &HOOKS;
-    if (c_me_incomplete(i)) return "continuous states (their count, value references and "
+    if (me_incomplete(i)) return "continuous states (their count, value references and "
                                    "the get_states / set_states hooks)";
     if (i->state ? !i->stateSize
                  : !h->save_state || !h->restore_state || !h->free_state || !h->serialize ||
