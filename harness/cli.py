@@ -354,13 +354,15 @@ def _add_bench(sub) -> None:
                    help="runs per second of a dask study with 1 and 2 local workers")
     k.add_argument("--pair", action="store_true",
                    help="the standalone pair alone, our master against libcosim")
+    k.add_argument("--study", action="store_true",
+                   help="16 of the paper-conditions study's runs on the Python and the C loop")
     k.add_argument("--repeats", type=_count, default=5, help="repeats of each loop measurement")
     k.add_argument("--profile", choices=("strong", "loose"), default=None,
                    help="print a pyinstrument profile of the benchmark run instead")
     k.add_argument("--sections", action="store_true",
                    help="print what each part of a loose-coupling step costs instead")
     k.add_argument("--fmu-dir", type=Path, default=FMU_DIR, help=FMU_DIR_HELP)
-    _add_flavour(k, DEFAULT_FLAVOUR, "of --profile, --sections, --plant and --sweep; "
+    _add_flavour(k, DEFAULT_FLAVOUR, "of --profile, --sections, --plant, --sweep and --study; "
                  "--loop and --campaign measure both, --pair the standalone ones")
     k.set_defaults(func=cmd_bench)
 

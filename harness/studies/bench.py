@@ -11,7 +11,7 @@ import json
 import statistics
 import time
 from pathlib import Path
-from typing import Callable, Dict, List
+from typing import Callable, Dict, List, Optional
 
 from plant import PAPER_ARM, Inputs
 from plant.integrate import advance
@@ -454,6 +454,64 @@ def sweep_throughput(runs: int = 16, t_end_s: float = 0.2, fmu_dir: Path = FMU_D
             "sweep_runs_per_s_2": out[2], "sweep_speedup_2_over_1": out[2] / out[1]}
 
 
+#: The paper-conditions study's runs the bench times: every 17th of its 256 (16 runs; with
+#: the disturbance innermost and the five binary axes outside it, the stride steps the low four
+#: index bits and the high four by one each, so every level of every axis is in 8 of the 16)
+STUDY_STRIDE = 17
+#: What differs between two runs of one spec besides its results (times, the process)
+STUDY_TIMING_COLUMNS = ("wall_s", "run_wall_s", "worker", "loop")
+
+
+def study_subset(stride: int = STUDY_STRIDE, fmus: str = DEFAULT_FLAVOUR,
+                 t_end_s: Optional[float] = None):
+    """The paper-conditions study (harness/studies/paper_conditions.toml) on the FMUs of
+    flavour ``fmus`` and every ``stride``-th of its runs (RunSpecs, the study's numbers);
+    ``t_end_s``: each run cut to that stop time (for a cheap test), else the study's."""
+    from dataclasses import replace as _replace
+
+    from .sweep import STUDIES, expand, load_study, with_flavour
+    study = with_flavour(load_study(STUDIES / "paper_conditions.toml"), fmus)
+    specs = expand(study)[::stride]
+    if t_end_s is not None:
+        specs = [_replace(s, scenario=_replace(s.scenario, t_end_s=t_end_s)) for s in specs]
+    return study, specs
+
+
+def study_loops(stride: int = STUDY_STRIDE, fmu_dir: Path = FMU_DIR,
+                fmus: str = DEFAULT_FLAVOUR, t_end_s: Optional[float] = None) -> Dict:
+    """The paper-conditions study's runs (``study_subset``) each on the master's Python loop
+    and on its C loop, one after the other in this process (the order alternating run by run,
+    instances pooled as on a sweep's worker, one untimed warm-up run first): the summed run
+    walls of each loop (a run's whole cost: its setup, steps, metrics), their ratio, and
+    whether every row's results are the same (``mismatches``: the runs where they are not)."""
+    from dataclasses import replace as _replace
+
+    from .sweep import expand, run_spec
+    study, specs = study_subset(stride, fmus, t_end_s)
+    warm = _replace(specs[0], scenario=_replace(specs[0].scenario,
+                                                t_end_s=20 * specs[0].scenario.step_s))
+    for loop in ("python", "c"):
+        run_spec(warm, fmu_dir, study.metrics, loop=loop)
+    walls = {"python": [], "c": []}
+    mismatches, loops = [], set()
+    for i, spec in enumerate(specs):
+        rows = {}
+        for loop in (("python", "c") if i % 2 == 0 else ("c", "python")):
+            rows[loop] = run_spec(spec, fmu_dir, study.metrics, loop=loop)
+            walls[loop].append(rows[loop]["run_wall_s"])
+            loops.add(rows[loop].get("loop"))
+        same = [{k: v for k, v in r.items() if k not in STUDY_TIMING_COLUMNS}
+                for r in rows.values()]
+        if same[0] != same[1] or rows["c"].get("loop") != "c":
+            mismatches.append(spec.index)
+    py, c = sum(walls["python"]), sum(walls["c"])
+    return {"study": study.name, "fmus": fmus, "runs": len(specs), "of_runs": len(expand(study)),
+            "stride": stride, "python_loop_s": py, "c_loop_s": c,
+            "python_loop_over_c_loop": py / c,
+            "per_run_ratio": _stats([a / b for a, b in zip(walls["python"], walls["c"])], 1.0),
+            "mismatches": mismatches, "loops": sorted(str(x) for x in loops)}
+
+
 def loop_sections(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR,
                   fmus: str = DEFAULT_FLAVOUR) -> Dict:
     """Where a loose-coupling step of the benchmark run goes: ``Master.run`` with its timing
@@ -536,9 +594,10 @@ def command(args) -> int:
         return 0
     figures = {}
     everything = not (args.plant or args.fuzzy or args.loop or args.campaign or args.sweep
-                      or args.pair)
+                      or args.pair or args.study)
     for asked, part in ((args.loop, _report_loop), (args.pair, _report_pair),
-                        (args.fuzzy, _report_fuzzy), (args.plant, _report_plant)):
+                        (args.fuzzy, _report_fuzzy), (args.plant, _report_plant),
+                        (args.study, _report_study)):
         if asked or everything:
             got = part(args)
             figures.setdefault("spread", {}).update(got.pop("spread", {}))
@@ -706,6 +765,25 @@ def _report_pair(args) -> dict:
                        "us_per_step_libcosim_pair": [u["libcosim_pair"]["min"],
                                                      u["libcosim_pair"]["max"]],
                        "ratio_master_pair_libcosim_pair": [q["min"], q["max"]]}}
+
+
+def _report_study(args) -> dict:
+    """The paper-conditions study's subset on both loops; its figures."""
+    r = study_loops(fmu_dir=args.fmu_dir, fmus=args.fmus)
+    q = r["per_run_ratio"]
+    print(f"the {r['study']} study on the {r['fmus']} FMUs, {r['runs']} of its {r['of_runs']} "
+          f"runs (every {r['stride']}th), each on both loops in this process: Python loop "
+          f"{r['python_loop_s']:.1f} s, C loop {r['c_loop_s']:.1f} s; per run "
+          f"{q['median']:.2f} [{q['min']:.2f}-{q['max']:.2f}]; "
+          + ("the same results in every run" if not r["mismatches"] else
+             f"DIFFERENT results in runs {r['mismatches']}"))
+    ratio = r["python_loop_over_c_loop"]
+    print(_target("paper-conditions study, Python loop / C loop", ratio, ratio >= 3, ">= 3"))
+    return {"ratio_study_python_loop_c_loop": ratio,
+            "study_python_loop_s": r["python_loop_s"], "study_c_loop_s": r["c_loop_s"],
+            "study_runs_timed": r["runs"], "study_fmus": r["fmus"],
+            "study_same_results": not r["mismatches"],
+            "spread": {"ratio_study_python_loop_c_loop": [q["min"], q["max"]]}}
 
 
 def _report_fuzzy(args) -> dict:

@@ -149,28 +149,30 @@ def _worker_pool():
     return _WORKER_POOL
 
 
-def run_baseline(scenario: Scenario, fmus):
+def run_baseline(scenario: Scenario, fmus, loop: str = "c"):
     """The undisturbed run's TipTrack (on a worker); a failure is a diverged track."""
     import numpy as np
 
     from ..experiment.runner import TipTrack, run_tracked
     try:
         folder = _materialize(fmus) if isinstance(fmus, Mapping) else Path(fmus)
-        return run_tracked(scenario, folder, pool=_worker_pool())[2]
+        return run_tracked(scenario, folder, pool=_worker_pool(), loop=loop)[2]
     except Exception as e:
         return TipTrack(np.zeros(0), np.zeros(0), True, f"{type(e).__name__}: {e}")
 
 
-def run_spec(spec: RunSpec, fmus, metrics: Sequence[str], baseline=None) -> dict:
+def run_spec(spec: RunSpec, fmus, metrics: Sequence[str], baseline=None,
+             loop: str = "c") -> dict:
     """Run one spec (on a worker): a row of the table. Never raises for a failed run.
-    ``baseline``: the TipTrack of its undisturbed run, for the disturbance error."""
+    ``baseline``: the TipTrack of its undisturbed run, for the disturbance error; ``loop``:
+    the master's stepping loop (run_scenario's)."""
     from ..experiment.runner import run_scenario
     t0 = time.perf_counter()
     row = {"index": spec.index, **{k: _cell(v) for k, v in spec.values.items()}}
     try:
         folder = _materialize(fmus) if isinstance(fmus, Mapping) else Path(fmus)
         _, summary = run_scenario(spec.scenario, folder, pool=_worker_pool(),
-                                  baseline=baseline)
+                                  baseline=baseline, loop=loop)
         got = summary.to_dict()
         for m in metrics:
             value = got[m]
@@ -179,6 +181,7 @@ def run_spec(spec: RunSpec, fmus, metrics: Sequence[str], baseline=None) -> dict
             else:
                 row[m] = value
         row["error"] = ""
+        row["loop"] = summary.loop  # which stepping loop ran (not a column of runs.csv)
     except Exception as e:  # recorded, the study goes on
         row.update({m: None for m in metrics})
         row["error"] = f"{type(e).__name__}: {e}"
@@ -208,9 +211,10 @@ def _columns(study: Study) -> List[str]:
 def run_study(study: Study, out_dir: Path, fmu_dir: Path = FMU_DIR,
               scheduler: Optional[str] = None, workers: Optional[int] = None,
               resume: bool = False, progress: bool = True, client=None,
-              limit: Optional[int] = None) -> Path:
+              limit: Optional[int] = None, loop: str = "c") -> Path:
     """Run the study's missing runs on dask; returns DIR/runs.csv. ``limit`` stops after
-    that many new runs (for trying a study out)."""
+    that many new runs (for trying a study out); ``loop``: the master's stepping loop of
+    every run ("python": the reference loop, for comparing the two)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     table = out_dir / "runs.csv"
@@ -243,9 +247,10 @@ def run_study(study: Study, out_dir: Path, fmu_dir: Path = FMU_DIR,
                 key = s.scenario.baseline_key()
                 if s.scenario.disturbance != "none" and key not in baselines:
                     baselines[key] = client.submit(run_baseline, s.scenario.undisturbed(),
-                                                   shipped, pure=False)
+                                                   shipped, loop, pure=False)
         futures = {client.submit(run_spec, s, shipped, study.metrics,
-                                 baselines.get(s.scenario.baseline_key()), pure=False): s
+                                 baselines.get(s.scenario.baseline_key()), loop,
+                                 pure=False): s
                    for s in todo}
         with table.open("a", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
