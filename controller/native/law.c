@@ -234,6 +234,10 @@ static int sample_due(const afc_config *g, const afc_state *s, double t) {
            || t >= s->next_sample - 1e-9 * (at > 1.0 ? at : 1.0);
 }
 
+int afc_same_outputs_at(const afc_controller *c, const afc_state *s, double t1, double t2) {
+    return t1 == t2 || sample_due(&c->config, s, t1) == sample_due(&c->config, s, t2);
+}
+
 void afc_estimate(afc_controller *c, const double q[3], double inertia[6]) {
     if (c->config.mode == AFC_MODEL) {        /* estimators.ModelInertia */
         Coeffs k = {c->coeffs.a1, c->coeffs.a2, c->coeffs.a3, c->coeffs.b12, c->coeffs.b13,

@@ -107,6 +107,10 @@ void afc_state_init(afc_state *s);
 int afc_control(afc_controller *c, const afc_state *s, double t, const afc_inputs *in,
                 afc_output *out);
 
+/* 1 when afc_control from s gives the same outputs at t1 as at t2 (the time enters them only
+ * through whether the IN sampler is due) */
+int afc_same_outputs_at(const afc_controller *c, const afc_state *s, double t1, double t2);
+
 /* law.advance: the state after a step from t of length h (s), given the outputs at t */
 void afc_advance(const afc_controller *c, afc_state *s, const afc_output *out, double t,
                  double h);

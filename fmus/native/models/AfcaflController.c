@@ -54,11 +54,25 @@ typedef struct {
     int32_t singular;   /* the last outputs used the damped solve (controller_fmu._singular) */
 } CtlData;
 
+/* The outputs of the last compute_outputs and what made them: afc_control is a function of
+ * the bound controller, the state, the time and the inputs alone (law.h), so a doStep from the
+ * same state and inputs (the bytes equal) at a time that gives the same outputs (the layer's
+ * time and the master's differ in the last bit) uses them instead of evaluating the fuzzy
+ * system a second time at that point. Not part of an FMU state. */
+typedef struct {
+    int valid;      /* 0 after any (re)binding: the controller they came from is gone */
+    double t;
+    afc_inputs in;
+    afc_state state;
+    afc_output out;
+} LastOutputs;
+
 typedef struct {
     FmiInstance *inst;
     char *resources;
     CtlData d;
     CtlBinding b;   /* what is bound to d (not part of an FMU state) */
+    LastOutputs last;
 } Ctl;
 
 static void write_starts(CtlData *d)
@@ -72,6 +86,7 @@ static void write_starts(CtlData *d)
 static void clear_state(Ctl *c)
 {
     ctl_unbind(&c->b);
+    c->last.valid = 0;
     c->d.configured = 0;
     afc_config_default(&c->d.cfg);
     afc_state_init(&c->d.state);
@@ -83,6 +98,7 @@ static void clear_state(Ctl *c)
 static int configure(Ctl *c, int reread, char *err, size_t size)
 {
     CtlData *d = &c->d;
+    c->last.valid = 0;
     if (ctl_configure(&c->b, &ctl_parameters, c->resources, d->reals, d->ints, d->strings,
                       reread, &d->cfg, err, size))
         return 1;
@@ -124,10 +140,17 @@ static fmi2Status compute_outputs(Ctl *c, double t)
     afc_inputs in;
     memcpy(&in, v, sizeof in);
     afc_output out;
+    c->last.valid = 0;
     if (afc_control(&c->b.ctl, &c->d.state, t, &in, &out) != AFC_OK) {
         fmi_log(c->inst, fmi2Error, NULL, "refresh: the controller got non-finite inputs");
         return fmi2Error;
     }
+    LastOutputs *last = &c->last;
+    last->t = t;
+    memcpy(&last->in, &in, sizeof in);
+    memcpy(&last->state, &c->d.state, sizeof last->state);
+    last->out = out;
+    last->valid = 1;
     return write_outputs(c, t, &in, &out);
 }
 
@@ -196,8 +219,14 @@ static fmi2Status do_step(void *m, double t, double h)
     }
     afc_inputs in;
     memcpy(&in, v, sizeof in);
+    const LastOutputs *last = &c->last;
     afc_output out;
-    afc_control(&c->b.ctl, &c->d.state, t, &in, &out);
+    if (last->valid && !memcmp(&last->in, &in, sizeof in) &&
+        !memcmp(&last->state, &c->d.state, sizeof last->state) &&
+        afc_same_outputs_at(&c->b.ctl, &c->d.state, last->t, t))
+        out = last->out;
+    else
+        afc_control(&c->b.ctl, &c->d.state, t, &in, &out);
     afc_advance(&c->b.ctl, &c->d.state, &out, t, h);
     return fmi2OK;
 }
