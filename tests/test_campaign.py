@@ -67,6 +67,12 @@ def test_small_campaign_end_to_end(tmp_path, plant_fmu):
     assert {r["loop"] for r in doc["runs"]} == {"c"}  # the summary says which loop ran
     assert "the master's c stepping loop" in report
     assert 0 < doc["startup_s"] < doc["wall_s"] and doc["report_s"] > 0
+    cpu = doc["cpu_s"]  # CPU seconds by part: every part has some, the workers' own included
+    assert set(cpu) == {"FMU extraction and loading", "runs", "figures",
+                        "loop analysis and its figure", "report (tables, report.md)",
+                        "executor: this process (scheduler, client, results)",
+                        "executor: the workers' start, imports and the rest of their CPU"}
+    assert all(v > 0 for v in cpu.values()), cpu
 
 
 @pytest.mark.slow

@@ -276,15 +276,28 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR,
             "ratios": ratios, **{k: v["median"] for k, v in ratios.items()}}
 
 
-def imports_s() -> float:
+def imports_s(with_cpu: bool = False):
     """What `afcafl campaign` spends before its first line of work: a new interpreter
-    importing the CLI and the campaign (a process of its own, as the command is)."""
+    importing the CLI and the campaign (a process of its own, as the command is): its wall
+    seconds, and with ``with_cpu`` (wall, CPU seconds)."""
     import subprocess
     import sys
-    t0 = time.perf_counter()
+
+    from .campaign import _children_cpu
+    t0, c0 = time.perf_counter(), _children_cpu()
     subprocess.run([sys.executable, "-c", "import harness.cli, harness.studies.campaign"],
                    check=True)
-    return time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
+    return (wall, cpu) if with_cpu else wall
+
+
+def cpu_split(imports_cpu: float, campaign_cpu: Dict[str, Optional[float]]) -> Dict:
+    """A campaign's CPU seconds by part (run_campaign's ``cpu_s``, the interpreter and
+    imports first), the total, and the fixed costs (everything but the runs) as a fraction."""
+    parts = {"interpreter and imports": imports_cpu,
+             **{k: v for k, v in campaign_cpu.items() if v is not None}}
+    total = sum(parts.values())
+    return {"parts": parts, "total": total, "fixed_fraction": 1 - parts["runs"] / total}
 
 
 def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
@@ -296,7 +309,7 @@ def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
 
     from .campaign import paper_scenarios, run_campaign
     meta, scenarios = paper_scenarios(fmus=fmus)
-    start = imports_s()
+    start, start_cpu = imports_s(with_cpu=True)
     with tempfile.TemporaryDirectory(prefix="afcafl_bench_") as out:
         t0 = time.perf_counter()
         summary = run_campaign(scenarios, Path(out), fmu_dir, meta=meta, progress=False)
@@ -308,7 +321,7 @@ def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
                         "runs (the report's figures beside them)": runs_s,
                         **{f"after the last run: {k}": v
                            for k, v in summary["after_runs_s"].items()}},
-            "fixed_fraction": fixed / total,
+            "fixed_fraction": fixed / total, "cpu_s": cpu_split(start_cpu, summary["cpu_s"]),
             "loops": sorted({r.get("loop", "") for r in summary["runs"]}),
             "workers": summary["workers"], "runs": len(summary["runs"]), "fmus": fmus,
             "diverged": sum(bool(r["diverged"]) for r in summary["runs"])}
@@ -612,7 +625,13 @@ def command(args) -> int:
                   f"{c['campaign_wall_s']:.1f} s wall on {c['workers']} workers: "
                   + ", ".join(f"{k} {v:.1f} s" for k, v in c["split_s"].items())
                   + f"; fixed costs {100 * c['fixed_fraction']:.0f} %")
+            u = c["cpu_s"]
+            print(f"    its CPU seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in
+                                                      u["parts"].items())
+                  + f"; total {u['total']:.1f}, fixed costs {100 * u['fixed_fraction']:.0f} %")
             figures[f"campaign_split_s_{flavour}"] = c["split_s"]
+            figures[f"campaign_cpu_s_{flavour}"] = u["parts"]
+            figures[f"campaign_cpu_fixed_fraction_{flavour}"] = u["fixed_fraction"]
         ratio = walls["python"] / walls["standalone"]
         print(_target("campaign python / standalone", ratio, ratio >= 4, ">= 4"))
         print(_target("standalone campaign's fixed costs (fraction)", fixed["standalone"],

@@ -22,6 +22,7 @@ import numpy as np
 from tqdm import tqdm
 
 from ..engine.fmu import InstancePool
+from ..engine.fmu import load as load_fmu
 from ..experiment.flavours import fmu_paths
 from ..experiment.runner import (FMU_DIR, RunSummary, TipTrack, apply_baseline, run_tracked, save_run,
                      versions)
@@ -93,11 +94,27 @@ def _pool() -> InstancePool:
     return _POOL
 
 
+def _cpu_timed(fn, *args):
+    """(fn(*args), the CPU seconds it took in this process): a task's own cost, apart from
+    its executor's."""
+    t0 = time.process_time()
+    out = fn(*args)
+    return out, time.process_time() - t0
+
+
 def _run_one(args):
-    """One run: (its summary dict, its TipTrack); a baseline-only run is not saved. The
-    worker's FMUs are extracted once and its instances reused (fmi2Reset) from run to run."""
+    """One run: (its summary dict, its TipTrack, the CPU seconds of the FMUs' extraction and
+    loading in it); a baseline-only run is not saved. The worker's FMUs are extracted once
+    and its instances reused (fmi2Reset) from run to run."""
     scenario, out_dir, fmu_dir, save = args
     t0 = time.perf_counter()
+    load_cpu = time.process_time()
+    try:
+        for path in fmu_paths(scenario.fmus, fmu_dir):
+            load_fmu(path)  # extracted the first time in this process, else its hash checked
+    except (OSError, ValueError):
+        pass  # the run says what is wrong with it
+    load_cpu = time.process_time() - load_cpu
     try:
         result, summary, track = run_tracked(scenario, fmu_dir, pool=_pool())
         if save:
@@ -110,7 +127,7 @@ def _run_one(args):
                              settle_s=scenario.settle_time_s)
         track = TipTrack(np.zeros(0), np.zeros(0), True, summary.reason)
     summary.wall_s = time.perf_counter() - t0
-    return summary.to_dict(), track
+    return summary.to_dict(), track, load_cpu
 
 
 def _update_run_json(path: Path, summary: dict):
@@ -156,33 +173,42 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
              for name in {s.scenario for s in scenarios}}
     figures: Dict[str, object] = {}
     done: List[tuple] = []  # (job index, summary dict, track)
+    cpu = {"load": 0.0, "runs": 0.0}  # the tasks' own CPU seconds, by part
+    main_cpu, children_cpu = time.process_time(), _children_cpu()
+    local = scheduler is None and client is None  # the workers: this process's children
     bar = tqdm(total=len(jobs), desc="campaign", unit="run", disable=not progress)
     with bar, dask_client(scheduler, workers, client) as client:
         startup_s = time.perf_counter() - t0  # the cluster's start (its workers' imports)
         # the report's parts go first when they can (dask runs higher priorities first): a
         # part left for after the last run is what the campaign waits for alone
-        loop_part = client.submit(report.loop_part, out_dir, *report.gains(scenarios),
-                                  pure=False, priority=REPORT_PRIORITY)
-        futures = {client.submit(_run_one, job, pure=False): i for i, job in enumerate(jobs)}
+        loop_part = client.submit(_cpu_timed, report.loop_part, out_dir,
+                                  *report.gains(scenarios), pure=False,
+                                  priority=REPORT_PRIORITY)
+        futures = {client.submit(_cpu_timed, _run_one, job, pure=False): i
+                   for i, job in enumerate(jobs)}
         for fut, result, error in completed(futures):
             if error:  # _run_one records a broken run itself: this is a dead worker
                 raise RuntimeError(f"campaign run {jobs[futures[fut]][0].run_id}: {error}")
-            done.append((futures[fut], *result))
+            (run, track, load_cpu), run_cpu = result
+            cpu["load"] += load_cpu
+            cpu["runs"] += run_cpu - load_cpu
+            done.append((futures[fut], run, track))
             bar.set_postfix_str(done[-1][1]["run_id"])
             bar.update()
             finished = {i for i, _, _ in done}
             for name, need in needs.items():
                 if name not in figures and need <= finished:
                     runs = [r for i, r, _ in sorted(done, key=lambda d: d[0]) if i in need]
-                    figures[name] = client.submit(report.plot_scenario, out_dir, name,
-                                                  report.figure_runs(runs, name), pure=False,
-                                                  priority=REPORT_PRIORITY)
+                    figures[name] = client.submit(_cpu_timed, report.plot_scenario, out_dir,
+                                                  name, report.figure_runs(runs, name),
+                                                  pure=False, priority=REPORT_PRIORITY)
         runs_wall = time.perf_counter() - t0  # the last run is in
-        analysis = loop_part.result()
-        for future in figures.values():
-            future.result()
+        analysis, cpu["loop analysis and its figure"] = loop_part.result()
+        cpu["figures"] = sum(future.result()[1] for future in figures.values())
         tail = {"figures not drawn yet": time.perf_counter() - t0 - runs_wall}
     tail["the cluster's close"] = time.perf_counter() - t0 - runs_wall - sum(tail.values())
+    # a local cluster's workers are this process's children, counted once they have ended
+    workers_cpu = _children_cpu() - children_cpu
     done.sort(key=lambda d: d[0])
     everything = list(scenarios) + extra
     baselines: Dict[str, TipTrack] = {}
@@ -201,13 +227,34 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
     summary = {"campaign": meta or {}, "fmus": flavours, "runs": runs, "wall_s": runs_wall,
                "startup_s": startup_s, "workers": workers,
                "versions": versions(fmu_dir, flavours)}
+    report_cpu = time.process_time()
     summary = report.write_report(summary, scenarios, out_dir, analysis=analysis,
                                   drawn=list(figures))
+    report_cpu = time.process_time() - report_cpu
     summary["report_s"] = time.perf_counter() - t0 - runs_wall  # after the last run
     tail["the report (tables, predictions, report.md)"] = summary["report_s"] - sum(tail.values())
     summary["after_runs_s"] = tail
+    main_cpu = time.process_time() - main_cpu
+    tasks = sum(cpu.values())
+    summary["cpu_s"] = {  # CPU seconds by part (this process and the local workers)
+        "FMU extraction and loading": cpu["load"], "runs": cpu["runs"],
+        "figures": cpu["figures"], "loop analysis and its figure":
+        cpu["loop analysis and its figure"], "report (tables, report.md)": report_cpu,
+        "executor: this process (scheduler, client, results)": main_cpu - report_cpu,
+        "executor: the workers' start, imports and the rest of their CPU":
+        max(0.0, workers_cpu - tasks) if local else None}
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     return summary
+
+
+def _children_cpu() -> float:
+    """CPU seconds of this process's ended (and waited-for) children, 0 where unknown."""
+    try:
+        import resource
+    except ImportError:  # not on Windows
+        return 0.0
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def paper_scenarios(path: Path = PAPER_CAMPAIGN, step_s: Optional[float] = None,

@@ -107,6 +107,12 @@ def _series(out_dir: Path, run: dict):
 FLOOR_MM = 1e-6  # the error panels are log scale: values below 1 nm are drawn at 1 nm
 
 
+#: plot_scenario's layout (figure fractions; the sci-notation offsets of the IN panels and
+#: the log-scale tick labels included)
+SCENARIO_MARGINS = dict(left=0.07, right=0.985, bottom=0.05, top=0.93, wspace=0.32,
+                        hspace=0.36)
+
+
 def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Path]:
     """The paper's Figures 12-15 for one disturbance: (a) the path, (b) the track error
     with the settle time marked, (c) the disturbance error (against the same controller's
@@ -154,7 +160,9 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
     _label_panels(scenario, list(by.values()), drawn, ax_xy, ax_err, ax_leg, ax_dist, ax_in)
     fig.suptitle(f"{paper.DISTURBANCE_TITLES.get(scenario, scenario)}: step "
                  f"{main['step_s'] * 1e3:g} ms, start {main.get('start', 'rest')}")
-    fig.tight_layout()
+    # fixed margins that fit the panels' labels: tight_layout measured every text of the
+    # figure in an extra draw, a third of the figure's cost
+    fig.subplots_adjust(**SCENARIO_MARGINS)
     path = out_dir / f"fig_{scenario}.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
