@@ -70,9 +70,12 @@ def test_small_campaign_end_to_end(tmp_path, plant_fmu):
     cpu = doc["cpu_s"]  # CPU seconds by part: every part has some, the workers' own included
     assert set(cpu) == {"FMU extraction and loading", "runs", "figures",
                         "loop analysis and its figure", "report (tables, report.md)",
+                        "the report's imports (matplotlib)",
                         "executor: this process (scheduler, client, results)",
                         "executor: the workers' start, imports and the rest of their CPU"}
-    assert all(v > 0 for v in cpu.values()), cpu
+    workers_rest = cpu.pop("executor: the workers' start, imports and the rest of their CPU")
+    assert all(v > 0 for v in cpu.values()) and workers_rest >= 0, cpu  # (forked: ~0)
+    assert doc["executor"] == "forked processes"  # no scheduler, no client: this machine
 
 
 @pytest.mark.slow

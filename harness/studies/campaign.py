@@ -1,7 +1,8 @@
 """The paper campaign: every scenario of a campaign file on all cores, then the report.
 
-``run_campaign`` runs the scenarios on the studies' executor (dask: a LocalCluster of
-worker processes by default, one co-simulation a task, FMUs extracted once per worker),
+``run_campaign`` runs the scenarios on the studies' executor (worker processes forked from
+this one by default, or dask given a scheduler or a client; one co-simulation a task, FMUs
+extracted once per worker),
 writes each run's result.csv / run.json as it finishes, runs the loop analysis, and writes
 summary.json, the plots and report.md.
 
@@ -29,10 +30,10 @@ from ..experiment.runner import (FMU_DIR, RunSummary, TipTrack, apply_baseline, 
 from ..experiment.scenario import PAPER_CAMPAIGN, Scenario, ScenarioError, _scenario_fields
 from ..experiment.schema import validate_campaign
 from .study import Study, StudyError, apply
-from .executor import completed, dask_client
+from .executor import completed, dask_client, local_pool
 
 RESULTS = Path("results") / "paper"
-REPORT_PRIORITY = 10  # dask's priority of the report's tasks (the runs': 0)
+REPORT_PRIORITY = 10  # the executor's priority of the report's tasks (the runs': 0)
 
 
 def campaign_study(path: Path = PAPER_CAMPAIGN) -> Tuple[dict, Study]:
@@ -165,7 +166,9 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
     t0 = time.perf_counter()
     jobs = ([(s, str(out_dir), str(fmu_dir), True) for s in scenarios]
             + [(s, str(out_dir), str(fmu_dir), False) for s in extra])
+    imports_cpu = time.process_time()
     from . import report  # plotting imports only for the report (matplotlib)
+    imports_cpu = time.process_time() - imports_cpu
     # the report's parts that wait for no run, or only for some, run on the workers beside
     # the runs: the loop analysis and its figure at once, a scenario's figure as soon as its
     # runs and the undisturbed ones are saved
@@ -177,8 +180,11 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
     main_cpu, children_cpu = time.process_time(), _children_cpu()
     local = scheduler is None and client is None  # the workers: this process's children
     bar = tqdm(total=len(jobs), desc="campaign", unit="run", disable=not progress)
-    with bar, dask_client(scheduler, workers, client) as client:
-        startup_s = time.perf_counter() - t0  # the cluster's start (its workers' imports)
+    # on this machine alone, forked workers (they have this process's imports: matplotlib and
+    # the runner are imported above); dask for a scheduler or a client given
+    executor = local_pool(workers) if local else dask_client(scheduler, workers, client)
+    with bar, executor as client:
+        startup_s = time.perf_counter() - t0  # the executor's start (its workers' imports)
         # the report's parts go first when they can (dask runs higher priorities first): a
         # part left for after the last run is what the campaign waits for alone
         loop_part = client.submit(_cpu_timed, report.loop_part, out_dir,
@@ -226,6 +232,7 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
         _update_run_json(out_dir / "runs" / s.run_id / "run.json", runs[-1])
     summary = {"campaign": meta or {}, "fmus": flavours, "runs": runs, "wall_s": runs_wall,
                "startup_s": startup_s, "workers": workers,
+               "executor": "forked processes" if local else "dask",
                "versions": versions(fmu_dir, flavours)}
     report_cpu = time.process_time()
     summary = report.write_report(summary, scenarios, out_dir, analysis=analysis,
@@ -240,6 +247,7 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
         "FMU extraction and loading": cpu["load"], "runs": cpu["runs"],
         "figures": cpu["figures"], "loop analysis and its figure":
         cpu["loop analysis and its figure"], "report (tables, report.md)": report_cpu,
+        "the report's imports (matplotlib)": imports_cpu,
         "executor: this process (scheduler, client, results)": main_cpu - report_cpu,
         "executor: the workers' start, imports and the rest of their CPU":
         max(0.0, workers_cpu - tasks) if local else None}

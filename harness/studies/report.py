@@ -217,7 +217,7 @@ def plot_spectral_radius(out_dir: Path, ests: dict) -> Path:
     ax.set_ylabel("rho(I - H$^{-1}$ IN)")
     ax.set_title("Per-step factor of the sampled AFC loop along the path")
     ax.legend()
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.1, right=0.97, bottom=0.13, top=0.9)  # as for plot_scenario
     path = out_dir / "fig_spectral_radius.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
