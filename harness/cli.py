@@ -354,6 +354,8 @@ def _add_bench(sub) -> None:
                    help="runs per second of a dask study with 1 and 2 local workers")
     k.add_argument("--pair", action="store_true",
                    help="the standalone pair alone, our master against libcosim")
+    k.add_argument("--instructions", action="store_true",
+                   help="instructions per step under valgrind's callgrind instead (slow)")
     k.add_argument("--study", action="store_true",
                    help="16 of the paper-conditions study's runs on the Python and the C loop")
     k.add_argument("--repeats", type=_count, default=5, help="repeats of each loop measurement")

@@ -1,6 +1,7 @@
 """The benchmark functions run and report every figure (no timed assertions: speed is
 measured by `afcafl bench`, not by the tests)."""
 import math
+import shutil
 
 import pytest
 
@@ -65,3 +66,12 @@ def test_the_bench_command_prints_and_writes_its_figures(tmp_path, monkeypatch, 
     assert "plant, one 1 ms step" in capsys.readouterr().out
     figures = json.loads((tmp_path / "results" / "bench.json").read_text())
     assert figures["plant_stepper_step_1ms_us"] > 0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+def test_instructions_per_step_are_counted_inside_the_loop(standalone_build):
+    r = bench.instructions(cases=("pair",), steps=(5, 15), fmu_dir=standalone_build)
+    # a step of the pair evaluates the full fuzzy IN once (tens of thousands of instructions);
+    # the initialization outside the loop is not counted, and cancels between the two runs
+    assert 10_000 < r["pair"] < 200_000, r

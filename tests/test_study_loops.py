@@ -58,3 +58,4 @@ def test_the_study_bench_times_both_loops_and_compares_them(standalone_build):
     assert r["mismatches"] == [] and r["loops"] == ["c", "python"]
     assert r["python_loop_s"] > 0 and r["c_loop_s"] > 0
     assert r["python_loop_over_c_loop"] == r["python_loop_s"] / r["c_loop_s"]
+

@@ -525,6 +525,60 @@ def study_loops(stride: int = STUDY_STRIDE, fmu_dir: Path = FMU_DIR,
             "mismatches": mismatches, "loops": sorted(str(x) for x in loops)}
 
 
+#: The cases of ``instructions``: the standalone pair alone (``pair``), the bench scenario on
+#: the standalone FMUs through the C loop, loose and strong, and its kernels in one C loop
+INSTRUCTION_CASES = ("pair", "standalone_loose", "standalone_strong", "c_direct")
+
+
+def run_case(case: str, steps: int, fmu_dir: Path = FMU_DIR) -> int:
+    """One ``INSTRUCTION_CASES`` case for ``steps`` communication steps (what ``instructions``
+    runs under callgrind); returns the steps done."""
+    from ..experiment.scenario import Scenario
+    t_end_s = steps * BENCH_SCENARIO["step_s"]
+    if case == "c_direct":
+        from . import c_direct as c_loop
+        return c_loop.run(Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s)).points - 1
+    if case == "pair":
+        return master_pair_run(steps, fmu_dir)["steps"]
+    flavour, _, coupling = case.partition("_")
+    return _through_fmus(coupling, flavour, t_end_s, fmu_dir)()[0]
+
+
+def instructions(cases=INSTRUCTION_CASES, steps=(200, 1200), fmu_dir: Path = FMU_DIR) -> Dict:
+    """Instructions per communication step of each case, counted by valgrind's callgrind
+    (repeatable on a loaded machine, where times are not): the case run for two step counts
+    in a process of its own, the difference of the counts over the difference of the steps
+    (what a run costs before its first step cancels). The FMU cases count inside the C loop
+    (``afcafl_loop_run``) only; c_direct the whole process (its loop is all that grows)."""
+    import re
+    import shutil
+    import subprocess
+    import sys
+    import tempfile
+    if shutil.which("valgrind") is None:
+        raise RuntimeError("bench --instructions needs valgrind (apt-get install valgrind)")
+    out = {}
+    for case in cases:
+        counts = []
+        for n in steps:
+            with tempfile.TemporaryDirectory(prefix="afcafl_callgrind_") as tmp:
+                trace = Path(tmp) / "callgrind.out"
+                toggle = [] if case == "c_direct" else ["--collect-atstart=no",
+                                                        "--toggle-collect=afcafl_loop_run"]
+                code = (f"from pathlib import Path; from harness.studies.bench import run_case; "
+                        f"assert run_case({case!r}, {n}, Path({str(fmu_dir)!r})) == {n}")
+                r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={trace}",
+                                    *toggle, sys.executable, "-c", code],
+                                   capture_output=True, text=True)
+                if r.returncode != 0 or not trace.exists():
+                    tail = (r.stderr.strip().splitlines() or [""])[-1]
+                    raise RuntimeError(f"callgrind on {case} ({n} steps) failed: {tail}")
+                m = re.search(r"^(?:summary|totals): (\d+)", trace.read_text(), re.M)
+                counts.append(int(m.group(1)))
+        out[case] = (counts[1] - counts[0]) / (steps[1] - steps[0])
+    return out
+
+
 def loop_sections(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR,
                   fmus: str = DEFAULT_FLAVOUR) -> Dict:
     """Where a loose-coupling step of the benchmark run goes: ``Master.run`` with its timing
@@ -606,6 +660,10 @@ def command(args) -> int:
         _report_sections(args)
         return 0
     figures = {}
+    if args.instructions:
+        figures = _report_instructions(args)
+        print(f"written to {write_json(figures)}")
+        return 0
     everything = not (args.plant or args.fuzzy or args.loop or args.campaign or args.sweep
                       or args.pair or args.study)
     for asked, part in ((args.loop, _report_loop), (args.pair, _report_pair),
@@ -784,6 +842,20 @@ def _report_pair(args) -> dict:
                        "us_per_step_libcosim_pair": [u["libcosim_pair"]["min"],
                                                      u["libcosim_pair"]["max"]],
                        "ratio_master_pair_libcosim_pair": [q["min"], q["max"]]}}
+
+
+def _report_instructions(args) -> dict:
+    """Instructions per step under callgrind (not part of a plain `afcafl bench`: slow)."""
+    r = instructions(fmu_dir=args.fmu_dir)
+    print("instructions per communication step (callgrind, the bench scenario at "
+          f"{BENCH_SCENARIO['step_s'] * 1e3:g} ms): " + ", ".join(f"{k} {v:,.0f}"
+                                                             for k, v in r.items()))
+    base = r["c_direct"]
+    for case in ("pair", "standalone_loose", "standalone_strong"):
+        print(f"  {case} / c_direct: {r[case] / base:.2f}")
+    return {"instructions_per_step": r,
+            **{f"ratio_instructions_{k}_c_direct": r[k] / base
+               for k in ("pair", "standalone_loose", "standalone_strong")}}
 
 
 def _report_study(args) -> dict:
