@@ -870,11 +870,11 @@ def _report_study(args) -> dict:
              f"DIFFERENT results in runs {r['mismatches']}"))
     ratio = r["python_loop_over_c_loop"]
     print(_target("paper-conditions study, Python loop / C loop", ratio, ratio >= 3, ">= 3"))
-    return {"ratio_study_python_loop_c_loop": ratio,
-            "study_python_loop_s": r["python_loop_s"], "study_c_loop_s": r["c_loop_s"],
-            "study_runs_timed": r["runs"], "study_fmus": r["fmus"],
-            "study_same_results": not r["mismatches"],
-            "spread": {"ratio_study_python_loop_c_loop": [q["min"], q["max"]]}}
+    f = r["fmus"]  # the keys of each flavour of the FMUs apart
+    return {f"ratio_study_python_loop_c_loop_{f}": ratio,
+            f"study_python_loop_s_{f}": r["python_loop_s"], f"study_c_loop_s_{f}": r["c_loop_s"],
+            f"study_runs_timed_{f}": r["runs"], f"study_same_results_{f}": not r["mismatches"],
+            "spread": {f"ratio_study_python_loop_c_loop_{f}": [q["min"], q["max"]]}}
 
 
 def _report_fuzzy(args) -> dict:
