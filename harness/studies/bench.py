@@ -3,6 +3,14 @@
 Every speed is reported with the baseline it is compared with, measured in the same
 invocation: machines are shared and noisy, so ratios travel better than microseconds.
 Medians and spreads over repeats; the medians also go to results/bench.json.
+
+Keys are added, never renamed. Among them (F: the flavour of the FMUs, python or standalone):
+``ratio_study_python_loop_c_loop_F`` with ``study_python_loop_s_F``, ``study_c_loop_s_F``,
+``study_runs_timed_F`` and ``study_same_results_F`` (``--study``: 16 runs of the
+paper-conditions study on both loops); ``instructions_per_step`` (a table by case) and
+``ratio_instructions_CASE_c_direct`` (``--instructions``, callgrind); ``campaign_cpu_s_F``
+(CPU seconds of the campaign by part) and ``campaign_cpu_fixed_fraction_F`` (``--campaign``:
+everything but the runs, as a fraction of the CPU seconds).
 """
 from __future__ import annotations
 
