@@ -6,10 +6,11 @@ the FMU's log messages captured, and failures raised as ``FmuError`` with those 
 """
 from __future__ import annotations
 
-import atexit
 import ctypes
 import hashlib
 import itertools
+import multiprocessing.util
+import os
 import shutil
 import tempfile
 import weakref
@@ -111,8 +112,23 @@ def _tmp_root() -> Path:
     global _TMP_ROOT
     if _TMP_ROOT is None:
         _TMP_ROOT = Path(tempfile.mkdtemp(prefix="afcafl_fmus_"))
-        atexit.register(shutil.rmtree, _TMP_ROOT, True)
+        # removed at this process's exit, a forked worker's included (multiprocessing runs
+        # these where it skips atexit; a forked copy of the finalizer ignores other processes)
+        multiprocessing.util.Finalize(None, shutil.rmtree, args=(_TMP_ROOT, True),
+                                      exitpriority=0)
     return _TMP_ROOT
+
+
+def _forget_tmp_root():
+    """A forked process extracts into a folder of its own: two children writing one FMU's
+    library into the parent's folder would overwrite the copy the other has mapped. What the
+    parent extracted (in _LOADED) stays readable there."""
+    global _TMP_ROOT
+    _TMP_ROOT = None
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_tmp_root)
 
 
 def load(path) -> LoadedFmu:

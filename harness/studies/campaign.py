@@ -103,6 +103,19 @@ def _cpu_timed(fn, *args):
     return out, time.process_time() - t0
 
 
+_INHERITED: List[InstancePool] = []  # a forked worker's copy of its parent's, never used
+
+
+def _forked_worker():
+    """A forked worker's start: the instances it inherited in ``_POOL`` are its parent's
+    (their libraries' state is the parent's): kept, so that nothing resets or frees them
+    here, and out of the way of the worker's own."""
+    global _POOL
+    if _POOL is not None:
+        _INHERITED.append(_POOL)
+    _POOL = None
+
+
 def _run_one(args):
     """One run: (its summary dict, its TipTrack, the CPU seconds of the FMUs' extraction and
     loading in it); a baseline-only run is not saved. The worker's FMUs are extracted once
@@ -182,7 +195,8 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
     bar = tqdm(total=len(jobs), desc="campaign", unit="run", disable=not progress)
     # on this machine alone, forked workers (they have this process's imports: matplotlib and
     # the runner are imported above); dask for a scheduler or a client given
-    executor = local_pool(workers) if local else dask_client(scheduler, workers, client)
+    executor = (local_pool(workers, _forked_worker) if local
+                else dask_client(scheduler, workers, client))
     with bar, executor as client:
         startup_s = time.perf_counter() - t0  # the executor's start (its workers' imports)
         # the report's parts go first when they can (dask runs higher priorities first): a
