@@ -45,12 +45,14 @@ class LocalPool:
     """Worker processes as a client of the campaign's kind: ``submit(fn, *args, priority=,
     pure=)`` gives a concurrent.futures Future; of the tasks waiting, the highest priority
     (then the first submitted) starts when a worker is free, as on dask. Forked on Linux, so
-    a worker has this process's imports from the start; spawned elsewhere."""
+    a worker has this process's imports from the start; spawned elsewhere. ``initializer``
+    runs first in each worker: what a forked one inherited and must not use (this process's
+    FMU instances) is dropped there."""
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int, initializer=None):
         method = "fork" if sys.platform.startswith("linux") else "spawn"
         self._pool = concurrent.futures.ProcessPoolExecutor(
-            workers, mp_context=multiprocessing.get_context(method))
+            workers, mp_context=multiprocessing.get_context(method), initializer=initializer)
         self._slots = workers
         self._waiting: list = []  # (-priority, order, proxy future, fn, args)
         self._order = itertools.count()
@@ -94,9 +96,9 @@ class LocalPool:
 
 
 @contextlib.contextmanager
-def local_pool(workers: Optional[int] = None) -> Iterator[LocalPool]:
+def local_pool(workers: Optional[int] = None, initializer=None) -> Iterator[LocalPool]:
     """A LocalPool of ``workers`` processes (default: the cores), shut down afterwards."""
-    pool = LocalPool(workers or os.cpu_count() or 1)
+    pool = LocalPool(workers or os.cpu_count() or 1, initializer)
     try:
         yield pool
     finally:
