@@ -3,6 +3,14 @@
 Every speed is reported with the baseline it is compared with, measured in the same
 invocation: machines are shared and noisy, so ratios travel better than microseconds.
 Medians and spreads over repeats; the medians also go to results/bench.json.
+
+Keys are added, never renamed. Among them (F: the flavour of the FMUs, python or standalone):
+``ratio_study_python_loop_c_loop_F`` with ``study_python_loop_s_F``, ``study_c_loop_s_F``,
+``study_runs_timed_F`` and ``study_same_results_F`` (``--study``: 16 runs of the
+paper-conditions study on both loops); ``instructions_per_step`` (a table by case) and
+``ratio_instructions_CASE_c_direct`` (``--instructions``, callgrind); ``campaign_cpu_s_F``
+(CPU seconds of the campaign by part) and ``campaign_cpu_fixed_fraction_F`` (``--campaign``:
+everything but the runs, as a fraction of the CPU seconds).
 """
 from __future__ import annotations
 
@@ -11,7 +19,7 @@ import json
 import statistics
 import time
 from pathlib import Path
-from typing import Callable, Dict, List
+from typing import Callable, Dict, List, Optional
 
 from plant import PAPER_ARM, Inputs
 from plant.integrate import advance
@@ -276,15 +284,28 @@ def closed_loop(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR,
             "ratios": ratios, **{k: v["median"] for k, v in ratios.items()}}
 
 
-def imports_s() -> float:
+def imports_s(with_cpu: bool = False):
     """What `afcafl campaign` spends before its first line of work: a new interpreter
-    importing the CLI and the campaign (a process of its own, as the command is)."""
+    importing the CLI and the campaign (a process of its own, as the command is): its wall
+    seconds, and with ``with_cpu`` (wall, CPU seconds)."""
     import subprocess
     import sys
-    t0 = time.perf_counter()
+
+    from .campaign import _children_cpu
+    t0, c0 = time.perf_counter(), _children_cpu()
     subprocess.run([sys.executable, "-c", "import harness.cli, harness.studies.campaign"],
                    check=True)
-    return time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
+    return (wall, cpu) if with_cpu else wall
+
+
+def cpu_split(imports_cpu: float, campaign_cpu: Dict[str, Optional[float]]) -> Dict:
+    """A campaign's CPU seconds by part (run_campaign's ``cpu_s``, the interpreter and
+    imports first), the total, and the fixed costs (everything but the runs) as a fraction."""
+    parts = {"interpreter and imports": imports_cpu,
+             **{k: v for k, v in campaign_cpu.items() if v is not None}}
+    total = sum(parts.values())
+    return {"parts": parts, "total": total, "fixed_fraction": 1 - parts["runs"] / total}
 
 
 def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
@@ -296,7 +317,7 @@ def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
 
     from .campaign import paper_scenarios, run_campaign
     meta, scenarios = paper_scenarios(fmus=fmus)
-    start = imports_s()
+    start, start_cpu = imports_s(with_cpu=True)
     with tempfile.TemporaryDirectory(prefix="afcafl_bench_") as out:
         t0 = time.perf_counter()
         summary = run_campaign(scenarios, Path(out), fmu_dir, meta=meta, progress=False)
@@ -308,7 +329,7 @@ def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
                         "runs (the report's figures beside them)": runs_s,
                         **{f"after the last run: {k}": v
                            for k, v in summary["after_runs_s"].items()}},
-            "fixed_fraction": fixed / total,
+            "fixed_fraction": fixed / total, "cpu_s": cpu_split(start_cpu, summary["cpu_s"]),
             "loops": sorted({r.get("loop", "") for r in summary["runs"]}),
             "workers": summary["workers"], "runs": len(summary["runs"]), "fmus": fmus,
             "diverged": sum(bool(r["diverged"]) for r in summary["runs"])}
@@ -454,6 +475,118 @@ def sweep_throughput(runs: int = 16, t_end_s: float = 0.2, fmu_dir: Path = FMU_D
             "sweep_runs_per_s_2": out[2], "sweep_speedup_2_over_1": out[2] / out[1]}
 
 
+#: The paper-conditions study's runs the bench times: every 17th of its 256 (16 runs; with
+#: the disturbance innermost and the five binary axes outside it, the stride steps the low four
+#: index bits and the high four by one each, so every level of every axis is in 8 of the 16)
+STUDY_STRIDE = 17
+#: What differs between two runs of one spec besides its results (times, the process)
+STUDY_TIMING_COLUMNS = ("wall_s", "run_wall_s", "worker", "loop")
+
+
+def study_subset(stride: int = STUDY_STRIDE, fmus: str = DEFAULT_FLAVOUR,
+                 t_end_s: Optional[float] = None):
+    """The paper-conditions study (harness/studies/paper_conditions.toml) on the FMUs of
+    flavour ``fmus`` and every ``stride``-th of its runs (RunSpecs, the study's numbers);
+    ``t_end_s``: each run cut to that stop time (for a cheap test), else the study's."""
+    from dataclasses import replace as _replace
+
+    from .sweep import STUDIES, expand, load_study, with_flavour
+    study = with_flavour(load_study(STUDIES / "paper_conditions.toml"), fmus)
+    specs = expand(study)[::stride]
+    if t_end_s is not None:
+        specs = [_replace(s, scenario=_replace(s.scenario, t_end_s=t_end_s)) for s in specs]
+    return study, specs
+
+
+def study_loops(stride: int = STUDY_STRIDE, fmu_dir: Path = FMU_DIR,
+                fmus: str = DEFAULT_FLAVOUR, t_end_s: Optional[float] = None) -> Dict:
+    """The paper-conditions study's runs (``study_subset``) each on the master's Python loop
+    and on its C loop, one after the other in this process (the order alternating run by run,
+    instances pooled as on a sweep's worker, one untimed warm-up run first): the summed run
+    walls of each loop (a run's whole cost: its setup, steps, metrics), their ratio, and
+    whether every row's results are the same (``mismatches``: the runs where they are not)."""
+    from dataclasses import replace as _replace
+
+    from .sweep import expand, run_spec
+    study, specs = study_subset(stride, fmus, t_end_s)
+    warm = _replace(specs[0], scenario=_replace(specs[0].scenario,
+                                                t_end_s=20 * specs[0].scenario.step_s))
+    for loop in ("python", "c"):
+        run_spec(warm, fmu_dir, study.metrics, loop=loop)
+    walls = {"python": [], "c": []}
+    mismatches, loops = [], set()
+    for i, spec in enumerate(specs):
+        rows = {}
+        for loop in (("python", "c") if i % 2 == 0 else ("c", "python")):
+            rows[loop] = run_spec(spec, fmu_dir, study.metrics, loop=loop)
+            walls[loop].append(rows[loop]["run_wall_s"])
+            loops.add(rows[loop].get("loop"))
+        same = [{k: v for k, v in r.items() if k not in STUDY_TIMING_COLUMNS}
+                for r in rows.values()]
+        if same[0] != same[1] or rows["c"].get("loop") != "c":
+            mismatches.append(spec.index)
+    py, c = sum(walls["python"]), sum(walls["c"])
+    return {"study": study.name, "fmus": fmus, "runs": len(specs), "of_runs": len(expand(study)),
+            "stride": stride, "python_loop_s": py, "c_loop_s": c,
+            "python_loop_over_c_loop": py / c,
+            "per_run_ratio": _stats([a / b for a, b in zip(walls["python"], walls["c"])], 1.0),
+            "mismatches": mismatches, "loops": sorted(str(x) for x in loops)}
+
+
+#: The cases of ``instructions``: the standalone pair alone (``pair``), the bench scenario on
+#: the standalone FMUs through the C loop, loose and strong, and its kernels in one C loop
+INSTRUCTION_CASES = ("pair", "standalone_loose", "standalone_strong", "c_direct")
+
+
+def run_case(case: str, steps: int, fmu_dir: Path = FMU_DIR) -> int:
+    """One ``INSTRUCTION_CASES`` case for ``steps`` communication steps (what ``instructions``
+    runs under callgrind); returns the steps done."""
+    from ..experiment.scenario import Scenario
+    t_end_s = steps * BENCH_SCENARIO["step_s"]
+    if case == "c_direct":
+        from . import c_direct as c_loop
+        return c_loop.run(Scenario(**BENCH_SCENARIO, coupling="loose", t_end_s=t_end_s)).points - 1
+    if case == "pair":
+        return master_pair_run(steps, fmu_dir)["steps"]
+    flavour, _, coupling = case.partition("_")
+    return _through_fmus(coupling, flavour, t_end_s, fmu_dir)()[0]
+
+
+def instructions(cases=INSTRUCTION_CASES, steps=(200, 1200), fmu_dir: Path = FMU_DIR) -> Dict:
+    """Instructions per communication step of each case, counted by valgrind's callgrind
+    (repeatable on a loaded machine, where times are not): the case run for two step counts
+    in a process of its own, the difference of the counts over the difference of the steps
+    (what a run costs before its first step cancels). The FMU cases count inside the C loop
+    (``afcafl_loop_run``) only; c_direct the whole process (its loop is all that grows)."""
+    import re
+    import shutil
+    import subprocess
+    import sys
+    import tempfile
+    if shutil.which("valgrind") is None:
+        raise RuntimeError("bench --instructions needs valgrind (apt-get install valgrind)")
+    out = {}
+    for case in cases:
+        counts = []
+        for n in steps:
+            with tempfile.TemporaryDirectory(prefix="afcafl_callgrind_") as tmp:
+                trace = Path(tmp) / "callgrind.out"
+                toggle = [] if case == "c_direct" else ["--collect-atstart=no",
+                                                        "--toggle-collect=afcafl_loop_run"]
+                code = (f"from pathlib import Path; from harness.studies.bench import run_case; "
+                        f"assert run_case({case!r}, {n}, Path({str(fmu_dir)!r})) == {n}")
+                r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={trace}",
+                                    *toggle, sys.executable, "-c", code],
+                                   capture_output=True, text=True)
+                if r.returncode != 0 or not trace.exists():
+                    tail = (r.stderr.strip().splitlines() or [""])[-1]
+                    raise RuntimeError(f"callgrind on {case} ({n} steps) failed: {tail}")
+                m = re.search(r"^(?:summary|totals): (\d+)", trace.read_text(), re.M)
+                counts.append(int(m.group(1)))
+        out[case] = (counts[1] - counts[0]) / (steps[1] - steps[0])
+    return out
+
+
 def loop_sections(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR,
                   fmus: str = DEFAULT_FLAVOUR) -> Dict:
     """Where a loose-coupling step of the benchmark run goes: ``Master.run`` with its timing
@@ -535,10 +668,15 @@ def command(args) -> int:
         _report_sections(args)
         return 0
     figures = {}
+    if args.instructions:
+        figures = _report_instructions(args)
+        print(f"written to {write_json(figures)}")
+        return 0
     everything = not (args.plant or args.fuzzy or args.loop or args.campaign or args.sweep
-                      or args.pair)
+                      or args.pair or args.study)
     for asked, part in ((args.loop, _report_loop), (args.pair, _report_pair),
-                        (args.fuzzy, _report_fuzzy), (args.plant, _report_plant)):
+                        (args.fuzzy, _report_fuzzy), (args.plant, _report_plant),
+                        (args.study, _report_study)):
         if asked or everything:
             got = part(args)
             figures.setdefault("spread", {}).update(got.pop("spread", {}))
@@ -553,7 +691,13 @@ def command(args) -> int:
                   f"{c['campaign_wall_s']:.1f} s wall on {c['workers']} workers: "
                   + ", ".join(f"{k} {v:.1f} s" for k, v in c["split_s"].items())
                   + f"; fixed costs {100 * c['fixed_fraction']:.0f} %")
+            u = c["cpu_s"]
+            print(f"    its CPU seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in
+                                                      u["parts"].items())
+                  + f"; total {u['total']:.1f}, fixed costs {100 * u['fixed_fraction']:.0f} %")
             figures[f"campaign_split_s_{flavour}"] = c["split_s"]
+            figures[f"campaign_cpu_s_{flavour}"] = u["parts"]
+            figures[f"campaign_cpu_fixed_fraction_{flavour}"] = u["fixed_fraction"]
         ratio = walls["python"] / walls["standalone"]
         print(_target("campaign python / standalone", ratio, ratio >= 4, ">= 4"))
         print(_target("standalone campaign's fixed costs (fraction)", fixed["standalone"],
@@ -706,6 +850,39 @@ def _report_pair(args) -> dict:
                        "us_per_step_libcosim_pair": [u["libcosim_pair"]["min"],
                                                      u["libcosim_pair"]["max"]],
                        "ratio_master_pair_libcosim_pair": [q["min"], q["max"]]}}
+
+
+def _report_instructions(args) -> dict:
+    """Instructions per step under callgrind (not part of a plain `afcafl bench`: slow)."""
+    r = instructions(fmu_dir=args.fmu_dir)
+    print("instructions per communication step (callgrind, the bench scenario at "
+          f"{BENCH_SCENARIO['step_s'] * 1e3:g} ms): " + ", ".join(f"{k} {v:,.0f}"
+                                                             for k, v in r.items()))
+    base = r["c_direct"]
+    for case in ("pair", "standalone_loose", "standalone_strong"):
+        print(f"  {case} / c_direct: {r[case] / base:.2f}")
+    return {"instructions_per_step": r,
+            **{f"ratio_instructions_{k}_c_direct": r[k] / base
+               for k in ("pair", "standalone_loose", "standalone_strong")}}
+
+
+def _report_study(args) -> dict:
+    """The paper-conditions study's subset on both loops; its figures."""
+    r = study_loops(fmu_dir=args.fmu_dir, fmus=args.fmus)
+    q = r["per_run_ratio"]
+    print(f"the {r['study']} study on the {r['fmus']} FMUs, {r['runs']} of its {r['of_runs']} "
+          f"runs (every {r['stride']}th), each on both loops in this process: Python loop "
+          f"{r['python_loop_s']:.1f} s, C loop {r['c_loop_s']:.1f} s; per run "
+          f"{q['median']:.2f} [{q['min']:.2f}-{q['max']:.2f}]; "
+          + ("the same results in every run" if not r["mismatches"] else
+             f"DIFFERENT results in runs {r['mismatches']}"))
+    ratio = r["python_loop_over_c_loop"]
+    print(_target("paper-conditions study, Python loop / C loop", ratio, ratio >= 3, ">= 3"))
+    f = r["fmus"]  # the keys of each flavour of the FMUs apart
+    return {f"ratio_study_python_loop_c_loop_{f}": ratio,
+            f"study_python_loop_s_{f}": r["python_loop_s"], f"study_c_loop_s_{f}": r["c_loop_s"],
+            f"study_runs_timed_{f}": r["runs"], f"study_same_results_{f}": not r["mismatches"],
+            "spread": {f"ratio_study_python_loop_c_loop_{f}": [q["min"], q["max"]]}}
 
 
 def _report_fuzzy(args) -> dict:
