@@ -256,8 +256,10 @@ def test_bench_json_merges_spreads(tmp_path):
     path = tmp_path / "bench.json"
     bench.write_json({"a": 1.0, "spread": {"a": [0.5, 2.0]}}, path)
     bench.write_json({"b": 2.0, "spread": {"b": [1.0, 3.0]}}, path)
-    assert json.loads(path.read_text()) == {"a": 1.0, "b": 2.0,
-                                            "spread": {"a": [0.5, 2.0], "b": [1.0, 3.0]}}
+    doc = json.loads(path.read_text())
+    machine = doc.pop("machine")  # where and when the latest figures were measured
+    assert doc == {"a": 1.0, "b": 2.0, "spread": {"a": [0.5, 2.0], "b": [1.0, 3.0]}}
+    assert machine["cores"] >= 1 and machine["measured_at"].endswith("Z") and machine["cpu"]
 
 
 @pytest.mark.slow

@@ -385,6 +385,24 @@ def run_tracked(scenario: Scenario, fmu_dir: Path = FMU_DIR, progress=None, pool
     return result, summary, track
 
 
+def machine() -> dict:
+    """Where and when figures were measured (summary.json's and bench.json's ``machine``:
+    the docs print it beside them): the date (UTC), the CPU, its cores, the system."""
+    import datetime
+    import os
+    cpu = platform.processor() or platform.machine()
+    try:  # Linux names the model here; platform.processor() often gives 'x86_64'
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f
+                        if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"measured_at": datetime.datetime.now(datetime.timezone.utc).isoformat(
+                timespec="seconds").replace("+00:00", "Z"),
+            "cpu": cpu, "cores": os.cpu_count(), "system": platform.platform(),
+            "python": sys.version.split()[0]}
+
+
 def versions(fmu_dir: Path = FMU_DIR, flavours=(DEFAULT_FLAVOUR,)) -> dict:
     """The software's versions, and the guid and hash of each flavour's FMUs (``fmus``:
     the flavours, e.g. ``["python"]``)."""

@@ -19,7 +19,7 @@ from plant.kinematics import start_configuration
 
 from ..engine.fmu import Instance
 from ..experiment.flavours import DEFAULT_FLAVOUR, FLAVOURS, fmu_paths
-from ..experiment.runner import FMU_DIR
+from ..experiment.runner import FMU_DIR, machine
 
 BENCH_JSON = Path("results") / "bench.json"
 
@@ -513,6 +513,7 @@ def write_json(figures: Dict[str, object], path: Path = BENCH_JSON) -> Path:
     figures = dict(figures)
     spread = {**doc.get("spread", {}), **figures.pop("spread", {})}
     doc.update(figures)
+    doc["machine"] = machine()  # of the latest figures merged in (docs/performance.md)
     if spread:
         doc["spread"] = spread
     path.write_text(json.dumps(doc, indent=2))

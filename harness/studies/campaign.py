@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from ..engine.fmu import InstancePool
 from ..experiment.flavours import fmu_paths
-from ..experiment.runner import (FMU_DIR, RunSummary, TipTrack, apply_baseline, run_tracked, save_run,
+from ..experiment.runner import (FMU_DIR, RunSummary, TipTrack, apply_baseline, machine, run_tracked, save_run,
                      versions)
 from ..experiment.scenario import PAPER_CAMPAIGN, Scenario, ScenarioError, _scenario_fields
 from ..experiment.schema import validate_campaign
@@ -199,7 +199,7 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
         runs.append(summary.to_dict())
         _update_run_json(out_dir / "runs" / s.run_id / "run.json", runs[-1])
     summary = {"campaign": meta or {}, "fmus": flavours, "runs": runs, "wall_s": runs_wall,
-               "startup_s": startup_s, "workers": workers,
+               "startup_s": startup_s, "workers": workers, "machine": machine(),
                "versions": versions(fmu_dir, flavours)}
     summary = report.write_report(summary, scenarios, out_dir, analysis=analysis,
                                   drawn=list(figures))
