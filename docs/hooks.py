@@ -97,36 +97,132 @@ def _model_class(model: str):
 
 def fmu_page(model: str) -> str:
     """One FMU's variables, from the model description its Var records write (the XML both
-    flavours ship, so the page says what a tool importing the FMU sees)."""
+    flavours ship, so the page says what a tool importing the FMU sees), read by the same
+    code as the page inside the FMU (fmus/documentation.py), with its equations in short."""
+    from fmus import documentation
+    from fmus.build import PLATFORM
     from fmus.model_description import model_description
+    from fmus.platforms import PLATFORM_NAMES
 
     root = model_description(_model_class(model))
-    units = {t.get("name"): t[0].get("unit") for t in root.iter("SimpleType")
-             if len(t) and t[0].get("unit")}
-    flavours = ["standalone C (`fmus/build/standalone/`: linux64, win64, darwin64)"]
+    flavours = [f"standalone C (`fmus/build/standalone/`: {', '.join(PLATFORM_NAMES)})"]
     if model in _python_models():
-        flavours.insert(0, "Python (`fmus/build/`: linux64)")
+        flavours.insert(0, f"Python (`fmus/build/`: {PLATFORM})")
     start, stop, step = (root.find("DefaultExperiment").get(k)
                          for k in ("startTime", "stopTime", "stepSize"))
     parts = [_cell(root.get("description")), "",
-             f"- interface: FMI {root.get('fmiVersion')} Co-Simulation",
+             f"- interfaces: {', '.join(documentation.interfaces(root))}",
              f"- flavours and platforms: {'; '.join(flavours)}",
              f"- default experiment: {start} to {stop} s, step {step} s",
              f"- version {root.get('version')}, licence {root.get('license')}", "",
+             "Each FMU carries this page as `documentation/index.html`, with the platforms "
+             "its zip holds.", "",
+             "## Equations in short", "",
+             *(f"- {_cell(line)}" for line in documentation.EQUATIONS[model]), "",
+             "## Variables", "",
              "| variable | causality | variability | type | unit | start | min | max | description |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for v in root.iter("ScalarVariable"):
-        t = v[0]
-        unit = t.get("unit") or units.get(t.get("declaredType"), "")
-        cells = [f"`{v.get('name')}`", v.get("causality"), v.get("variability"), t.tag, unit,
-                 t.get("start", ""), t.get("min", ""), t.get("max", ""),
-                 _cell(v.get("description", ""))]
+    for v in documentation.variables(root):
+        cells = [f"`{v.name}`", v.causality, v.variability, v.type, v.unit, v.start, v.min,
+                 v.max, _cell(v.description)]
         parts.append("| " + " | ".join(str(c) for c in cells) + " |")
     return "\n".join(parts) + "\n"
 
 
+# --- figures the programs write: never typed into a page --------------------------------
+
+SUMMARY_JSON = ROOT / "results" / "paper" / "summary.json"   # afcafl campaign (make run)
+BENCH_JSON = ROOT / "results" / "bench.json"                 # afcafl bench (make bench)
+
+
+def _absent(path: Path, how: str) -> str:
+    return (f'!!! note "Not measured in this checkout"\n    `{path.relative_to(ROOT)}` is not '
+            f"there: `{how}` writes it on your machine, then `make docs` puts its figures "
+            "here.\n")
+
+
+def _measured(doc: dict, path: Path, what: str) -> str:
+    """Where and when the figures of ``doc`` were measured (its ``machine`` record)."""
+    m = doc.get("machine")
+    where = (f"on {m['measured_at']}, {m['cpu']} ({m['cores']} cores), {m['system']}, "
+             f"Python {m['python']}" if m else "(machine and date not recorded: a file "
+             "from before they were)")
+    return f"{what} from `{path.relative_to(ROOT)}`, measured {where}."
+
+
+def _summary(path: Path):
+    import json
+    return json.loads(path.read_text(encoding="utf-8")) if path.exists() else None
+
+
+def campaign_results(path: Path = SUMMARY_JSON) -> str:
+    """Tables 2 and 3 of the campaign beside the paper's, as the report writes them."""
+    summary = _summary(path)
+    if summary is None:
+        return _absent(path, "make run")
+    from harness.studies import report
+
+    runs = summary["runs"]
+    version = summary.get("versions", {}).get("afcafl", "?")
+    lines = [_measured(summary, path, f"{len(runs)} runs of afcafl {version}")]
+    lines += report._table2(runs) + report._table3(runs)
+    return "\n".join(lines).replace("\n## ", "\n### ") + "\n"
+
+
+def loop_analysis(path: Path = SUMMARY_JSON) -> str:
+    """The campaign's loop analysis and each run's prediction beside what it did."""
+    summary = _summary(path)
+    if summary is None:
+        return _absent(path, "make run")
+    from harness.studies import report
+
+    lines = [_measured(summary, path, "The loop analysis")]
+    lines += report._analysis_section(summary.get("analysis", {}), summary["runs"])[3:]
+    return "\n".join(lines) + "\n"
+
+
+def conditions_study(path: Path = SUMMARY_JSON) -> str:
+    """The paper-conditions study's nearest combinations, as the campaign report has them."""
+    summary = _summary(path)
+    if summary is None:
+        return _absent(path, "make run")
+    from harness.studies import conditions
+
+    lines = conditions.report_lines(summary.get("conditions"))[2:]
+    return "\n".join([_measured(summary, path, "The ranking"), "", *lines]) + "\n"
+
+
+def _leaves(doc, prefix=""):
+    """(dotted name, number) of every number in a bench.json document."""
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            yield from _leaves(v, f"{prefix}{k}.")
+    elif isinstance(doc, (int, float)) and not isinstance(doc, bool):
+        yield prefix[:-1], doc
+
+
+def bench_figures(path: Path = BENCH_JSON) -> str:
+    """Every figure of bench.json: its median and, where recorded, its spread."""
+    doc = _summary(path)
+    if doc is None:
+        return _absent(path, "afcafl bench")
+    spread = doc.get("spread", {})
+    rows = ["| figure (unit in the name) | median | [min, max] over the repeats |",
+            "| --- | --- | --- |"]
+    for key, value in doc.items():
+        if key in ("spread", "machine"):
+            continue
+        for name, x in _leaves({key: value}):
+            lo_hi = spread.get(name)
+            rows.append(f"| `{name}` | {x:.4g} | "
+                        f"{'' if not lo_hi else f'[{lo_hi[0]:.4g}, {lo_hi[1]:.4g}]'} |")
+    return "\n".join([_measured(doc, path, "Figures"), "", *rows]) + "\n"
+
+
 GENERATORS = {"cli": cli_reference, "file-format": file_format_reference,
-              "changelog": changelog}
+              "changelog": changelog, "campaign-results": campaign_results,
+              "loop-analysis": loop_analysis, "conditions-study": conditions_study,
+              "bench-figures": bench_figures}
 GENERATORS.update({f"fmu-{m}": (lambda m=m: fmu_page(m)) for m in _standalone_models()})
 
 

@@ -67,6 +67,20 @@ def test_small_campaign_end_to_end(tmp_path, plant_fmu):
     assert {r["loop"] for r in doc["runs"]} == {"c"}  # the summary says which loop ran
     assert "the master's c stepping loop" in report
     assert 0 < doc["startup_s"] < doc["wall_s"] and doc["report_s"] > 0
+    # where and when, for the docs that print the tables (docs/hooks.py)
+    assert doc["machine"]["cores"] >= 1 and doc["machine"]["measured_at"].endswith("Z")
+    import importlib.util
+    from pathlib import Path
+    spec = importlib.util.spec_from_file_location(
+        "docs_hooks", Path(__file__).resolve().parent.parent / "docs" / "hooks.py")
+    hooks = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hooks)
+    hooks.ROOT = tmp_path.parent
+    page = hooks.campaign_results(tmp_path / "summary.json")
+    assert doc["machine"]["measured_at"] in page and "4 runs of afcafl" in page
+    assert "### Table 2" in page and "### Table 3" in page
+    assert "diverged" in page.split("### Table 3")[0]  # the loose runs
+    assert "| diagonal |" in hooks.loop_analysis(tmp_path / "summary.json")
 
 
 @pytest.mark.slow

@@ -1,6 +1,7 @@
 """The documentation site builds in mkdocs' strict mode (a broken link, a page missing from
 the nav or any warning fails), its generated pages hold what the code says, and no file
 outside tests/ cites a document outside the repository."""
+import json
 import os
 import re
 import shutil
@@ -87,3 +88,37 @@ def test_no_file_outside_tests_cites_a_document_outside_the_repository():
                  for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
                  if cited.search(line)]
     assert not offenders, offenders
+
+
+def _hooks():
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("docs_hooks", ROOT / "docs" / "hooks.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_benchmark_figures_come_from_bench_json_with_where_and_when(tmp_path):
+    from harness.studies import bench
+
+    hooks, path = _hooks(), tmp_path / "results" / "bench.json"
+    hooks.ROOT = tmp_path  # the page names the file relative to the checkout
+    absent = hooks.bench_figures(path)
+    assert "results/bench.json` is not there" in absent and "afcafl bench" in absent
+    bench.write_json({"us_per_step_x": 12.345678, "setup_ms": {"python": 3.5},
+                      "spread": {"us_per_step_x": [11.0, 14.5]}}, path)
+    page = hooks.bench_figures(path)
+    machine = json.loads(path.read_text())["machine"]
+    assert machine["measured_at"] in page and machine["cpu"] in page
+    rows = {cells[0]: cells[1:] for r in page.splitlines() if r.startswith("| `")
+            for cells in [[c.strip() for c in r.strip("|").split("|")]]}
+    assert rows == {"`us_per_step_x`": ["12.35", "[11, 14.5]"],
+                    "`setup_ms.python`": ["3.5", ""]}
+
+
+def test_campaign_tables_say_how_to_make_them_when_there_is_no_summary(tmp_path):
+    hooks = _hooks()
+    hooks.ROOT = tmp_path
+    for generator in (hooks.campaign_results, hooks.loop_analysis, hooks.conditions_study):
+        text = generator(tmp_path / "results" / "paper" / "summary.json")
+        assert "is not there" in text and "make run" in text
