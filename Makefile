@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/fuzzy/*.py controller/data/* fmus/*.py fmus/native/*/*.[ch] fmus/native/*/*/*.[ch]) \
                plant/dynamics_core.h $(wildcard controller/native/*.c controller/native/*.h) \
-               harness/conformance/crosscheck.py
+               harness/conformance/crosscheck.py LICENSE
 FMUS   := fmus/build/ThreeLinkArm.fmu fmus/build/AfcaflController.fmu \
           fmus/build/standalone/ThreeLinkArm.fmu fmus/build/standalone/AfcaflController.fmu \
           fmus/build/standalone/Trajectory.fmu fmus/build/standalone/Disturbance.fmu \

@@ -10,7 +10,8 @@ from ``FmuModel.to_xml``); this script then
     FMU's binary is a loader with no Python in it (python/loader.c), beside the Python layer
     (the FMI layer fmi2/ with the bridge to the Python model python/pyfmi2.c, for this
     Python's version) and the process-wide guard (python/guard.c);
-  - adds the bootstrap, the descriptor and the record of this Python (python.txt).
+  - adds the bootstrap, the descriptor and the record of this Python (python.txt), and
+    documentation/index.html (fmus/documentation.py).
 Usage: ``python -m fmus.build [--out DIR]``.
 """
 from __future__ import annotations
@@ -33,7 +34,7 @@ from typing import Tuple
 
 import fmpy
 
-from fmus import standalone
+from fmus import documentation, standalone
 from fmus.standalone import (STANDALONE_CONTROLLER_FMU, STANDALONE_LOOP_FMU,  # noqa: F401
                              STANDALONE_PLANT_FMU, STANDALONE_SUBDIR)
 
@@ -216,7 +217,8 @@ def _post_process(fmu: Path, spec: FmuSpec, native: Native) -> None:
     bootstrap, the descriptor and the record of this Python."""
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
-        guid = ET.fromstring(src.read("modelDescription.xml")).get("guid")
+        description = src.read("modelDescription.xml")
+        guid = ET.fromstring(description).get("guid")
         files = _python_files(src)
         digest = hashlib.sha256()
         for name in sorted(files):
@@ -237,6 +239,8 @@ def _post_process(fmu: Path, spec: FmuSpec, native: Native) -> None:
             {"model": spec.model, "package": PACKAGE, "module": spec.script.stem,
              "class": spec.model, "guid": guid, "digest": digest.hexdigest(),
              "modules": _modules(files), "python_version": sys.version.split()[0]}, indent=2))
+        # last: the page reports the binaries and files the zip holds now
+        dst.writestr(documentation.PAGE, documentation.page(description, dst.namelist()))
     tmp.replace(fmu)
 
 

@@ -379,6 +379,8 @@ def build_fmu(spec: StandaloneSpec, out_dir: Path = STANDALONE_DIR) -> Path:
         folder = Path(tmp)
         c_files = stage(spec, folder)
         compile_binaries(folder / "sources", spec.model, c_files, folder)
+        from fmus import documentation  # documentation/index.html: of what the zip holds
+        documentation.write(folder)
         # the generated header in the build too, for reading
         shutil.copy2(folder / "sources" / header_name(spec.model),
                      out_dir / header_name(spec.model))
