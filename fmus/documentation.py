@@ -278,7 +278,8 @@ def readme_table(build_dir: Path) -> str:
             tested = "; ".join(
                 f"{p}: " + TESTED.get(p, "built only").format(
                     libcosim=", libcosim" if fmu.stem in IN_LIBCOSIM else "")
-                for p in plats)
+                for p in sorted(plats, key=lambda p: list(TESTED).index(p) if p in TESTED
+                                else len(TESTED)))
             rows.append(f"| `{fmu.stem}` | {SUMMARIES.get(fmu.stem, '')} | {flavour} | "
                         f"{', '.join(i.replace('FMI 2.0 ', '') for i in ifaces) or '-'} "
                         f"({_fmi_versions(ifaces)}) | {tested} |")

@@ -174,3 +174,4 @@ def test_the_readme_table_is_the_built_fmus():
     assert len(rows) == len(BUILT)
     assert all("linux64: " in r for r in rows)
     assert sum("win64: under wine" in r for r in rows) == len(SPECS)
+    assert len(text.splitlines()) <= 120  # the README stays short (the site has the rest)
