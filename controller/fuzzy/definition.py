@@ -31,13 +31,19 @@ class NumpyDefinition:
     def __init__(self, system: FuzzySystem):
         validate(system)
         self.system = system
+        # each variable's universe and its terms sampled on it, once (the same arrays every
+        # evaluation would make again: a system is immutable)
+        self._inputs = [(v, v.universe, [(t.name, t.sample(v.universe)) for t in v.terms])
+                        for v in system.inputs]
+        self._outputs = [(v, v.universe, [(t.name, t.sample(v.universe)) for t in v.terms])
+                         for v in system.outputs]
 
     def cuts(self, x: Sequence[float]) -> List[Dict[str, float]]:
         """Per output, each term's cut at x (terms no rule reaches are left out)."""
         x = crisp_inputs(x, len(self.system.inputs))
-        degrees = [{t.name: float(np.interp(min(max(xi, v.lo), v.hi), v.universe,
-                                            t.sample(v.universe))) for t in v.terms}
-                   for v, xi in zip(self.system.inputs, x)]
+        degrees = [{name: float(np.interp(min(max(xi, v.lo), v.hi), universe, mf))
+                    for name, mf in terms}
+                   for (v, universe, terms), xi in zip(self._inputs, x)]
         cuts: List[Dict[str, float]] = [{} for _ in self.system.outputs]
         for rule in self.system.rules:
             fire = min(d[t] for d, t in zip(degrees, rule.antecedent) if t is not None)
@@ -48,9 +54,8 @@ class NumpyDefinition:
 
     def evaluate(self, x: Sequence[float]) -> tuple:
         out = []
-        for var, cut in zip(self.system.outputs, self.cuts(x)):
-            grid = var.universe
-            terms = [(t.sample(grid), cut[t.name]) for t in var.terms if cut.get(t.name, 0) > 0]
+        for (var, grid, sampled), cut in zip(self._outputs, self.cuts(x)):
+            terms = [(mf, cut[name]) for name, mf in sampled if cut.get(name, 0) > 0]
             if not terms:
                 out.append(0.5 * (var.lo + var.hi))
                 continue
