@@ -7,12 +7,16 @@ onto them (``fmu_parameters``). The defaults are those of the disturbance classe
 (tests/test_source_fmus.py holds the two together: this layer may not import the harness).
 The Python class is a declaration only: the model runs as the standalone C FMU.
 
-Step counting (as the master's Clock): the disturbance at communication point k is that of
-``Clock(k, step_s)``; after a doStep from t by h, k = round((t + h) / step_s), and h must be
-step_s (1e-9 relative) and t + h on its grid (1e-6 steps): else fmi2Error. The pulse edges
-and the torque start are whole numbers of steps of step_s, checked at initialization with
-disturbances.steps_of's rule and message. The outputs at point k are held over the step
-from k (the load the master's source writes at k).
+Any step a master gives (a variable step, 1e-14 s, one that divides nothing): the outputs
+at a communication point are the load at its time, which the master holds over its step.
+The time after a doStep from t by h is k h, k = round((t + h) / h), when t + h is within 1e-6
+steps of k h (the master's Clock: a fixed-step run gives the Python source's doubles), else
+t + h. An edge (the torque's start, a pulse's start and end) is reached at a point within
+1e-9 max(1, |t|) s of it: a pulse acts from the first point at or after its start to the
+first at or after its end (the pulse itself when the step divides its edges, otherwise its
+edges move to the next points); a pulse wholly between two points is not seen, and that
+doStep is fmi2Warning with one line saying so (a step of at most pulse_width sees every
+pulse). The sine is sampled at the points and held.
 """
 from __future__ import annotations
 
@@ -41,19 +45,18 @@ PARAMETERS = {
                "horizontal_only": "spring_horizontal_only"},
     "sine": {"amplitude_nm": "sine_amplitude", "frequency_hz": "sine_frequency"},
 }
-ALL_PARAMETERS = ("kind", "step_s") + tuple(n for m in PARAMETERS.values() for n in m.values())
+ALL_PARAMETERS = ("kind",) + tuple(n for m in PARAMETERS.values() for n in m.values())
 
 
-def fmu_parameters(kind: str, params: dict, step_s: float) -> dict:
-    """The FMU's parameter values (scalar names) for ``disturbances.make(kind, **params)``
-    run at the communication step ``step_s``."""
+def fmu_parameters(kind: str, params: dict) -> dict:
+    """The FMU's parameter values (scalar names) for ``disturbances.make(kind, **params)``."""
     if kind not in PARAMETERS:
         raise ValueError(f"unknown disturbance {kind!r}; choose one of {sorted(PARAMETERS)}")
     names = PARAMETERS[kind]
     unknown = sorted(set(params) - set(names))
     if unknown:
         raise ValueError(f"disturbance {kind!r}: unknown parameters {unknown}")
-    out = {"kind": KIND.value(kind), "step_s": float(step_s)}
+    out = {"kind": KIND.value(kind)}
     for field, value in params.items():
         name = names[field]
         if isinstance(value, bool):
@@ -69,8 +72,10 @@ class Disturbance(FmuModel):
     MODEL_NAME = "Disturbance"
     VERSION = VERSION
     DESCRIPTION = ("Disturbances of the three-link arm (harness/experiment/disturbances.py): "
-                   "joint torques and the tip force, from the communication step count and the "
-                   "tip position; kind selects one.")
+                   "joint torques and the tip force at the communication point's time, from "
+                   "the tip position; kind selects one. Any communication step: the edges "
+                   "(torque start, pulse start and end) act at the first point at or after "
+                   "them; a pulse wholly between two points is not seen (doStep: fmi2Warning).")
     VARIABLES = (
         Var("x", "input", "tip position x (the spring's)", declared_type="Length", start=0.0),
         Var("y", "input", "tip position y (the spring's)", declared_type="Length", start=0.0),
@@ -80,11 +85,9 @@ class Disturbance(FmuModel):
             declared_type="Force", size=2, depends_on=("x", "y"),
             init_depends_on=("x", "y") + ALL_PARAMETERS),
         Var("kind", "parameter", "disturbance", type="Integer", choices=KIND, start="none"),
-        Var("step_s", "parameter", "communication step the steps are counted in (the "
-            "master's; doStep must use it)", declared_type="Time", start=1e-4, min=0.0),
         Var("torque", "parameter", "torque: joint torque", declared_type="Torque", size=3,
             start=100.0),
-        Var("torque_start", "parameter", "torque: start time (a whole number of steps)",
+        Var("torque_start", "parameter", "torque: start time",
             declared_type="Time", start=0.0),
         Var("pulse_force", "parameter", "pulse: tip force, x and y", declared_type="Force",
             size=2, start=(100.0, 0.0)),

@@ -382,8 +382,7 @@ def test_ssp_files_that_are_not_archives(tmp_path, capsys):
 @pytest.mark.parametrize("option, named", [
     (["--start", "on_path"], "--start"), (["--fmus", "python"], "--fmus"),
     (["--scenario", "pulse"], "--scenario"), (["--fmu-dir", "x"], "--fmu-dir"),
-    (["--coupling", "strong", "--gauss-seidel"], "--gauss-seidel"),
-    (["--step", "2e-4"], "component 'disturbance' counts in step_s = 0.0001 s")])
+    (["--coupling", "strong", "--gauss-seidel"], "--gauss-seidel")])
 def test_options_that_cannot_apply_to_an_ssp_are_refused(capsys, option, named):
     _refused(capsys, ["run", "--ssp", str(SSP), "--quiet", *option], named)
 

@@ -9,8 +9,7 @@ import pytest
 from harness.engine import fmu as fmu_module
 from harness.engine.clock import Clock
 from harness.engine.master import C_CHUNK
-from harness.experiment.runner import (RECORD, TrackingMonitor, build_master, run_tracked,
-                                       source_components)
+from harness.experiment.runner import RECORD, TrackingMonitor, build_master, run_tracked
 from harness.experiment.scenario import Scenario
 from harness.studies.campaign import paper_scenarios
 
@@ -92,22 +91,22 @@ def test_a_run_longer_than_a_chunk_with_every_point_recorded(standalone_build):
 
 
 def test_an_fmu_error_names_the_fmu_the_function_and_the_time(standalone_build):
-    """The Disturbance FMU counts its steps in step_s: given another step it refuses the
-    first doStep with fmi2Error, which the C loop reports as the Python loop does."""
+    """The plant given a sub-step so small that the first step would take more sub-steps
+    than the FMU allows rejects it, which the C loop reports as the Python loop does."""
     s = Scenario(disturbance="pulse", mode="afc_model", coupling="loose", step_s=1e-4,
                  t_end_s=0.01, fmus="standalone", sources="fmu")
-    components = source_components(s)
-    components[1] = replace(components[1], parameters={**components[1].parameters,
-                                                       "step_s": 2e-4})
     reasons = []
     for loop in ("c", "python"):
         with build_master(s, loop=loop) as master:
-            master.components["disturbance"] = components[1]
+            plant = master.components["plant"]
+            master.components["plant"] = replace(plant, parameters={**plant.parameters,
+                                                                    "max_substep": 1e-13})
             result = master.run(s.step_s, s.t_end_s, RECORD, monitor=TrackingMonitor())
         assert result.loop == loop and result.diverged and result.steps == 1
         reasons.append((result.reason, result.diverged_at_s, result.data.tobytes()))
     assert reasons[0] == reasons[1]
-    assert reasons[0][0].startswith("disturbance: fmi2DoStep returned error: doStep: the step")
+    assert reasons[0][0].startswith("plant: fmi2DoStep returned discard: doStep rejected: the "
+                                    "step from 0 s to 0.0001 s needs 1e+09 RK4 sub-steps")
     assert reasons[0][1] == pytest.approx(1e-4)
 
 

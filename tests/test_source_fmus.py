@@ -5,7 +5,6 @@ the first step."""
 from __future__ import annotations
 
 import dataclasses
-import math
 import random
 import shutil
 
@@ -135,7 +134,7 @@ def test_disturbance_fmu_gives_the_disturbance_source(tmp_path, kind, params):
     dist = disturbances.make(kind, **params)
     h = 1e-4
     d = Driven(DIST, tmp_path)
-    d.start(disturbance_fmu.fmu_parameters(kind, params, h))
+    d.start(disturbance_fmu.fmu_parameters(kind, params))
     rng = random.Random(3)
     names = [f"tau_d[{i}]" for i in (1, 2, 3)] + ["F_tip[1]", "F_tip[2]"]
     for k in range(0, 400):
@@ -189,15 +188,12 @@ def test_kind_out_of_range_is_refused_at_the_set(tmp_path):
         lines
 
 
-def test_pulse_edges_off_the_grid(tmp_path):
-    lines = _messages(DIST, tmp_path, {"kind": 3, "pulse_first": 0.40005, "step_s": 1e-4})
-    assert any("pulse start (0.40005 s) is not a whole number of communication steps of "
-               "0.0001 s" in line for line in lines), lines
-
-
-def test_a_step_other_than_step_s(tmp_path):
-    lines = _messages(DIST, tmp_path, {"kind": 2, "step_s": 1e-4}, stepping=2e-4)
-    assert any("is not one communication step of step_s = 0.0001 s" in line
+@pytest.mark.parametrize("values,what", [
+    ({"kind": 3, "pulse_period": 0.0}, "pulse_period = 0.0 must be positive"),
+    ({"kind": 3, "pulse_width": -0.001}, "pulse_width = -0.001 must be at least 0")])
+def test_bad_disturbance_times(tmp_path, values, what):
+    lines = _messages(DIST, tmp_path, values)
+    assert any(f"exit_initialization: {what}" in line or f"enter_initialization: {what}" in line
                for line in lines), lines
 
 
@@ -218,11 +214,12 @@ def test_fmpy_validates_the_source_fmus(path):
 
 
 def test_disturbance_state_round_trip(tmp_path):
-    """FMU state: the step count is part of it (a pulse restored before its edge fires again)."""
+    """FMU state: the outputs' time is part of it (a pulse restored before its edge fires
+    again)."""
     d = Driven(DIST, tmp_path)
     h = 1e-4
     d.start(disturbance_fmu.fmu_parameters("pulse", {"first_s": 0.001, "width_s": 0.0005,
-                                                      "period_s": 0.002}, h))
+                                                      "period_s": 0.002}))
     names = ["F_tip[1]"]
     for k in range(1, 9):
         d.fmu.doStep((k - 1) * h, h)

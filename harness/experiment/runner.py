@@ -327,14 +327,14 @@ def source_components(scenario: Scenario, fmu_dir: Path = FMU_DIR) -> List[Compo
     (``reference``: Trajectory.fmu, ``disturbance``: Disturbance.fmu, from
     ``fmu_dir/standalone``), with the parameters that make them the Python sources: the
     trajectory's and the disturbance's, the plant's link lengths and the controller's phi0
-    for the reach check, and the step the disturbance counts in."""
+    for the reach check."""
     folder = Path(fmu_dir) / STANDALONE_SUBDIR
     traj = trajectory_fmu.fmu_parameters(scenario.trajectory, dict(scenario.trajectory_params))
     traj.update({f"l[{i + 1}]": v for i, v in enumerate(_plant_arm(scenario).lengths_m)})
     if "phi0" in scenario.controller_parameters:
         traj["phi0"] = scenario.controller_parameters["phi0"]
     load = disturbance_fmu.fmu_parameters(scenario.disturbance,
-                                          dict(scenario.disturbance_params), scenario.step_s)
+                                          dict(scenario.disturbance_params))
     return [Component("reference", str(folder / STANDALONE_TRAJECTORY_FMU), traj),
             Component("disturbance", str(folder / STANDALONE_DISTURBANCE_FMU), load)]
 

@@ -120,8 +120,7 @@ class Scenario:
             self.make_trajectory()
             if self.sources == "fmu":  # the source FMUs take every field of these
                 trajectory_fmu.fmu_parameters(self.trajectory, dict(self.trajectory_params))
-                disturbance_fmu.fmu_parameters(self.disturbance, dict(self.disturbance_params),
-                                               self.step_s)
+                disturbance_fmu.fmu_parameters(self.disturbance, dict(self.disturbance_params))
         except (ValueError, TypeError) as e:
             raise ScenarioError(str(e)) from None
 

@@ -197,11 +197,11 @@ static fmi2Status initialize(Loop *m, const char *hook, int reread)
 
 /* The time after a step from t by h: k h, k = round((t + h) / h), when t + h is within 1e-6
  * steps of it (the master's Clock: point k of a fixed step h is at k h, not a sum of steps;
- * the Trajectory FMU's rule, disturbances.steps_of's tolerance), t + h otherwise */
+ * the source FMUs' rule, parts/source_model.h), t + h otherwise */
 static double point_time(double t, double h)
 {
     double n = (t + h) / h, r = rint(n);
-    return fabs(n - r) <= 1e-6 * (fabs(n) > 1.0 ? fabs(n) : 1.0) ? r * h : t + h;
+    return fabs(n - r) <= 1e-6 ? r * h : t + h;
 }
 
 /* the residual's context: the point's fixed part, and the last evaluation */

@@ -4,14 +4,19 @@
  * operations in the same order: the same doubles). The variables are the generated
  * Disturbance_variables.h (fmus/standalone.py, from fmus/disturbance_fmu.py).
  *
- * Step counting, as the master's Clock(step, h_s): the outputs at communication point k are
- * the load the Python source writes at Clock(k, step_s) from the tip (x, y) of that point,
- * held over the step from k. At initialization k = round(t_start / step_s) (0); after a
- * doStep from t by h, k = round((t + h) / step_s). h must be step_s (1e-9 relative) and
- * t + h on its grid (1e-6 steps): a pulse edge falls on a point only then (fmi2Error
- * otherwise, naming both). The sine's time is Clock.t = k * step_s.
- * Bad parameters (a kind out of range: the message gives the legend; a step, pulse edge or
- * torque start that is not a whole number of steps) are fmi2Error at initialization.
+ * Any step a master gives (a variable step, 1e-14 s, one that divides nothing): the outputs
+ * are the load at the time of the communication point, held by the master over its step.
+ * That time is the start time at initialization; after a doStep from t by h it is k h,
+ * k = round((t + h) / h), when t + h is within 1e-6 steps of k h (the master's Clock: point
+ * k of a fixed step h is at k h, so a fixed-step run gives the Python source's doubles), and
+ * t + h otherwise (the Trajectory FMU's rule). An edge (the torque's start, a pulse's start
+ * and end) is reached at a point within 1e-9 max(1, |t|) s of it (the controller's sampler's
+ * rule): a pulse acts from the first point at or after its start to the first at or after
+ * its end, exactly the pulse when the step divides its edges; one that lies wholly between
+ * two points is not seen (doStep says so: fmi2Warning, one line). The sine is sampled at the
+ * point and held.
+ * Bad parameters (a kind out of range: the message gives the legend; a pulse period that is
+ * not positive, a width below 0) are fmi2Error at initialization.
  */
 #include <math.h>
 #include <stdio.h>
@@ -33,9 +38,8 @@ typedef struct {
     double reals[N_REALS];
     fmi2Integer ints[N_INTEGERS];
     int32_t kind;
-    double h;                                /* step_s */
-    int64_t k;                               /* the communication point of the outputs */
-    int64_t torque_start, first, width, period;  /* in steps */
+    int32_t pad;                             /* the layout is the same on every platform */
+    double t;                                /* the time of the outputs */
 } DistData;
 
 /* an instance: the shared part's base, then the FMU state */
@@ -44,19 +48,34 @@ typedef struct {
     DistData d;
 } Dist;
 
-/* disturbances.steps_of: duration as a whole number of steps; 0, or 1 with its message */
-static int steps_of(double duration, double h, const char *what, int64_t *out, char *err,
-                    size_t size)
+/* how close to an edge a point counts as on it (controller/law.py's _sample_due) */
+static double edge_tolerance(double t) { return 1e-9 * fmax(1.0, fabs(t)); }
+
+/* the start of the pulse that is on or last began at t (-inf before the first one) */
+static double pulse_start_at(const double *v, double t)
 {
-    double n = duration / h;
-    double k = rint(n);  /* Python's round: half to even */
-    if (!isfinite(n) || fabs(n - k) > 1e-6 * (1.0 > fabs(n) ? 1.0 : fabs(n))) {
-        snprintf(err, size, "%s (%g s) is not a whole number of communication steps of %g s: "
-                 "pulse edges must fall on communication points", what, duration, h);
-        return 1;
-    }
-    *out = (int64_t)k;
-    return 0;
+    double first = v[VR_pulse_first], period = v[VR_pulse_period];
+    double j = t - first, eps = edge_tolerance(t);
+    if (j < -eps) return -INFINITY;
+    return first + floor((j + eps) / period) * period;
+}
+
+/* TipPulse.active at time t: in [start, start + width) of a pulse, edges to the tolerance */
+static int pulse_on(const double *v, double t)
+{
+    double a = pulse_start_at(v, t);
+    return t - a < v[VR_pulse_width] - edge_tolerance(t);
+}
+
+/* a parameter that must be `must`: 0 if `ok`, else 1 with its message */
+static int refuse_unless(int ok, const double *v, int vr, const char *must, char *err,
+                         size_t size)
+{
+    if (ok) return 0;
+    char r[40];
+    sa_repr(v[vr], r, sizeof r);
+    snprintf(err, size, "%s = %s must be %s", real_names[vr], r, must);
+    return 1;
 }
 
 static int configure(DistData *d, char *err, size_t size)
@@ -68,30 +87,13 @@ static int configure(DistData *d, char *err, size_t size)
                  CHOICES_kind_LEGEND);
         return 1;
     }
-    double h = v[VR_step_s];
-    if (!(isfinite(h) && h > 0)) {
-        char r[40];
-        sa_repr(h, r, sizeof r);
-        snprintf(err, size, "step_s = %s must be positive and finite (the communication "
-                 "step)", r);
-        return 1;
-    }
     d->kind = kind;
-    d->h = h;
     switch (kind) {
-    case KIND_TORQUE:
-        return steps_of(v[VR_torque_start], h, "torque start", &d->torque_start, err, size);
-    case KIND_PULSE:
-        if (steps_of(v[VR_pulse_first], h, "pulse start", &d->first, err, size)
-            || steps_of(v[VR_pulse_width], h, "pulse width", &d->width, err, size)
-            || steps_of(v[VR_pulse_period], h, "pulse period", &d->period, err, size))
-            return 1;
-        if (d->period < 1) {
-            snprintf(err, size, "pulse period (%g s) must be at least one step of %g s",
-                     v[VR_pulse_period], h);
-            return 1;
-        }
-        return 0;
+    case KIND_PULSE: {  /* (the layer refuses a value that is not finite at the set) */
+        double w = v[VR_pulse_width], period = v[VR_pulse_period];
+        return refuse_unless(w >= 0, v, VR_pulse_width, "at least 0", err, size)
+            || refuse_unless(period > 0, v, VR_pulse_period, "positive", err, size);
+    }
     case KIND_SPRING: {
         int ho = d->ints[VR_spring_horizontal_only];
         if (ho != 0 && ho != 1) {
@@ -113,20 +115,11 @@ static fmi2Status initialize(SourceModel *base, const char *hook)
         fmi_log(p->base.inst, fmi2Error, NULL, "%s: %s", hook, err);
         return fmi2Error;
     }
-    int64_t k;
-    if (!source_point(fmi_time(p->base.inst), p->d.h, &k)) {
-        char a[40], b[40];
-        sa_repr(fmi_time(p->base.inst), a, sizeof a);
-        sa_repr(p->d.h, b, sizeof b);
-        fmi_log(p->base.inst, fmi2Error, NULL, "%s: the start time %s s is not a communication "
-                "point of step_s = %s s", hook, a, b);
-        return fmi2Error;
-    }
-    p->d.k = k;
+    p->d.t = fmi_time(p->base.inst);
     return fmi2OK;
 }
 
-/* the plant_inputs of the kind at point k from the tip (x, y) */
+/* the plant_inputs of the kind at the outputs' time from the tip (x, y) */
 static fmi2Status compute_outputs(SourceModel *base)
 {
     Dist *p = (Dist *)base;
@@ -135,26 +128,23 @@ static fmi2Status compute_outputs(SourceModel *base)
     double tau[3] = {0.0, 0.0, 0.0}, f[2] = {0.0, 0.0};
     switch (d->kind) {
     case KIND_TORQUE:  /* ConstantTorque */
-        if (d->k >= d->torque_start)
+        if (d->t >= v[VR_torque_start] - edge_tolerance(d->t))
             for (int i = 0; i < 3; i++) tau[i] = v[VR_torque + i];
         break;
-    case KIND_PULSE: {  /* TipPulse.active */
-        int64_t k = d->k - d->first;
-        if (k >= 0 && k % d->period < d->width) {
+    case KIND_PULSE:  /* TipPulse.active */
+        if (pulse_on(v, d->t)) {
             f[0] = v[VR_pulse_force];
             f[1] = v[VR_pulse_force + 1];
         }
         break;
-    }
     case KIND_SPRING: {  /* TipSpring */
         double s = v[VR_spring_stiffness];
         f[0] = -s * (v[VR_x] - v[VR_spring_anchor]);
         f[1] = d->ints[VR_spring_horizontal_only] ? 0.0 : -s * (v[VR_y] - v[VR_spring_anchor + 1]);
         break;
     }
-    case KIND_SINE: {  /* SinusoidalTorque, at Clock.t = step * h_s */
-        double t = (double)d->k * d->h;
-        double s = sin(2 * M_PI * v[VR_sine_frequency] * t);
+    case KIND_SINE: {  /* SinusoidalTorque, at Clock.t */
+        double s = sin(2 * M_PI * v[VR_sine_frequency] * d->t);
         for (int i = 0; i < 3; i++) tau[i] = v[VR_sine_amplitude + i] * s;
         break;
     }
@@ -190,29 +180,44 @@ static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo 
     p->base.hooks = &source_hooks;
     write_starts(&p->d);
     p->d.kind = KIND_NONE;
-    p->d.h = real_starts[VR_step_s];
     /* not eager: the outputs need the tip of the new point */
     sa_model_info(info, &model_tables, p->d.reals, p->d.ints, 0, &p->d, sizeof p->d);
     return p;
+}
+
+/* the time of the point a step from t by h lands on (the header's rule) */
+static double point_time(double t, double h)
+{
+    int64_t k;
+    return source_point(t + h, h, &k) ? (double)k * h : t + h;
 }
 
 static fmi2Status do_step(void *m, double t, double h)
 {
     Dist *p = m;
     DistData *d = &p->d;
-    int64_t k;
-    if (!(fabs(h - d->h) <= 1e-9 * d->h) || !source_point(t + h, d->h, &k)) {
-        char a[40], b[40], c[40];
-        sa_repr(t, a, sizeof a);
-        sa_repr(h, b, sizeof b);
-        sa_repr(d->h, c, sizeof c);
-        fmi_log(p->base.inst, fmi2Error, NULL, "doStep: the step from t = %s s by %s s is not one "
-                "communication step of step_s = %s s (the disturbance counts its steps in "
-                "step_s: set it to the master's step)", a, b, c);
-        return fmi2Error;
-    }
-    d->k = k;
-    return fmi2OK;
+    double from = d->t, to = point_time(t, h);
+    d->t = to;
+    const double *v = d->reals;
+    /* pulses that can be missed: of a width above the tolerance, with gaps between them */
+    if (d->kind != KIND_PULSE || !(v[VR_pulse_width] > edge_tolerance(to))
+        || v[VR_pulse_width] >= v[VR_pulse_period])
+        return fmi2OK;
+    /* the first pulse that begins after `from`: unseen if it also ends by `to` */
+    double a = pulse_start_at(v, from);
+    a = a == -INFINITY ? v[VR_pulse_first] : a + v[VR_pulse_period];
+    double b = a + v[VR_pulse_width];
+    if (!(a > from + edge_tolerance(from) && to >= b - edge_tolerance(to))) return fmi2OK;
+    char sa[40], sb[40], sf[40], st[40], sh[40];
+    sa_repr(a, sa, sizeof sa);
+    sa_repr(b, sb, sizeof sb);
+    sa_repr(from, sf, sizeof sf);
+    sa_repr(to, st, sizeof st);
+    sa_repr(h, sh, sizeof sh);
+    fmi_log(p->base.inst, fmi2Warning, NULL, "doStep: the pulse from %s s to %s s lies between "
+            "the communication points %s s and %s s: a step of %s s does not see it (a step "
+            "of at most pulse_width does)", sa, sb, sf, st, sh);
+    return fmi2Warning;
 }
 
 static fmi2Status reset(void *m)
@@ -220,22 +225,17 @@ static fmi2Status reset(void *m)
     Dist *p = m;
     write_starts(&p->d);
     p->d.kind = KIND_NONE;
-    p->d.h = real_starts[VR_step_s];
-    p->d.k = 0;
+    p->d.t = 0.0;
     return fmi2OK;
 }
 
-/* a deserialized state: its kind one of the choices, a pulse's period (a divisor) a step or
- * more */
+/* a deserialized state: its kind one of the choices */
 static fmi2Status check_state(void *m, const void *state)
 {
     const DistData *d = state;
-    if (d->kind >= KIND_NONE && d->kind <= CHOICES_kind_COUNT &&
-        (d->kind != KIND_PULSE || d->period >= 1))
-        return fmi2OK;
+    if (d->kind >= KIND_NONE && d->kind <= CHOICES_kind_COUNT) return fmi2OK;
     fmi_log(((SourceModel *)m)->inst, fmi2Error, NULL, "fmi2DeSerializeFMUstate: the state's "
-            "kind (%d) or pulse period (%lld steps) is out of range: it was not made by this "
-            "FMU", (int)d->kind, (long long)d->period);
+            "kind (%d) is out of range: it was not made by this FMU", (int)d->kind);
     return fmi2Error;
 }
 

@@ -53,7 +53,7 @@ int source_point(double t, double h, int64_t *k)
 {
     double n = t / h;
     double r = rint(n);
-    if (!(fabs(n - r) <= 1e-6 * (fabs(n) > 1.0 ? fabs(n) : 1.0))) return 0;
+    if (!(fabs(n - r) <= 1e-6)) return 0;
     *k = (int64_t)r;
     return 1;
 }

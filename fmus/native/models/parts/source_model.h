@@ -43,8 +43,10 @@ fmi2Status source_set_strings(void *m, const fmi2ValueReference vr[], size_t n,
                               const fmi2String value[]);
 
 /* the number of the communication point t lands on with a fixed step h (rint: Python's
- * round, half to even), if t is within 1e-6 steps of it (disturbances.steps_of's rule):
- * 1 and *k, else 0 */
+ * round, half to even), if t is within 1e-6 steps of it: 1 and *k, else 0. A master's
+ * fixed-step time, k h or a floating-point sum of steps (3.9e-10 steps off after 5000), lands
+ * on its point; the time after a variable step, or a tiny one (whose grid means nothing),
+ * almost never does, and is taken as given. */
 int source_point(double t, double h, int64_t *k);
 
 #endif
