@@ -140,7 +140,7 @@ def cmd_run_ssp(args) -> int:
         raise BadInput("--gauss-seidel orders a loose coupling: not with --coupling strong")
     bar = _ProgressBar(args, "ssp")
     result, summary, system = run_ssp(
-        args.ssp, args.parameter_set, args.step or 1e-4, args.t_end, coupling,
+        args.ssp, args.parameter_set, args.step, args.t_end, coupling,
         jacobi=coupling == "loose" and not args.gauss_seidel,
         initial_passes=args.initial_passes, progress=bar.progress, settle_s=args.settle,
         out_dir=args.out)

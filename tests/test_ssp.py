@@ -87,7 +87,46 @@ def test_default_is_the_full_fuzzy_in_without_disturbance(tmp_path):
     p = {c.name: c.parameters for c in system.components}
     assert system.parameter_set == ssp_build.DEFAULT_SET == "none-afcafl_full"
     assert p["controller"]["mode"] == [m.value for m in MODES if m.label == "afcafl_full"][0]
-    assert p["disturbance"]["kind"] == 1 and p["disturbance"]["step_s"] == 1e-4
+    assert p["disturbance"]["kind"] == 1 and "step_s" not in p["disturbance"]
+
+
+def test_the_ssd_carries_the_communication_step_for_omsimulator_and_libcosim(tmp_path):
+    """The System's vendor annotations in the forms the two tools read (OMSimulator's command
+    line refuses an SSD without its own), and our reader takes the step from them."""
+    from xml.etree import ElementTree as ET
+    system = ET.fromstring(z_read("SystemStructure.ssd")).find("ssd:System", NS)
+    annotations = system.findall("ssd:Annotations/ssc:Annotation", NS)
+    assert [a.get("type") for a in annotations] == ["org.openmodelica",
+                                                    "org.open-simulation-platform"]
+    oms, osp = ("{%s}" % ssp_build.VENDOR_NS[p] for p in ("oms", "osp"))
+    fixed = annotations[0].find(f"{oms}Annotations/{oms}SimulationInformation/"
+                                f"{oms}FixedStepMaster")
+    assert fixed.get("description") == "oms-ma" and float(fixed.get("stepSize")) == 1e-4
+    fixed = annotations[1].find(f"{osp}SimulationInformation/{osp}FixedStepMaster")
+    assert float(fixed.get("stepSize")) == 1e-4
+    assert read_ssp(SSP, tmp_path).step_s == 1e-4
+    # the raw text: the prefixes both tools match literally (pugixml, Boost's ptree)
+    text = z_read("SystemStructure.ssd").decode()
+    assert "<oms:FixedStepMaster" in text and "<osp:FixedStepMaster" in text
+
+
+def test_our_reader_takes_the_annotated_step_and_refuses_a_bad_one(tmp_path):
+    original = z_read("SystemStructure.ssd")
+    for text, expect in ((original.replace(b'stepSize="0.0001"', b'stepSize="0.002"', 1), 2e-3),
+                         (original.replace(b'stepSize="0.0001"', b'stepSize="-1"', 1),
+                          "stepSize = -1 must be positive"),
+                         (original.replace(b'stepSize="0.0001"', b'stepSize="soon"', 1),
+                          "stepSize = 'soon' is not a number")):
+        archive = tmp_path / "a.ssp"
+        with zipfile.ZipFile(SSP) as src, zipfile.ZipFile(archive, "w") as out:
+            for item in src.infolist():
+                out.writestr(item, text if item.filename == "SystemStructure.ssd"
+                             else src.read(item.filename))
+        if isinstance(expect, float):
+            assert read_ssp(archive, tmp_path / "x").step_s == expect
+        else:
+            with pytest.raises(SspError, match=expect):
+                read_ssp(archive, tmp_path / "y")
 
 
 # --- our reader ---------------------------------------------------------------------------

@@ -64,6 +64,7 @@ class SspSystem:
     # connections between units that differ in value: (connection, gain, offset), the
     # value at the target = gain * the source's + offset (not in ``connections``)
     conversions: List[Tuple[Connection, float, float]] = field(default_factory=list)
+    step_s: Optional[float] = None              # the System's fixed step (vendor annotation)
 
     def sources(self) -> List["UnitConversion"]:
         """The master's sources that apply the conversions: one per target instance."""
@@ -294,6 +295,30 @@ def _connection(where: str, c, elements: Dict[str, _Element], ssd_units: Dict[st
     return Connection(f"{a}.{x}", target), None
 
 
+#: where a vendor annotation of the System gives a fixed-step master's step (SSP 1.0 has no
+#: field for it): OMSimulator's and libcosim's, each its tool's form
+STEP_ANNOTATIONS = {
+    "org.openmodelica": ("{*}Annotations/{*}SimulationInformation/{*}FixedStepMaster",
+                         "{*}SimulationInformation/{*}FixedStepMaster"),  # (its older form)
+    "org.open-simulation-platform": ("{*}SimulationInformation/{*}FixedStepMaster",)}
+
+
+def _annotated_step(system, where: str) -> Optional[float]:
+    """The fixed step a vendor annotation of the System gives (the first one), or None."""
+    for a in system.findall("ssd:Annotations/ssc:Annotation", NS):
+        kind = a.get("type")
+        for path in STEP_ANNOTATIONS.get(kind, ()):
+            master = a.find(path)
+            if master is None or master.get("stepSize") is None:
+                continue
+            step = _float(master.get("stepSize"), "stepSize", f"{where}, its {kind} annotation")
+            if not step > 0:
+                raise SspError(f"{where}, its {kind} annotation: stepSize = {step:g} must be "
+                               "positive")
+            return step
+    return None
+
+
 def _ssv_kind(text: bytes) -> Dict[str, str]:
     """Each parameter's ssv type element (Real, Integer ...) by name."""
     root = ET.fromstring(text)
@@ -449,4 +474,5 @@ def read_ssp(path, folder, parameter_set: Optional[str] = None) -> SspSystem:
         raise SspError(f"{path}: DefaultExperiment stopTime = {stop:g} is not after startTime "
                        f"= {start:g}")
     return SspSystem(path, system.get("name", ""), components, connections, start, stop,
-                     ", ".join(dict.fromkeys(chosen)), tuple(sets), conversions)
+                     ", ".join(dict.fromkeys(chosen)), tuple(sets), conversions,
+                     step_s=_annotated_step(system, f"{path}: ssd:System"))

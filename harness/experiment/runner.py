@@ -440,14 +440,18 @@ def save_run(out_dir: Path, scenario: Scenario, result: RunResult, summary: RunS
     return folder
 
 
-def run_ssp(path: Path, parameter_set: Optional[str] = None, step_s: float = 1e-4,
+DEFAULT_SSP_STEP_S = 1e-4  # the step of an SSP run when neither the caller nor the SSD gives one
+
+
+def run_ssp(path: Path, parameter_set: Optional[str] = None, step_s: Optional[float] = None,
             t_end_s: Optional[float] = None, coupling: str = "loose", jacobi: bool = True,
             as_sources: bool = False, initial_passes: int = 1, progress=None,
             settle_s: Optional[float] = None, out_dir: Optional[Path] = None):
     """Run the system of an SSP archive (fmus/build/AfcaflArm.ssp or one like it) on the
     master: its components with the parameter set bound (or ``parameter_set``), its
-    connections, loose Jacobi coupling by default (what libcosim and FMPy's simulate_ssp
-    do); ``as_sources``: the reference and disturbance components coupled as the master's
+    connections, its communication step unless ``step_s`` is given (a vendor annotation's,
+    else ``DEFAULT_SSP_STEP_S``), loose Jacobi coupling by default (what libcosim and FMPy's
+    simulate_ssp do); ``as_sources``: the reference and disturbance components coupled as the master's
     sources are (the same run as the scenario's); ``settle_s`` as a scenario's;
     ``out_dir``: result.csv and run.json written as ``save_run`` writes a scenario's.
     Returns (RunResult, RunSummary, SspSystem) (the run's folder: ``out_dir/run_id``); a
@@ -458,18 +462,14 @@ def run_ssp(path: Path, parameter_set: Optional[str] = None, step_s: float = 1e-
     with tempfile.TemporaryDirectory(prefix="afcafl_ssp_") as tmp:
         system = read_ssp(path, tmp, parameter_set)
         t_end = t_end_s if t_end_s is not None else (system.stop_s or math.pi)
+        if step_s is None:
+            step_s = system.step_s or DEFAULT_SSP_STEP_S
         settle = DEFAULT_SETTLE_S if settle_s is None else settle_s
         if not (math.isfinite(t_end) and t_end > 0):
             raise SspError(f"{path}: the stop time {t_end!r} must be a positive number")
         if settle_s is not None and not (math.isfinite(settle) and 0 <= settle < t_end):
             raise SspError(f"settle = {settle!r} must be in [0, the stop time {t_end:g}) s")
         _check_recorded(path, system)
-        for c in system.components:  # a source FMU that counts time in steps (Disturbance)
-            counts = c.parameters.get("step_s")
-            if counts is not None and abs(counts - step_s) > 1e-12 * step_s:
-                raise SspError(f"{path}: component {c.name!r} counts in step_s = {counts:g} s "
-                               f"(parameter set {system.parameter_set}): a step of {step_s:g} s "
-                               "would move its edges; run it with that step")
         present = {c.name for c in system.components}
         sources = SOURCE_INSTANCES if as_sources else ()
         conversions = system.sources()  # SSP 1.0's unit conversions on connections

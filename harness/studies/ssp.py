@@ -9,8 +9,9 @@ each file a component's values under the set's name, the FMU's variable names) p
 disturbance of the paper's campaign (paper.toml) and controller mode (controller/modes.py):
 ``<disturbance>-<mode>``, with every parameter the master would give the FMUs for that run
 (``runner.arm_components`` / ``source_components``: the plant's start q0, the gains, the
-trajectory, the disturbance and the step it counts in). Each component binds its file of
-``DEFAULT_SET`` (component bindings: libcosim reads no system bindings and no ``prefix``),
+trajectory and the disturbance), and the communication step in the System's vendor
+annotations (OMSimulator's and libcosim's: ``step_annotations``). Each component binds its
+file of ``DEFAULT_SET`` (component bindings: libcosim reads no system bindings and no ``prefix``),
 the full fuzzy IN with no disturbance: stable with loose coupling at 0.1 ms (docs/paper.md, the
 algebraic loop), unlike the FMUs' own default mode (afcafl, the diagonal IN).
 
@@ -43,15 +44,40 @@ from .campaign import load_campaign
 SSP_FILE = BUILD_DIR / "AfcaflArm.ssp"
 SYSTEM = "AfcaflArm"
 DEFAULT_SET = "none-afcafl_full"
-STEP_S = 1e-4                # the campaign's step; the disturbance's step_s in every set
+STEP_S = 1e-4                # the campaign's step: the communication step the SSD carries
+#: the vendor annotations that carry the communication step (SSP 1.0 has no field for it):
+#: OMSimulator's (its command line refuses an SSD without one) and libcosim's
+VENDOR_NS = {"oms": "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/"
+                    "oms.xsd",
+             "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
 GENERATION_TOOL = "afcafl harness/studies/ssp.py"
 PARAMETERS_DIR = "resources/parameters"
-for prefix, uri in NS.items():
+ALL_NS = {**NS, **VENDOR_NS}
+for prefix, uri in ALL_NS.items():
     ET.register_namespace(prefix, uri)
 
 
 def _q(prefix: str, tag: str) -> str:
-    return f"{{{NS[prefix]}}}{tag}"
+    return f"{{{ALL_NS[prefix]}}}{tag}"
+
+
+def step_annotations(system, step_s: float) -> None:
+    """The System's annotations that give a fixed-step master its step: OMSimulator's
+    (``org.openmodelica``: oms:Annotations / oms:SimulationInformation / oms:FixedStepMaster,
+    the form OMSimulator writes; "oms-ma" is its fixed-step master) and libcosim's
+    (``org.open-simulation-platform``: osp:SimulationInformation / osp:FixedStepMaster)."""
+    step = repr(float(step_s))
+    annotations = ET.SubElement(system, _q("ssd", "Annotations"))
+    oms = ET.SubElement(annotations, _q("ssc", "Annotation"), {"type": "org.openmodelica"})
+    info = ET.SubElement(ET.SubElement(oms, _q("oms", "Annotations")),
+                         _q("oms", "SimulationInformation"))
+    ET.SubElement(info, _q("oms", "FixedStepMaster"), {"description": "oms-ma",
+                                                        "stepSize": step})
+    osp = ET.SubElement(annotations, _q("ssc", "Annotation"),
+                        {"type": "org.open-simulation-platform"})
+    ET.SubElement(ET.SubElement(osp, _q("osp", "SimulationInformation")),
+                  _q("osp", "FixedStepMaster"), {"description": "FixedStepAlgorithm",
+                                                 "stepSize": step})
 
 
 def parameter_sets(campaign: Path = PAPER_CAMPAIGN) -> Dict[str, Tuple[dict, object]]:
@@ -105,7 +131,7 @@ def set_file(set_name: str, component: str) -> str:
 
 
 def ssd(components: Sequence[Tuple[str, Path]], stop_s: float,
-        default: str = DEFAULT_SET) -> Tuple[bytes, Dict[str, str]]:
+        default: str = DEFAULT_SET, step_s: float = STEP_S) -> Tuple[bytes, Dict[str, str]]:
     """The SystemStructure.ssd and each hierarchical name's type."""
     descriptions = {name: read_model_description(str(fmu)) for name, fmu in components}
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {
@@ -148,6 +174,7 @@ def ssd(components: Sequence[Tuple[str, Path]], stop_s: float,
         (a, _, x), (b, _, y) = c.source.partition("."), c.target.partition(".")
         ET.SubElement(connections, _q("ssd", "Connection"), {
             "startElement": a, "startConnector": x, "endElement": b, "endConnector": y})
+    step_annotations(system, step_s)
     unit_list = ET.SubElement(root, _q("ssd", "Units"))
     for name in sorted(units):
         u = units[name]
@@ -174,7 +201,7 @@ def build(out: Path = SSP_FILE, fmu_dir: Path = BUILD_DIR, default: str = DEFAUL
     if default not in sets:
         raise ValueError(f"no parameter set {default!r}; the sets are {', '.join(sets)}")
     stop = sets[default][1].t_end_s
-    text, types = ssd(comps, stop, default)
+    text, types = ssd(comps, stop, default, sets[default][1].step_s)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_suffix(".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
@@ -189,7 +216,7 @@ def build(out: Path = SSP_FILE, fmu_dir: Path = BUILD_DIR, default: str = DEFAUL
                     name, mine, {k.partition(".")[2]: t for k, t in types.items()
                                  if k.partition(".")[0] == comp},
                     f"{comp} in: disturbance {run.scenario}, controller mode {run.mode}, "
-                    f"step {run.step_s:g} s (the disturbance counts in it), start {run.start}"))
+                    f"step {run.step_s:g} s, start {run.start}"))
     tmp.replace(out)
     return out
 
