@@ -305,7 +305,9 @@ def _add_run(sub) -> None:
                    help=f"controller entry: {modes.legend()} (required without --ssp)")
     r.add_argument("--coupling", choices=("strong", "loose"), default=None,
                    help="coupling (default: the first entry of that controller in the file)")
-    r.add_argument("--step", type=_positive_step, default=None, help="communication step (s)")
+    r.add_argument("--step", type=_positive_step, default=None,
+                   help="communication step (s); with --ssp default the one its SSD gives "
+                        "(OMSimulator's or libcosim's annotation), else 1e-4")
     r.add_argument("--t-end", type=_finite, default=None, help="stop time (s)")
     r.add_argument("--start", choices=("rest", "on_path"), default=None,
                    help="start at rest on the path's start point (default) or on the path, "

@@ -124,6 +124,8 @@ def test_our_reader_takes_the_annotated_step_and_refuses_a_bad_one(tmp_path):
                              else src.read(item.filename))
         if isinstance(expect, float):
             assert read_ssp(archive, tmp_path / "x").step_s == expect
+            _, summary, _ = run_ssp(archive, t_end_s=0.01)  # afcafl run --ssp without --step
+            assert summary.step_s == expect and summary.steps == 5
         else:
             with pytest.raises(SspError, match=expect):
                 read_ssp(archive, tmp_path / "y")
