@@ -140,7 +140,7 @@ def cmd_run_ssp(args) -> int:
         raise BadInput("--gauss-seidel orders a loose coupling: not with --coupling strong")
     bar = _ProgressBar(args, "ssp")
     result, summary, system = run_ssp(
-        args.ssp, args.parameter_set, args.step or 1e-4, args.t_end, coupling,
+        args.ssp, args.parameter_set, args.step, args.t_end, coupling,
         jacobi=coupling == "loose" and not args.gauss_seidel,
         initial_passes=args.initial_passes, progress=bar.progress, settle_s=args.settle,
         out_dir=args.out)
@@ -333,7 +333,9 @@ def _add_run(sub) -> None:
                    help=f"controller entry: {modes.legend()} (required without --ssp)")
     r.add_argument("--coupling", choices=("strong", "loose"), default=None,
                    help="coupling (default: the first entry of that controller in the file)")
-    r.add_argument("--step", type=_positive_step, default=None, help="communication step (s)")
+    r.add_argument("--step", type=_positive_step, default=None,
+                   help="communication step (s); with --ssp default the one its SSD gives "
+                        "(OMSimulator's or libcosim's annotation), else 1e-4")
     r.add_argument("--t-end", type=_finite, default=None, help="stop time (s)")
     r.add_argument("--start", choices=("rest", "on_path"), default=None,
                    help="start at rest on the path's start point (default) or on the path, "
