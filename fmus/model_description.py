@@ -169,9 +169,10 @@ def _model_structure(root: Element, cls, index: Dict[str, int], me=None) -> None
         v = s.var
         if v.causality != "output":
             continue
+        knowns = v.depends_on + (me.states_of_output(v.name) if me is not None else ())
         for k, name in enumerate(v.element_names()):
             SubElement(outputs, "Unknown", {"index": str(index[name]),
-                                            "dependencies": deps(v, k, v.depends_on)})
+                                            "dependencies": deps(v, k, knowns)})
     # Model Exchange: the states' derivatives (on states and inputs), in the states' order;
     # they and the states computed at initialization are initial unknowns too
     me_unknowns = set()

@@ -74,6 +74,12 @@ class ModelExchange:
 
     states: Tuple[str, ...]
     variables: Tuple[Var, ...]
+    #: the states each output depends on (besides its inputs, which its Var declares): in
+    #: Model Exchange the states are knowns of ModelStructure/Outputs as the inputs are
+    output_states: Tuple[Tuple[str, Tuple[str, ...]], ...] = ()
+
+    def states_of_output(self, output: str) -> Tuple[str, ...]:
+        return dict(self.output_states).get(output, ())
 
     def derivative_of(self, state: str) -> str:
         return f"der({state})"
@@ -157,13 +163,19 @@ def _arm_state_variables(current_inputs: Tuple[str, ...], qd_is_output: bool) ->
     return tuple(out)
 
 
-PLANT_ME = ModelExchange(ARM_STATES, _arm_state_variables(("I",), qd_is_output=True))
+_TIP_STATES = (("x", ("q",)), ("y", ("q",)))
+PLANT_ME = ModelExchange(ARM_STATES, _arm_state_variables(("I",), qd_is_output=True), (
+    ("q", ("q",)), ("qd", ("qd",)), ("qdd", ARM_STATES), ("tau", ("i_a",)), *_TIP_STATES,
+    ("xd", ("q", "qd")), ("yd", ("q", "qd"))))
 #: the closed loop's sampled controller in Model Exchange: it runs at time events every Ts
 #: (its output held between them), where Co-Simulation runs it at every communication point
 LOOP_ME = ModelExchange(ARM_STATES, _arm_state_variables((), qd_is_output=False) + (
     Var("Ts", "parameter", "sample period of the controller in Model Exchange (time events "
         "at k Ts, the current held between them; Co-Simulation samples at every "
-        "communication point)", declared_type="Time", start=1e-4, min=0.0),))
+        "communication point)", declared_type="Time", start=1e-4, min=0.0),), (
+    # the controller's outputs are computed from the states at each sample (event mode)
+    *_TIP_STATES, ("error", ("q",)), ("I", ARM_STATES), ("IN", ("q",)),
+    ("Td_est", ARM_STATES), ("q", ("q",))))
 
 SPECS = (
     StandaloneSpec("ThreeLinkArm", "fmus.plant_fmu", PLANT_PART, model_exchange=PLANT_ME),

@@ -107,6 +107,27 @@ def test_three_link_arm_in_cvode_is_an_independent_integration_to_1e_6(tau_a):
         assert np.all(rows["i_a[1]"] == 0.0)
 
 
+def test_the_outputs_list_every_state_they_depend_on(tmp_path):
+    # each output's ModelStructure dependencies hold every state its directional derivative
+    # says it depends on (the layer's central differences at a moving, lagged arm)
+    m = Me(PLANT, tmp_path)
+    m.start(plant_values(0.02))
+    m.fmu.newDiscreteStates()
+    m.fmu.enterContinuousTimeMode()
+    m.set_states(list(Q0) + list(QD0) + [0.1, -0.2, 0.3])
+    by_vr = {v.valueReference: v.name for v in m.md.modelVariables if v.type == "Real"}
+    states = [m.vr[n] for n in STATE_NAMES]
+    checked = 0
+    for u in m.md.outputs:
+        listed = {d.name for d in u.dependencies}
+        for vr in states:
+            dd = m.fmu.getDirectionalDerivative([u.variable.valueReference], [vr], [1.0])[0]
+            if abs(dd) > 1e-9:
+                assert by_vr[vr] in listed, (u.variable.name, by_vr[vr], dd)
+                checked += 1
+    assert checked >= 3 * 3 + 9 * 3  # q, qd by themselves; qdd by q, qd, i_a at least
+
+
 class Me:
     """One instance through FMPy's FMU2Model (or FMU2Slave: ``cs``), its messages kept."""
 

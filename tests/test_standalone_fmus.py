@@ -175,11 +175,14 @@ def test_the_variables_are_the_python_fmus(model):
     # (tests/test_model_exchange.py), whose value references follow
     me = next(spec for spec in SPECS if spec.model == model).model_exchange
     me_names = [n for v in (me.variables if me else ()) for n in v.element_names()]
+    me_states = {f"{x}[{i}]" for x in (me.states if me else ()) for i in (1, 2, 3)}
     n = len(_variables(py))
     assert _variables(sa)[:n] == _variables(py)
     assert [v[0] for v in _variables(sa)[n:]] == me_names
     assert len(_variables(sa)) > 20
     outputs, initial = _structure(sa)
+    # in Model Exchange an output also lists the states it depends on (knowns there)
+    outputs = [(name, [d for d in deps if d not in me_states]) for name, deps in outputs]
     assert [outputs, [u for u in initial if u[0] not in me_names]] == _structure(py)
     me_types = {v.declared_type for v in me.variables} if me else set()
     py_types = {t.name for t in py.typeDefinitions}
