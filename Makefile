@@ -10,7 +10,8 @@ FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/fuzzy/*.py contr
 FMUS   := fmus/build/ThreeLinkArm.fmu fmus/build/AfcaflController.fmu \
           fmus/build/standalone/ThreeLinkArm.fmu fmus/build/standalone/AfcaflController.fmu \
           fmus/build/standalone/Trajectory.fmu fmus/build/standalone/Disturbance.fmu \
-          fmus/build/standalone/AfcaflArm.fmu
+          fmus/build/standalone/AfcaflArm.fmu \
+          $(foreach m,ThreeLinkArm AfcaflController Trajectory Disturbance AfcaflArm,fmus/build/fmi3/$(m).fmu)
 
 SSP    := fmus/build/AfcaflArm.ssp
 

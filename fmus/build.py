@@ -33,7 +33,7 @@ from typing import Tuple
 
 import fmpy
 
-from fmus import standalone
+from fmus import fmi3_build, standalone
 from fmus.standalone import (STANDALONE_CONTROLLER_FMU, STANDALONE_LOOP_FMU,  # noqa: F401
                              STANDALONE_PLANT_FMU, STANDALONE_SUBDIR)
 
@@ -254,7 +254,8 @@ def build_fmu(spec: FmuSpec, out_dir: Path, native: Native) -> Path:
 def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = (),
           with_standalone: bool = True) -> list:
     """Build every FMU (or those named in ``only``): the Python FMUs in ``out_dir``, the
-    standalone C FMUs of the same models in ``out_dir / STANDALONE_SUBDIR``. Their
+    standalone C FMUs of the same models in ``out_dir / STANDALONE_SUBDIR`` and their FMI 3.0
+    versions in ``out_dir / "fmi3"`` (fmus/fmi3_build.py). Their
     cross-check material is the conformance code's (``python -m
     harness.conformance.crosscheck``, run by `make fmus`)."""
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -263,7 +264,8 @@ def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = (),
     if with_standalone:
         try:
             built += standalone.build(out_dir / STANDALONE_SUBDIR, only)
-        except standalone.BuildError as e:
+            built += fmi3_build.build(out_dir / fmi3_build.FMI3_SUBDIR, only)
+        except (standalone.BuildError, fmi3_build.BuildError) as e:
             raise BuildError(str(e)) from None
     return built
 
@@ -273,7 +275,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", type=Path, default=BUILD_DIR, help="output folder")
     parser.add_argument("--only", nargs="*", default=(), help="model identifiers to build")
     parser.add_argument("--no-standalone", action="store_true",
-                        help="only the Python FMUs, not the standalone C ones")
+                        help="only the Python FMUs, not the standalone C ones (FMI 2.0 "
+                             "and 3.0)")
     args = parser.parse_args(argv)
     try:
         for fmu in build(args.out, tuple(args.only), not args.no_standalone):

@@ -12,6 +12,7 @@ and nothing else, and imports from the platform's C runtime alone.
 """
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 import sys
@@ -39,6 +40,7 @@ class Platform:
     binary_format: str            # LIEF's name: ELF, PE, MACHO
     #: the only libraries the binary may import (name prefixes, lower case)
     runtime: Tuple[str, ...]
+    cpu: str = "x86_64"           # as inspect_binary names it
 
     def library(self, model: str) -> str:
         return f"binaries/{self.name}/{model}{self.extension}"
@@ -62,6 +64,10 @@ PLATFORMS: Tuple[Platform, ...] = (
              ("/usr/lib/libsystem.b.dylib",)),
 )
 PLATFORM_NAMES = tuple(p.name for p in PLATFORMS)
+#: the FMI 3.0 FMUs' platforms (fmus/fmi3_build.py), named as FMI 3.0 names its folders
+FMI3_PLATFORMS: Tuple[Platform, ...] = (
+    dataclasses.replace(PLATFORMS[0], name="x86_64-linux"),
+)
 
 
 def platform(name: str) -> Platform:
@@ -104,7 +110,7 @@ class BinaryFacts:
     """What a built binary says of itself."""
 
     binary_format: str            # ELF, PE, MACHO
-    cpu: str                      # x86_64 for every platform built here
+    cpu: str                      # x86_64 or aarch64
     exports: FrozenSet[str]       # function names, without Mach-O's leading underscore
     libraries: Tuple[str, ...]    # the libraries it imports from, as written in it
     imports: FrozenSet[str]       # the functions it imports (all of them)
@@ -147,8 +153,8 @@ def binary_problems(p: Platform, facts: BinaryFacts, expected_exports: FrozenSet
     problems = []
     if facts.binary_format != p.binary_format:
         problems.append(f"format {facts.binary_format}, not {p.binary_format}")
-    if facts.cpu != "x86_64":
-        problems.append(f"CPU {facts.cpu}, not x86_64")
+    if facts.cpu != p.cpu:
+        problems.append(f"CPU {facts.cpu}, not {p.cpu}")
     made_by_linker = {"__dso_handle", "_mh_dylib_header", "_init", "_fini"}
     extra = sorted(facts.exports - expected_exports - made_by_linker)
     missing = sorted(expected_exports - facts.exports)

@@ -1,0 +1,856 @@
+/*
+ * The FMI 3.0 Co-Simulation front end (fmi3_layer.h): every fmi3* function, each a
+ * translation onto the FMI 2.0 layer's fmi2* function that owns the rule (compiled with
+ * FMI2_FUNCTION_PREFIX into the same binary, hidden). What FMI 3.0 has and these FMUs do not
+ * (Model Exchange, Scheduled Execution, event mode, clocks, the other numeric types,
+ * derivatives) is refused with fmi3Error and one line saying so.
+ *
+ * The layer's messages reach the host through relay(): FMI 3.0's logger, the FMI 2.0 name of
+ * the function called through (fmi2SetReal) at the start of a message read as the FMI 3.0
+ * one the host called (fmi3SetFloat64). The FMI 3.0 headers are the standard's (include/,
+ * with their licence).
+ */
+#include <ctype.h>
+#include <limits.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmus/native/fmi2/fmi2_layer.h"
+#include "fmus/native/fmi2/host_text.h"
+#include "fmus/native/fmi3/fmi3_layer.h"
+#include "fmus/native/fmi3/include/fmi3Functions.h"
+
+#ifndef FMI2_FUNCTION_PREFIX
+#error "an FMI 3.0 binary compiles the FMI 2.0 layer with FMI2_FUNCTION_PREFIX (hidden)"
+#endif
+
+typedef char int32_is_fmi2_integer[sizeof(fmi2Integer) == sizeof(fmi3Int32) ? 1 : -1];
+typedef char vr_is_fmi2_vr[sizeof(fmi2ValueReference) == sizeof(fmi3ValueReference) ? 1 : -1];
+
+#define FRONT_MAGIC 0x41463346u /* "AF3F" */
+
+typedef struct {
+    unsigned magic;
+    fmi2Component c;              /* the FMI 2.0 layer's instance */
+    fmi3InstanceEnvironment env;
+    fmi3LogMessageCallback log;   /* may be NULL: nothing is logged */
+    const char *fn2, *fn3;        /* the call being translated (relay's renaming) */
+} Front;
+
+static fmi3Status status3(fmi2Status s)
+{
+    switch (s) {
+    case fmi2OK: return fmi3OK;
+    case fmi2Warning: return fmi3Warning;
+    case fmi2Discard: return fmi3Discard;
+    case fmi2Fatal: return fmi3Fatal;
+    default: return fmi3Error; /* fmi2Error; fmi2Pending cannot happen (no async step) */
+    }
+}
+
+/* the layer's logger: its message is plain text already (host_text.h: no bare '%') */
+static void relay(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Status status,
+                  fmi2String category, fmi2String message, ...)
+{
+    (void)instanceName;
+    Front *f = env;
+    if (!f || !f->log || !message) return;
+    size_t n2 = f->fn2 ? strlen(f->fn2) : 0;
+    if (n2 && strncmp(message, f->fn2, n2) == 0 && !isalnum((unsigned char)message[n2])) {
+        size_t size = strlen(f->fn3) + strlen(message + n2) + 1;
+        char *text = malloc(size);
+        if (text) {
+            snprintf(text, size, "%s%s", f->fn3, message + n2);
+            f->log(f->env, status3(status), category, text);
+            free(text);
+            return;
+        }
+    }
+    f->log(f->env, status3(status), category, message);
+}
+
+/* a message before (or without) a layer instance: through the same text rules */
+static void say(fmi3InstanceEnvironment env, fmi3LogMessageCallback log, const char *fmt, ...)
+{
+    if (!log) return;
+    char text[FMI_MESSAGE_MAX];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    char *safe = host_text(text);
+    if (safe) log(env, fmi3Error, "logStatusError", safe);
+    free(safe);
+}
+
+static Front *front(fmi3Instance instance)
+{
+    Front *f = instance;
+    return f && f->magic == FRONT_MAGIC ? f : NULL;
+}
+
+#define INST(f) ((FmiInstance *)(f)->c)
+#define ERROR(f, ...) fmi_log(INST(f), fmi2Error, "logStatusError", __VA_ARGS__)
+
+/* Front *f for a call of fn3 translated onto fn2 (NULL: none); a foreign pointer: fmi3Error */
+#define ENTER(instance, name2, name3)                                                         \
+    Front *f = front(instance);                                                               \
+    if (!f) return fmi3Error;                                                                 \
+    f->fn2 = (name2);                                                                         \
+    f->fn3 = (name3)
+
+/* ------------------------------------------------------------------------------------------ */
+/* instances                                                                                  */
+
+const char *fmi3GetVersion(void) { return fmi3Version; }
+
+/* resourcePath (a folder, maybe with its trailing separator) as the file URI the layer
+ * reads: every byte but the unreserved ones and '/' percent-encoded, '\' as '/' */
+static char *path_to_uri(const char *path)
+{
+    size_t n = strlen(path);
+    char *uri = malloc(8 + 3 * n + 1), *o = uri;
+    if (!uri) return NULL;
+    o += sprintf(o, "file://");
+    if (path[0] != '/' && path[0] != '\\') *o++ = '/'; /* C:/x: file:///C:/x */
+    for (const unsigned char *p = (const unsigned char *)path; *p; p++) {
+        if (isalnum(*p) || strchr("-._~/:", *p)) *o++ = (char)*p;
+        else if (*p == '\\') *o++ = '/';
+        else o += sprintf(o, "%%%02X", *p);
+    }
+    *o = 0;
+    return uri;
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
+    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
+    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate)
+{
+    (void)earlyReturnAllowed; /* no step returns early here: allowed or not, nothing changes */
+    (void)requiredIntermediateVariables;
+    (void)intermediateUpdate;
+    const char *fn = "fmi3InstantiateCoSimulation";
+    const char *problem = NULL;
+    if (eventModeUsed) problem = "this FMU has no event mode (hasEventMode=\"false\")";
+    else if (nRequiredIntermediateVariables)
+        problem = "this FMU provides no intermediate update";
+    if (problem) {
+        say(instanceEnvironment, logMessage, "%s: %s", fn, problem);
+        return NULL;
+    }
+    if (!instantiationToken || strcmp(instantiationToken, fmi3_model.instantiationToken)) {
+        say(instanceEnvironment, logMessage, "%s: instantiationToken %s is not this FMU's %s: "
+            "the modelDescription.xml read is not the one this binary was built with", fn,
+            instantiationToken ? instantiationToken : "(null)", fmi3_model.instantiationToken);
+        return NULL;
+    }
+    if (!resourcePath || !*resourcePath) {
+        say(instanceEnvironment, logMessage, "%s: resourcePath must name the FMU's resources "
+            "folder, got %s", fn, resourcePath ? "''" : "NULL");
+        return NULL;
+    }
+    Front *f = calloc(1, sizeof *f);
+    char *uri = path_to_uri(resourcePath);
+    if (!f || !uri) {
+        free(f);
+        free(uri);
+        say(instanceEnvironment, logMessage, "%s: out of memory", fn);
+        return NULL;
+    }
+    f->magic = FRONT_MAGIC;
+    f->env = instanceEnvironment;
+    f->log = logMessage;
+    f->fn2 = "fmi2Instantiate";
+    f->fn3 = fn;
+    const fmi2CallbackFunctions callbacks = {relay, calloc, free, NULL, f};
+    f->c = fmi2Instantiate(instanceName, fmi2CoSimulation, fmi3_model.fmi2Guid, uri,
+                           &callbacks, visible, loggingOn);
+    free(uri);
+    if (!f->c) {
+        free(f);
+        return NULL;
+    }
+    return f;
+}
+
+fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
+                                          fmi3String instantiationToken,
+                                          fmi3String resourcePath, fmi3Boolean visible,
+                                          fmi3Boolean loggingOn,
+                                          fmi3InstanceEnvironment instanceEnvironment,
+                                          fmi3LogMessageCallback logMessage)
+{
+    (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible;
+    (void)loggingOn;
+    say(instanceEnvironment, logMessage,
+        "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
+    return NULL;
+}
+
+fmi3Instance fmi3InstantiateScheduledExecution(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3ClockUpdateCallback clockUpdate,
+    fmi3LockPreemptionCallback lockPreemption, fmi3UnlockPreemptionCallback unlockPreemption)
+{
+    (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible;
+    (void)loggingOn, (void)clockUpdate, (void)lockPreemption, (void)unlockPreemption;
+    say(instanceEnvironment, logMessage,
+        "fmi3InstantiateScheduledExecution: this FMU supports Co-Simulation only");
+    return NULL;
+}
+
+void fmi3FreeInstance(fmi3Instance instance)
+{
+    Front *f = front(instance);
+    if (!f) return;
+    fmi2FreeInstance(f->c);
+    f->magic = 0;
+    free(f);
+}
+
+fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn,
+                               size_t nCategories, const fmi3String categories[])
+{
+    ENTER(instance, "fmi2SetDebugLogging", "fmi3SetDebugLogging");
+    return status3(fmi2SetDebugLogging(f->c, loggingOn ? fmi2True : fmi2False, nCategories,
+                                       categories));
+}
+
+fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean toleranceDefined,
+                                       fmi3Float64 tolerance, fmi3Float64 startTime,
+                                       fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
+{
+    ENTER(instance, "fmi2SetupExperiment", "fmi3EnterInitializationMode");
+    fmi2Status s = fmi2SetupExperiment(f->c, toleranceDefined ? fmi2True : fmi2False,
+                                       tolerance, startTime,
+                                       stopTimeDefined ? fmi2True : fmi2False, stopTime);
+    if (s > fmi2Warning) return status3(s);
+    f->fn2 = "fmi2EnterInitializationMode";
+    fmi2Status e = fmi2EnterInitializationMode(f->c);
+    return status3(e > s ? e : s);
+}
+
+fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
+{
+    ENTER(instance, "fmi2ExitInitializationMode", "fmi3ExitInitializationMode");
+    return status3(fmi2ExitInitializationMode(f->c));
+}
+
+fmi3Status fmi3Terminate(fmi3Instance instance)
+{
+    ENTER(instance, "fmi2Terminate", "fmi3Terminate");
+    return status3(fmi2Terminate(f->c));
+}
+
+fmi3Status fmi3Reset(fmi3Instance instance)
+{
+    ENTER(instance, "fmi2Reset", "fmi3Reset");
+    return status3(fmi2Reset(f->c));
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* values                                                                                     */
+
+static const char *type_name(Fmi3Type t)
+{
+    switch (t) {
+    case FMI3_TIME: case FMI3_FLOAT64: return "Float64";
+    case FMI3_INT32: return "Int32";
+    case FMI3_ENUMERATION: return "Enumeration (fmi3Get/SetInt64)";
+    case FMI3_STRING: return "String";
+    default: return "Boolean";
+    }
+}
+
+#define STACK_ELEMENTS 256
+
+/* The FMI 2.0 value references of the elements of vr[] (into `stack`, or malloc'ed beyond
+ * STACK_ELEMENTS: free *out when it is not `stack`), time's elements left out (*nTime of
+ * them): 0 after logging the first value reference that is not of `want` (of the function
+ * `fn` of type `what`), or when the elements are not nValues. */
+static int elements(Front *f, const char *fn, const char *what, Fmi3Type want, int setting,
+                    const fmi3ValueReference vr[], size_t nvr, size_t nValues,
+                    fmi2ValueReference stack[], fmi2ValueReference **out, size_t *n,
+                    size_t *nTime)
+{
+    if (nvr && !vr) {
+        ERROR(f, "%s: valueReferences is NULL", fn);
+        return 0;
+    }
+    size_t total = 0;
+    for (size_t i = 0; i < nvr; i++) {
+        if (vr[i] >= fmi3_model.nVariables) {
+            ERROR(f, "%s: no variable has value reference %u", fn, (unsigned)vr[i]);
+            return 0;
+        }
+        const Fmi3Variable *v = &fmi3_model.variables[vr[i]];
+        int ok = v->type == want || (want == FMI3_FLOAT64 && v->type == FMI3_TIME);
+        if (!ok) {
+            ERROR(f, "%s: value reference %u is %s, of type %s, not %s", fn, (unsigned)vr[i],
+                  v->name, type_name(v->type), what);
+            return 0;
+        }
+        if (setting && v->type == FMI3_TIME) {
+            ERROR(f, "%s: time (value reference %u) is the independent variable: it may not "
+                     "be set", fn, (unsigned)vr[i]);
+            return 0;
+        }
+        total += v->size;
+    }
+    if (total != nValues) {
+        ERROR(f, "%s: nValues is %zu, but the %zu value references have %zu values", fn,
+              nValues, nvr, total);
+        return 0;
+    }
+    fmi2ValueReference *e = total <= STACK_ELEMENTS ? stack : malloc(total * sizeof *e);
+    if (!e) {
+        ERROR(f, "%s: out of memory", fn);
+        return 0;
+    }
+    size_t k = 0, t = 0;
+    for (size_t i = 0; i < nvr; i++) {
+        const Fmi3Variable *v = &fmi3_model.variables[vr[i]];
+        if (v->type == FMI3_TIME) t++;
+        else
+            for (unsigned j = 0; j < v->size; j++) e[k++] = v->first + j;
+    }
+    *out = e;
+    *n = k;
+    *nTime = t;
+    return 1;
+}
+
+#define RELEASE(e, stack)                                                                     \
+    do {                                                                                      \
+        if ((e) != (stack)) free(e);                                                          \
+    } while (0)
+
+fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          fmi3Float64 values[], size_t nValues)
+{
+    ENTER(instance, "fmi2GetReal", "fmi3GetFloat64");
+    fmi2ValueReference stack[STACK_ELEMENTS], *e;
+    size_t n, nTime;
+    if (!values && nValues) { ERROR(f, "fmi3GetFloat64: values is NULL"); return fmi3Error; }
+    if (!elements(f, "fmi3GetFloat64", "Float64", FMI3_FLOAT64, 0, vr, nvr, nValues, stack,
+                  &e, &n, &nTime))
+        return fmi3Error;
+    if (!nTime) {
+        fmi2Status s = fmi2GetReal(f->c, e, n, values);
+        RELEASE(e, stack);
+        return status3(s);
+    }
+    /* time among them: the others into their places after */
+    double *got = malloc((n ? n : 1) * sizeof *got);
+    fmi2Status s = got ? fmi2GetReal(f->c, e, n, got) : fmi2Error;
+    RELEASE(e, stack);
+    if (!got) ERROR(f, "fmi3GetFloat64: out of memory");
+    if (s <= fmi2Warning) {
+        size_t at = 0, k = 0;
+        for (size_t i = 0; i < nvr; i++) {
+            const Fmi3Variable *v = &fmi3_model.variables[vr[i]];
+            if (v->type == FMI3_TIME) values[at++] = fmi_time(INST(f));
+            else
+                for (unsigned j = 0; j < v->size; j++) values[at++] = got[k++];
+        }
+    }
+    free(got);
+    return status3(s);
+}
+
+fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                          const fmi3Float64 values[], size_t nValues)
+{
+    ENTER(instance, "fmi2SetReal", "fmi3SetFloat64");
+    fmi2ValueReference stack[STACK_ELEMENTS], *e;
+    size_t n, nTime;
+    if (!values && nValues) { ERROR(f, "fmi3SetFloat64: values is NULL"); return fmi3Error; }
+    if (!elements(f, "fmi3SetFloat64", "Float64", FMI3_FLOAT64, 1, vr, nvr, nValues, stack,
+                  &e, &n, &nTime))
+        return fmi3Error;
+    fmi2Status s = fmi2SetReal(f->c, e, n, values);
+    RELEASE(e, stack);
+    return status3(s);
+}
+
+fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        fmi3Int32 values[], size_t nValues)
+{
+    ENTER(instance, "fmi2GetInteger", "fmi3GetInt32");
+    fmi2ValueReference stack[STACK_ELEMENTS], *e;
+    size_t n, nTime;
+    if (!values && nValues) { ERROR(f, "fmi3GetInt32: values is NULL"); return fmi3Error; }
+    if (!elements(f, "fmi3GetInt32", "Int32", FMI3_INT32, 0, vr, nvr, nValues, stack, &e, &n,
+                  &nTime))
+        return fmi3Error;
+    fmi2Status s = fmi2GetInteger(f->c, e, n, (fmi2Integer *)values);
+    RELEASE(e, stack);
+    return status3(s);
+}
+
+fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        const fmi3Int32 values[], size_t nValues)
+{
+    ENTER(instance, "fmi2SetInteger", "fmi3SetInt32");
+    fmi2ValueReference stack[STACK_ELEMENTS], *e;
+    size_t n, nTime;
+    if (!values && nValues) { ERROR(f, "fmi3SetInt32: values is NULL"); return fmi3Error; }
+    if (!elements(f, "fmi3SetInt32", "Int32", FMI3_INT32, 1, vr, nvr, nValues, stack, &e, &n,
+                  &nTime))
+        return fmi3Error;
+    fmi2Status s = fmi2SetInteger(f->c, e, n, (const fmi2Integer *)values);
+    RELEASE(e, stack);
+    return status3(s);
+}
+
+/* Enumerations are read and written as Int64 (FMI 3.0); the layer holds them as Integers */
+fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        fmi3Int64 values[], size_t nValues)
+{
+    ENTER(instance, "fmi2GetInteger", "fmi3GetInt64");
+    fmi2ValueReference stack[STACK_ELEMENTS], *e;
+    size_t n, nTime;
+    if (!values && nValues) { ERROR(f, "fmi3GetInt64: values is NULL"); return fmi3Error; }
+    if (!elements(f, "fmi3GetInt64", "Int64 (an Enumeration)", FMI3_ENUMERATION, 0, vr, nvr,
+                  nValues, stack, &e, &n, &nTime))
+        return fmi3Error;
+    fmi2Integer *got = malloc((n ? n : 1) * sizeof *got);
+    fmi2Status s = got ? fmi2GetInteger(f->c, e, n, got) : fmi2Error;
+    if (!got) ERROR(f, "fmi3GetInt64: out of memory");
+    if (got && s <= fmi2Warning)
+        for (size_t i = 0; i < n; i++) values[i] = got[i];
+    free(got);
+    RELEASE(e, stack);
+    return status3(s);
+}
+
+fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        const fmi3Int64 values[], size_t nValues)
+{
+    ENTER(instance, "fmi2SetInteger", "fmi3SetInt64");
+    fmi2ValueReference stack[STACK_ELEMENTS], *e;
+    size_t n, nTime;
+    if (!values && nValues) { ERROR(f, "fmi3SetInt64: values is NULL"); return fmi3Error; }
+    if (!elements(f, "fmi3SetInt64", "Int64 (an Enumeration)", FMI3_ENUMERATION, 1, vr, nvr,
+                  nValues, stack, &e, &n, &nTime))
+        return fmi3Error;
+    fmi2Integer *narrow = malloc((n ? n : 1) * sizeof *narrow);
+    fmi2Status s = fmi2Error;
+    if (!narrow) ERROR(f, "fmi3SetInt64: out of memory");
+    for (size_t i = 0; narrow && i < n; i++) {
+        if (values[i] < INT32_MIN || values[i] > INT32_MAX) {
+            /* the layer's range check would see a wrapped value: refuse it here */
+            size_t k = 0, v = 0;
+            while (k + fmi3_model.variables[vr[v]].size <= i)
+                k += fmi3_model.variables[vr[v++]].size;
+            ERROR(f, "fmi3SetInt64: %s = %lld is not a value of its enumeration",
+                  fmi3_model.variables[vr[v]].name, (long long)values[i]);
+            free(narrow);
+            narrow = NULL;
+            break;
+        }
+        narrow[i] = (fmi2Integer)values[i];
+    }
+    if (narrow) s = fmi2SetInteger(f->c, e, n, narrow);
+    free(narrow);
+    RELEASE(e, stack);
+    return status3(s);
+}
+
+fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         fmi3String values[], size_t nValues)
+{
+    ENTER(instance, "fmi2GetString", "fmi3GetString");
+    fmi2ValueReference stack[STACK_ELEMENTS], *e;
+    size_t n, nTime;
+    if (!values && nValues) { ERROR(f, "fmi3GetString: values is NULL"); return fmi3Error; }
+    if (!elements(f, "fmi3GetString", "String", FMI3_STRING, 0, vr, nvr, nValues, stack, &e,
+                  &n, &nTime))
+        return fmi3Error;
+    fmi2Status s = fmi2GetString(f->c, e, n, values);
+    RELEASE(e, stack);
+    return status3(s);
+}
+
+fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         const fmi3String values[], size_t nValues)
+{
+    ENTER(instance, "fmi2SetString", "fmi3SetString");
+    fmi2ValueReference stack[STACK_ELEMENTS], *e;
+    size_t n, nTime;
+    if (!values && nValues) { ERROR(f, "fmi3SetString: values is NULL"); return fmi3Error; }
+    if (!elements(f, "fmi3SetString", "String", FMI3_STRING, 1, vr, nvr, nValues, stack, &e,
+                  &n, &nTime))
+        return fmi3Error;
+    fmi2Status s = fmi2SetString(f->c, e, n, values);
+    RELEASE(e, stack);
+    return status3(s);
+}
+
+/* The types no variable of these FMUs has: a call naming none is fmi3OK, any value
+ * reference is refused with what it is. */
+static fmi3Status no_such_type(fmi3Instance instance, const char *fn, const char *what,
+                               const fmi3ValueReference vr[], size_t nvr)
+{
+    ENTER(instance, NULL, fn);
+    if (nvr == 0) return fmi3OK;
+    if (!vr) {
+        ERROR(f, "%s: valueReferences is NULL", fn);
+        return fmi3Error;
+    }
+    if (vr[0] >= fmi3_model.nVariables) {
+        ERROR(f, "%s: no variable has value reference %u", fn, (unsigned)vr[0]);
+    } else {
+        const Fmi3Variable *v = &fmi3_model.variables[vr[0]];
+        ERROR(f, "%s: value reference %u is %s, of type %s, not %s", fn, (unsigned)vr[0],
+              v->name, type_name(v->type), what);
+    }
+    return fmi3Error;
+}
+
+#define NO_SUCH_TYPE(Name, What, CType)                                                       \
+    fmi3Status fmi3Get##Name(fmi3Instance instance, const fmi3ValueReference vr[],           \
+                             size_t nvr, CType values[], size_t nValues)                      \
+    {                                                                                         \
+        (void)values, (void)nValues;                                                          \
+        return no_such_type(instance, "fmi3Get" #Name, What, vr, nvr);                        \
+    }                                                                                         \
+    fmi3Status fmi3Set##Name(fmi3Instance instance, const fmi3ValueReference vr[],           \
+                             size_t nvr, const CType values[], size_t nValues)                \
+    {                                                                                         \
+        (void)values, (void)nValues;                                                          \
+        return no_such_type(instance, "fmi3Set" #Name, What, vr, nvr);                        \
+    }
+
+NO_SUCH_TYPE(Float32, "Float32", fmi3Float32)
+NO_SUCH_TYPE(Int8, "Int8", fmi3Int8)
+NO_SUCH_TYPE(UInt8, "UInt8", fmi3UInt8)
+NO_SUCH_TYPE(Int16, "Int16", fmi3Int16)
+NO_SUCH_TYPE(UInt16, "UInt16", fmi3UInt16)
+NO_SUCH_TYPE(UInt32, "UInt32", fmi3UInt32)
+NO_SUCH_TYPE(UInt64, "UInt64", fmi3UInt64)
+NO_SUCH_TYPE(Boolean, "Boolean", fmi3Boolean)
+
+fmi3Status fmi3GetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         size_t valueSizes[], fmi3Binary values[], size_t nValues)
+{
+    (void)valueSizes, (void)values, (void)nValues;
+    return no_such_type(instance, "fmi3GetBinary", "Binary", vr, nvr);
+}
+
+fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                         const size_t valueSizes[], const fmi3Binary values[], size_t nValues)
+{
+    (void)valueSizes, (void)values, (void)nValues;
+    return no_such_type(instance, "fmi3SetBinary", "Binary", vr, nvr);
+}
+
+fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        fmi3Clock values[])
+{
+    (void)values;
+    return no_such_type(instance, "fmi3GetClock", "Clock", vr, nvr);
+}
+
+fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                        const fmi3Clock values[])
+{
+    (void)values;
+    return no_such_type(instance, "fmi3SetClock", "Clock", vr, nvr);
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* stepping                                                                                   */
+
+fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoint,
+                      fmi3Float64 communicationStepSize,
+                      fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                      fmi3Boolean *eventHandlingNeeded, fmi3Boolean *terminateSimulation,
+                      fmi3Boolean *earlyReturn, fmi3Float64 *lastSuccessfulTime)
+{
+    ENTER(instance, "fmi2DoStep", "fmi3DoStep");
+    if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime) {
+        ERROR(f, "fmi3DoStep: eventHandlingNeeded, terminateSimulation, earlyReturn and "
+                 "lastSuccessfulTime must point to the host's variables");
+        return fmi3Error;
+    }
+    fmi2Status s = fmi2DoStep(f->c, currentCommunicationPoint, communicationStepSize,
+                              noSetFMUStatePriorToCurrentPoint ? fmi2True : fmi2False);
+    *eventHandlingNeeded = fmi3False;
+    *earlyReturn = fmi3False;
+    /* a discarded step leaves the FMU at the step's start, where it can only terminate */
+    *terminateSimulation = s == fmi2Discard ? fmi3True : fmi3False;
+    *lastSuccessfulTime = fmi_time(INST(f));
+    return status3(s);
+}
+
+/* What these FMUs do not have (hasEventMode="false", maxOutputDerivativeOrder="0", no
+ * directional derivatives, no structural parameters, Co-Simulation only). */
+static fmi3Status unsupported(fmi3Instance instance, const char *fn, const char *why)
+{
+    ENTER(instance, NULL, fn);
+    ERROR(f, "%s: %s", fn, why);
+    return fmi3Error;
+}
+
+#define NO_EVENT_MODE "this FMU has no event mode"
+#define CS_ONLY "this FMU supports Co-Simulation only"
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance)
+{
+    return unsupported(instance, "fmi3EnterEventMode", NO_EVENT_MODE);
+}
+
+fmi3Status fmi3EnterStepMode(fmi3Instance instance)
+{
+    return unsupported(instance, "fmi3EnterStepMode",
+                       NO_EVENT_MODE ": it is in step mode from fmi3ExitInitializationMode on");
+}
+
+fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
+                                    size_t nvr, const fmi3Int32 orders[], fmi3Float64 values[],
+                                    size_t nValues)
+{
+    (void)vr, (void)nvr, (void)orders, (void)values, (void)nValues;
+    return unsupported(instance, "fmi3GetOutputDerivatives",
+                       "no output derivatives (maxOutputDerivativeOrder=\"0\")");
+}
+
+fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
+{
+    return unsupported(instance, "fmi3EvaluateDiscreteStates", NO_EVENT_MODE);
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation,
+                                    fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged,
+                                    fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime)
+{
+    (void)discreteStatesNeedUpdate, (void)terminateSimulation;
+    (void)nominalsOfContinuousStatesChanged, (void)valuesOfContinuousStatesChanged;
+    (void)nextEventTimeDefined, (void)nextEventTime;
+    return unsupported(instance, "fmi3UpdateDiscreteStates", NO_EVENT_MODE);
+}
+
+fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
+{
+    return unsupported(instance, "fmi3EnterConfigurationMode", "this FMU has no structural "
+                       "parameters");
+}
+
+fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
+{
+    return unsupported(instance, "fmi3ExitConfigurationMode", "this FMU has no structural "
+                       "parameters");
+}
+
+fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
+                                               fmi3ValueReference valueReference,
+                                               size_t *nDependencies)
+{
+    (void)valueReference, (void)nDependencies;
+    return unsupported(instance, "fmi3GetNumberOfVariableDependencies",
+                       "the dependencies are those of modelDescription.xml's ModelStructure");
+}
+
+fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
+                                       size_t elementIndicesOfDependent[],
+                                       fmi3ValueReference independents[],
+                                       size_t elementIndicesOfIndependents[],
+                                       fmi3DependencyKind dependencyKinds[],
+                                       size_t nDependencies)
+{
+    (void)dependent, (void)elementIndicesOfDependent, (void)independents;
+    (void)elementIndicesOfIndependents, (void)dependencyKinds, (void)nDependencies;
+    return unsupported(instance, "fmi3GetVariableDependencies",
+                       "the dependencies are those of modelDescription.xml's ModelStructure");
+}
+
+#define DERIVATIVE_ARGS                                                                       \
+    fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,            \
+        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],          \
+        size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity
+#define UNUSED_DERIVATIVE_ARGS                                                                \
+    (void)unknowns, (void)nUnknowns, (void)knowns, (void)nKnowns, (void)seed, (void)nSeed,    \
+        (void)sensitivity, (void)nSensitivity
+
+fmi3Status fmi3GetDirectionalDerivative(DERIVATIVE_ARGS)
+{
+    UNUSED_DERIVATIVE_ARGS;
+    return unsupported(instance, "fmi3GetDirectionalDerivative",
+                       "no directional derivatives (providesDirectionalDerivatives=\"false\")");
+}
+
+fmi3Status fmi3GetAdjointDerivative(DERIVATIVE_ARGS)
+{
+    UNUSED_DERIVATIVE_ARGS;
+    return unsupported(instance, "fmi3GetAdjointDerivative",
+                       "no adjoint derivatives (providesAdjointDerivatives=\"false\")");
+}
+
+/* clocks: none */
+#define NO_CLOCKS "this FMU has no clocks"
+
+fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                  size_t nvr, fmi3Float64 intervals[],
+                                  fmi3IntervalQualifier qualifiers[])
+{
+    (void)vr, (void)nvr, (void)intervals, (void)qualifiers;
+    return unsupported(instance, "fmi3GetIntervalDecimal", NO_CLOCKS);
+}
+
+fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                   size_t nvr, fmi3UInt64 counters[], fmi3UInt64 resolutions[],
+                                   fmi3IntervalQualifier qualifiers[])
+{
+    (void)vr, (void)nvr, (void)counters, (void)resolutions, (void)qualifiers;
+    return unsupported(instance, "fmi3GetIntervalFraction", NO_CLOCKS);
+}
+
+fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                               size_t nvr, fmi3Float64 shifts[])
+{
+    (void)vr, (void)nvr, (void)shifts;
+    return unsupported(instance, "fmi3GetShiftDecimal", NO_CLOCKS);
+}
+
+fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                size_t nvr, fmi3UInt64 counters[], fmi3UInt64 resolutions[])
+{
+    (void)vr, (void)nvr, (void)counters, (void)resolutions;
+    return unsupported(instance, "fmi3GetShiftFraction", NO_CLOCKS);
+}
+
+fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                                  size_t nvr, const fmi3Float64 intervals[])
+{
+    (void)vr, (void)nvr, (void)intervals;
+    return unsupported(instance, "fmi3SetIntervalDecimal", NO_CLOCKS);
+}
+
+fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                   size_t nvr, const fmi3UInt64 counters[],
+                                   const fmi3UInt64 resolutions[])
+{
+    (void)vr, (void)nvr, (void)counters, (void)resolutions;
+    return unsupported(instance, "fmi3SetIntervalFraction", NO_CLOCKS);
+}
+
+fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[],
+                               size_t nvr, const fmi3Float64 shifts[])
+{
+    (void)vr, (void)nvr, (void)shifts;
+    return unsupported(instance, "fmi3SetShiftDecimal", NO_CLOCKS);
+}
+
+fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[],
+                                size_t nvr, const fmi3UInt64 counters[],
+                                const fmi3UInt64 resolutions[])
+{
+    (void)vr, (void)nvr, (void)counters, (void)resolutions;
+    return unsupported(instance, "fmi3SetShiftFraction", NO_CLOCKS);
+}
+
+fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
+                                      fmi3Float64 activationTime)
+{
+    (void)clockReference, (void)activationTime;
+    return unsupported(instance, "fmi3ActivateModelPartition", CS_ONLY);
+}
+
+/* Model Exchange: none (fmi3InstantiateModelExchange makes no instance) */
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
+{
+    return unsupported(instance, "fmi3EnterContinuousTimeMode", CS_ONLY);
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
+                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode,
+                                       fmi3Boolean *terminateSimulation)
+{
+    (void)noSetFMUStatePriorToCurrentPoint, (void)enterEventMode, (void)terminateSimulation;
+    return unsupported(instance, "fmi3CompletedIntegratorStep", CS_ONLY);
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
+{
+    (void)time;
+    return unsupported(instance, "fmi3SetTime", CS_ONLY);
+}
+
+#define STATES_FN(Name, Const)                                                                \
+    fmi3Status fmi3##Name(fmi3Instance instance, Const fmi3Float64 x[], size_t n)            \
+    {                                                                                         \
+        (void)x, (void)n;                                                                     \
+        return unsupported(instance, "fmi3" #Name, CS_ONLY);                                  \
+    }
+STATES_FN(SetContinuousStates, const)
+STATES_FN(GetContinuousStateDerivatives, )
+STATES_FN(GetEventIndicators, )
+STATES_FN(GetContinuousStates, )
+STATES_FN(GetNominalsOfContinuousStates, )
+
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
+{
+    (void)nEventIndicators;
+    return unsupported(instance, "fmi3GetNumberOfEventIndicators", CS_ONLY);
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
+{
+    (void)nContinuousStates;
+    return unsupported(instance, "fmi3GetNumberOfContinuousStates", CS_ONLY);
+}
+
+/* ------------------------------------------------------------------------------------------ */
+/* FMU state: the layer's (one checked byte format, the registry of live states)             */
+
+fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
+{
+    ENTER(instance, "fmi2GetFMUstate", "fmi3GetFMUState");
+    return status3(fmi2GetFMUstate(f->c, (fmi2FMUstate *)FMUState));
+}
+
+fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState)
+{
+    ENTER(instance, "fmi2SetFMUstate", "fmi3SetFMUState");
+    return status3(fmi2SetFMUstate(f->c, FMUState));
+}
+
+fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState)
+{
+    ENTER(instance, "fmi2FreeFMUstate", "fmi3FreeFMUState");
+    return status3(fmi2FreeFMUstate(f->c, (fmi2FMUstate *)FMUState));
+}
+
+fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState,
+                                      size_t *size)
+{
+    ENTER(instance, "fmi2SerializedFMUstateSize", "fmi3SerializedFMUStateSize");
+    return status3(fmi2SerializedFMUstateSize(f->c, FMUState, size));
+}
+
+fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState,
+                                 fmi3Byte serializedState[], size_t size)
+{
+    ENTER(instance, "fmi2SerializeFMUstate", "fmi3SerializeFMUState");
+    return status3(fmi2SerializeFMUstate(f->c, FMUState, (fmi2Byte *)serializedState, size));
+}
+
+fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[],
+                                   size_t size, fmi3FMUState *FMUState)
+{
+    ENTER(instance, "fmi2DeSerializeFMUstate", "fmi3DeserializeFMUState");
+    return status3(fmi2DeSerializeFMUstate(f->c, (const fmi2Byte *)serializedState, size,
+                                           (fmi2FMUstate *)FMUState));
+}
