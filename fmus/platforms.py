@@ -4,7 +4,9 @@ Every standalone FMU holds ``binaries/linux64`` (the machine's C compiler), ``bi
 and ``binaries/darwin64`` (x86_64, cross-compiled on Linux with Zig's C compiler from the
 ``ziglang`` package, pinned in the project's files). The same sources and flags for all three;
 no fused multiply-adds anywhere (``-ffp-contract=off``), so the physics gives the same doubles
-wherever the C library's ``sin`` / ``cos`` do.
+wherever the C library's ``sin`` / ``cos`` do. The FMI 3.0 FMUs (fmus/fmi3_build.py) carry
+five (``FMI3_PLATFORMS``): the same three under FMI 3.0's names, aarch64-darwin and
+aarch64-linux.
 
 ``inspect_binary`` reads a built binary back (with LIEF, which parses ELF, PE and Mach-O) to
 check what a tool on that platform needs: the right format and CPU, the FMI functions exported
@@ -64,9 +66,18 @@ PLATFORMS: Tuple[Platform, ...] = (
              ("/usr/lib/libsystem.b.dylib",)),
 )
 PLATFORM_NAMES = tuple(p.name for p in PLATFORMS)
-#: the FMI 3.0 FMUs' platforms (fmus/fmi3_build.py), named as FMI 3.0 names its folders
+#: the FMI 3.0 FMUs' platforms (fmus/fmi3_build.py), named as FMI 3.0 names its folders: the
+#: three above, and aarch64 (Apple silicon from macOS 11; Linux from glibc 2.28), all of them
+#: with the same flags (no FMA contraction, which aarch64 would otherwise do)
+LINUX64, WIN64, DARWIN64 = PLATFORMS
 FMI3_PLATFORMS: Tuple[Platform, ...] = (
-    dataclasses.replace(PLATFORMS[0], name="x86_64-linux"),
+    dataclasses.replace(LINUX64, name="x86_64-linux"),
+    dataclasses.replace(WIN64, name="x86_64-windows"),
+    dataclasses.replace(DARWIN64, name="x86_64-darwin"),
+    dataclasses.replace(DARWIN64, name="aarch64-darwin", zig_target="aarch64-macos.11.0",
+                        cpu="aarch64"),
+    dataclasses.replace(LINUX64, name="aarch64-linux", zig_target="aarch64-linux-gnu.2.28",
+                        cpu="aarch64"),
 )
 
 
