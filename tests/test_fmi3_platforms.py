@@ -162,16 +162,22 @@ def _relative_difference(other: np.ndarray, reference: np.ndarray) -> float:
 #: moving disturbance kind, the trajectory, the closed loop solved tightly
 CASES = ([("ThreeLinkArm", {}, 1e-12)]
          + [("AfcaflController", {"mode": ("E", MODE.value(m))}, 1e-12) for m, _ in MODE.items]
-         + [("Disturbance", {"kind": ("E", KIND.value(k)), "torque_start": ("R", 0.02),
-                             "pulse_first": ("R", 0.02)}, 1e-12)
+         + [("Disturbance", {"kind": ("E", KIND.value(k)), "step_s": ("R", 1e-3),
+                             "torque_start": ("R", 0.02), "pulse_first": ("R", 0.02)}, 1e-12)
             for k in ("torque", "pulse", "spring", "sine")]
          + [("Trajectory", {}, 1e-12),
             ("AfcaflArm", {"loop_tolerance": ("R", 1e-12)}, 1e-10)])
 
 
-def compare(host_exes, extracted, platform, model, settings, steps=1000, h=1e-3):
+#: the closed loop at its default step (at 1 ms its rk4 sub-steps diverge under the moving
+#: disturbance inputs), every other FMU at 1 ms
+STEP_OF = {"AfcaflArm": 1e-4}
+
+
+def compare(host_exes, extracted, platform, model, settings, steps=1000):
     """(relative difference, bit-identical) of ``platform``'s run against x86_64-linux's."""
     md = _md(model)
+    h = STEP_OF.get(model, 1e-3)
     args = [f"{kind}{_vr(md, name)}={value}" for name, (kind, value) in settings.items()]
     inputs, outputs, values = _signals(md, steps, h)
     folder = extracted[model]
