@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import datetime
 from dataclasses import dataclass
-from typing import Dict, List, Sequence
+from typing import List, Sequence
 from xml.etree.ElementTree import Element, SubElement
 
 from fmus.variables import REAL_TYPES, UNITS, Var
@@ -227,7 +227,3 @@ def c_table(cls) -> str:
             f"    .variables = variables,\n"
             f"    .nVariables = sizeof variables / sizeof variables[0],\n}};\n")
 
-
-def element_vrs(cls) -> Dict[str, int]:
-    """Variable name -> its FMI 3.0 value reference (time included), for hosts and tests."""
-    return {"time": TIME_VR, **{f.var.name: f.vr for f in variables(cls)}}
