@@ -4,7 +4,9 @@ Every standalone FMU holds ``binaries/linux64`` (the machine's C compiler), ``bi
 and ``binaries/darwin64`` (x86_64, cross-compiled on Linux with Zig's C compiler from the
 ``ziglang`` package, pinned in the project's files). The same sources and flags for all three;
 no fused multiply-adds anywhere (``-ffp-contract=off``), so the physics gives the same doubles
-wherever the C library's ``sin`` / ``cos`` do.
+wherever the C library's ``sin`` / ``cos`` do. The FMI 3.0 FMUs (fmus/fmi3_build.py) carry
+five (``FMI3_PLATFORMS``): the same three under FMI 3.0's names, aarch64-darwin and
+aarch64-linux.
 
 ``inspect_binary`` reads a built binary back (with LIEF, which parses ELF, PE and Mach-O) to
 check what a tool on that platform needs: the right format and CPU, the FMI functions exported
@@ -12,6 +14,7 @@ and nothing else, and imports from the platform's C runtime alone.
 """
 from __future__ import annotations
 
+import dataclasses
 import shutil
 import subprocess
 import sys
@@ -39,6 +42,7 @@ class Platform:
     binary_format: str            # LIEF's name: ELF, PE, MACHO
     #: the only libraries the binary may import (name prefixes, lower case)
     runtime: Tuple[str, ...]
+    cpu: str = "x86_64"           # as inspect_binary names it
 
     def library(self, model: str) -> str:
         return f"binaries/{self.name}/{model}{self.extension}"
@@ -62,6 +66,19 @@ PLATFORMS: Tuple[Platform, ...] = (
              ("/usr/lib/libsystem.b.dylib",)),
 )
 PLATFORM_NAMES = tuple(p.name for p in PLATFORMS)
+#: the FMI 3.0 FMUs' platforms (fmus/fmi3_build.py), named as FMI 3.0 names its folders: the
+#: three above, and aarch64 (Apple silicon from macOS 11; Linux from glibc 2.28), all of them
+#: with the same flags (no FMA contraction, which aarch64 would otherwise do)
+LINUX64, WIN64, DARWIN64 = PLATFORMS
+FMI3_PLATFORMS: Tuple[Platform, ...] = (
+    dataclasses.replace(LINUX64, name="x86_64-linux"),
+    dataclasses.replace(WIN64, name="x86_64-windows"),
+    dataclasses.replace(DARWIN64, name="x86_64-darwin"),
+    dataclasses.replace(DARWIN64, name="aarch64-darwin", zig_target="aarch64-macos.11.0",
+                        cpu="aarch64"),
+    dataclasses.replace(LINUX64, name="aarch64-linux", zig_target="aarch64-linux-gnu.2.28",
+                        cpu="aarch64"),
+)
 
 
 def platform(name: str) -> Platform:
@@ -104,7 +121,7 @@ class BinaryFacts:
     """What a built binary says of itself."""
 
     binary_format: str            # ELF, PE, MACHO
-    cpu: str                      # x86_64 for every platform built here
+    cpu: str                      # x86_64 or aarch64
     exports: FrozenSet[str]       # function names, without Mach-O's leading underscore
     libraries: Tuple[str, ...]    # the libraries it imports from, as written in it
     imports: FrozenSet[str]       # the functions it imports (all of them)
@@ -147,8 +164,8 @@ def binary_problems(p: Platform, facts: BinaryFacts, expected_exports: FrozenSet
     problems = []
     if facts.binary_format != p.binary_format:
         problems.append(f"format {facts.binary_format}, not {p.binary_format}")
-    if facts.cpu != "x86_64":
-        problems.append(f"CPU {facts.cpu}, not x86_64")
+    if facts.cpu != p.cpu:
+        problems.append(f"CPU {facts.cpu}, not {p.cpu}")
     made_by_linker = {"__dso_handle", "_mh_dylib_header", "_init", "_fini"}
     extra = sorted(facts.exports - expected_exports - made_by_linker)
     missing = sorted(expected_exports - facts.exports)
