@@ -257,10 +257,10 @@ class Fmi3Run:
         self.fmu.freeInstance()
 
 
-#: what a run sets besides the choice: the disturbance counts its steps in step_s and its
-#: torque and pulses start within the run; the closed loop steps at its default step (at
+#: what a run sets besides the choice: the disturbance's torque and pulses start within the
+#: run; the closed loop steps at its default step (at
 #: 1 ms its rk4 sub-steps diverge under the moving disturbance inputs)
-SETUP = {"Disturbance": {"step_s": STEP, "torque_start": 0.02, "pulse_first": 0.02}}
+SETUP = {"Disturbance": {"torque_start": 0.02, "pulse_first": 0.02}}
 STEP_OF = {"AfcaflArm": 1e-4}
 
 

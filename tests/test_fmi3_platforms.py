@@ -162,7 +162,7 @@ def _relative_difference(other: np.ndarray, reference: np.ndarray) -> float:
 #: moving disturbance kind, the trajectory, the closed loop solved tightly
 CASES = ([("ThreeLinkArm", {}, 1e-12)]
          + [("AfcaflController", {"mode": ("E", MODE.value(m))}, 1e-12) for m, _ in MODE.items]
-         + [("Disturbance", {"kind": ("E", KIND.value(k)), "step_s": ("R", 1e-3),
+         + [("Disturbance", {"kind": ("E", KIND.value(k)),
                              "torque_start": ("R", 0.02), "pulse_first": ("R", 0.02)}, 1e-12)
             for k in ("torque", "pulse", "spring", "sine")]
          + [("Trajectory", {}, 1e-12),
