@@ -164,7 +164,9 @@ def campaign_results(path: Path = SUMMARY_JSON) -> str:
 
     runs = summary["runs"]
     version = summary.get("versions", {}).get("afcafl", "?")
-    lines = [_measured(summary, path, f"{len(runs)} runs of afcafl {version}")]
+    took = (f" ({summary['wall_s']:.0f} s of runs on {summary['workers']} workers)"
+            if "wall_s" in summary and "workers" in summary else "")
+    lines = [_measured(summary, path, f"{len(runs)} runs of afcafl {version}{took}")]
     lines += report._table2(runs) + report._table3(runs)
     return "\n".join(lines).replace("\n## ", "\n### ") + "\n"
 

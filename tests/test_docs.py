@@ -122,3 +122,34 @@ def test_campaign_tables_say_how_to_make_them_when_there_is_no_summary(tmp_path)
     for generator in (hooks.campaign_results, hooks.loop_analysis, hooks.conditions_study):
         text = generator(tmp_path / "results" / "paper" / "summary.json")
         assert "is not there" in text and "make run" in text
+
+
+#: how a figure measured on one machine was typed into a page (what the docs wrote before
+#: their figures came from the files the programs write): "(measured: 3e-4 ...)",
+#: "Measured (tests/...)", "82 s here", "11 min here", "on this shared machine"
+TYPED_MEASUREMENT = re.compile(r"\bmeasured:|\bMeasured \(|\b\d+(\.\d+)? ?(s|min|ms) here\b"
+                               r"|\bon this (shared )?machine\b")
+
+
+def test_no_page_types_a_measurement():
+    """A measured figure comes from a file a program writes (a docs/hooks.py marker) or is
+    replaced by the bound a test holds; the idioms a typed one came in are not in any page."""
+    pages = [*(ROOT / "docs").rglob("*.md"), ROOT / "README.md"]
+    offenders = [f"{p.relative_to(ROOT)}:{i}: {line.strip()}" for p in pages
+                 for i, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+                 if TYPED_MEASUREMENT.search(line)]
+    assert not offenders, offenders
+
+
+def test_the_campaign_header_says_how_long_its_runs_took(tmp_path):
+    hooks = _hooks()
+    hooks.ROOT = tmp_path
+    path = tmp_path / "results" / "paper" / "summary.json"
+    path.parent.mkdir(parents=True)
+    machine = {"measured_at": "2026-01-02T03:04:05+00:00", "cpu": "a CPU", "cores": 2,
+               "system": "Linux", "python": "3.11.2"}
+    path.write_text(json.dumps({"runs": [], "wall_s": 61.7, "workers": 2,
+                                "machine": machine}))
+    page = hooks.campaign_results(path)
+    assert "0 runs of afcafl ? (62 s of runs on 2 workers)" in page
+    assert machine["measured_at"] in page and "a CPU (2 cores)" in page
