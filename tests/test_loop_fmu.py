@@ -35,7 +35,7 @@ from fmpy.validation import validate_fmu
 from controller.modes import Mode
 from fmus.build import (BUILD_DIR, CONTROLLER_FMU, PLANT_FMU, STANDALONE_CONTROLLER_FMU,
                         STANDALONE_DIR, STANDALONE_LOOP_FMU, STANDALONE_PLANT_FMU)
-from fmus.standalone import STANDALONE_TRAJECTORY_FMU
+from fmus.standalone import ARM_STATES, STANDALONE_TRAJECTORY_FMU
 from harness.engine.clock import Clock
 from harness.engine.fmu import FmuError, Instance
 from harness.engine.master import Coupling
@@ -242,8 +242,17 @@ def test_the_variables_are_the_plants_and_the_controllers():
         assert arm[name].causality == "parameter", name
     md = read_model_description(str(ARM))
     deps = {u.variable.name: sorted(d.name for d in (u.dependencies or [])) for u in md.outputs}
-    assert deps["I[1]"] == deps["Td_est[3]"] == sorted(INPUTS)
-    assert deps["x"] == deps["error"] == deps["IN[1]"] == deps["q[2]"] == []
+    # the inputs: the currents and Td_est have feedthrough, the tip, its error, IN and q none
+    states = {f"{x}[{i}]" for x in ARM_STATES for i in (1, 2, 3)}
+    on_inputs = {n: [d for d in ds if d not in states] for n, ds in deps.items()}
+    assert on_inputs["I[1]"] == on_inputs["Td_est[3]"] == sorted(INPUTS)
+    assert on_inputs["x"] == on_inputs["error"] == on_inputs["IN[1]"] == on_inputs["q[2]"] == []
+    # the states (Model Exchange's other knowns): the controller's outputs are computed from
+    # all of them at each sample, the tip and IN from the angles, q[2] from itself
+    assert set(deps["I[1]"]) >= states and set(deps["Td_est[3]"]) >= states
+    assert [d for d in deps["x"] if d in states] == ["q[1]", "q[2]", "q[3]"]
+    assert [d for d in deps["IN[1]"] if d in states] == ["q[1]", "q[2]", "q[3]"]
+    assert deps["q[2]"] == ["q[2]"]
     assert float(arm["loop_tolerance"].start) == Coupling().tolerance  # the campaign's
     assert int(arm["loop_max_iterations"].start) == Coupling().max_iterations
 
