@@ -14,7 +14,6 @@ calls ``build``).
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import shutil
 import sys
@@ -113,17 +112,7 @@ def build(out_dir: Path = FMI3_DIR, only: Tuple[str, ...] = ()) -> List[Path]:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=FMI3_DIR, help="output folder")
-    parser.add_argument("--only", nargs="*", default=(), help="model identifiers to build")
-    args = parser.parse_args(argv)
-    try:
-        for fmu in build(args.out, tuple(args.only)):
-            print(f"built {fmu}")
-    except BuildError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    return 0
+    return standalone.build_command(build, FMI3_DIR, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":

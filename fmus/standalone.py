@@ -490,18 +490,24 @@ def build(out_dir: Path = STANDALONE_DIR, only: Tuple[str, ...] = ()) -> List[Pa
     return [build_fmu(spec, out_dir) for spec in SPECS if not only or spec.model in only]
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=STANDALONE_DIR, help="output folder")
+def build_command(build_fmus, default_out: Path, description: str, argv=None) -> int:
+    """The command line of a builder of standalone FMUs (this module's, fmus/fmi3_build.py's):
+    --out, --only, a BuildError as one line and exit 1."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--out", type=Path, default=default_out, help="output folder")
     parser.add_argument("--only", nargs="*", default=(), help="model identifiers to build")
     args = parser.parse_args(argv)
     try:
-        for fmu in build(args.out, tuple(args.only)):
+        for fmu in build_fmus(args.out, tuple(args.only)):
             print(f"built {fmu}")
     except BuildError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     return 0
+
+
+def main(argv=None) -> int:
+    return build_command(build, STANDALONE_DIR, __doc__.splitlines()[0], argv)
 
 
 if __name__ == "__main__":
