@@ -269,7 +269,7 @@ def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = (),
         try:
             built += standalone.build(out_dir / STANDALONE_SUBDIR, only)
             built += fmi3_build.build(out_dir / fmi3_build.FMI3_SUBDIR, only)
-        except (standalone.BuildError, fmi3_build.BuildError) as e:
+        except standalone.BuildError as e:  # fmi3_build's too
             raise BuildError(str(e)) from None
     return built
 

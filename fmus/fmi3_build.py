@@ -39,8 +39,7 @@ GENERATION_TOOL = ("afcafl FMI 3.0 build (fmus/fmi3_build.py: model description 
                    "fmus/native/fmi2/, C model files)")
 
 
-class BuildError(RuntimeError):
-    pass
+BuildError = standalone.BuildError  # one error for every builder (build_command's)
 
 
 def _xml(root: ET.Element) -> bytes:
@@ -56,10 +55,7 @@ def header_files() -> List[str]:
 
 def stage(spec: standalone.StandaloneSpec, folder: Path) -> List[str]:
     """The FMU's tree in ``folder``; returns its .c files (paths under sources/)."""
-    try:
-        c_files = standalone.stage(spec, folder)  # the model's files, header, resources
-    except standalone.BuildError as e:
-        raise BuildError(str(e)) from None
+    c_files = standalone.stage(spec, folder)  # the model's files, header, resources
     cls = spec.python_class()
     src = folder / "sources"
     for repo_path in FRONT_END_FILES + tuple(header_files()):
