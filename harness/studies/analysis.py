@@ -11,7 +11,7 @@
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Callable, Dict, List, Optional, Sequence
 
@@ -58,22 +58,28 @@ def pd_step_limit(gain: float, kp: float = DEFAULT_GAINS.kp, kd: float = DEFAULT
     return lo
 
 
+def loop_matrices(estimator: Callable[[Sequence[float]], Sym3], qs: np.ndarray,
+                  arm: ArmParameters = PAPER_ARM) -> np.ndarray:
+    """H^-1 IN at each configuration, stacked (N, 3, 3): one batched solve."""
+    h = np.array([mass_matrix(q, arm) for q in qs]).reshape(-1, 3, 3)
+    inertia = np.array([sym3_to_array(estimator(tuple(q))) for q in qs]).reshape(-1, 3, 3)
+    return np.linalg.solve(h, inertia)
+
+
+def spectral_radii(loop: np.ndarray) -> np.ndarray:
+    """rho(I - L) of each stacked L = H^-1 IN: one batched eigenvalue call."""
+    return np.abs(np.linalg.eigvals(np.eye(3) - loop)).max(axis=-1)
+
+
 def afc_spectral_radius(estimator: Callable[[Sequence[float]], Sym3], qs: np.ndarray,
                         arm: ArmParameters = PAPER_ARM) -> np.ndarray:
     """rho(I - H^-1 IN) at each configuration (the per-step factor of the sampled AFC loop)."""
-    out = np.empty(len(qs))
-    for k, q in enumerate(qs):
-        h = mass_matrix(q, arm)
-        m = np.eye(3) - np.linalg.solve(h, sym3_to_array(estimator(tuple(q))))
-        out[k] = np.abs(np.linalg.eigvals(m)).max()
-    return out
+    return spectral_radii(loop_matrices(estimator, qs, arm))
 
 
 def loop_gains(estimator, qs: np.ndarray, arm: ArmParameters = PAPER_ARM) -> np.ndarray:
     """Eigenvalues of H^-1 IN at each configuration (the PD loop's gain per direction)."""
-    return np.array([np.linalg.eigvals(np.linalg.solve(mass_matrix(q, arm),
-                                                       sym3_to_array(estimator(tuple(q))))).real
-                     for q in qs])
+    return np.linalg.eigvals(loop_matrices(estimator, qs, arm)).real
 
 
 def static_torque_error_m(estimator, torque_nm: Sequence[float], kp: float,
@@ -102,6 +108,8 @@ class LoopAnalysis:
     pd_gain_max: float                    # max eigenvalue of H^-1 IN_diag along the path
     pd_limit_s: float                     # sampled PD stability limit for that gain
     exact_limit_s: float                  # RMAC with exact linearisation (gain 1)
+    #: estimator -> rho at each point of the path (the spectral-radius figure draws it)
+    rho_along_path: Dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
     def predict(self, mode: str, coupling: str, step_s: float,
                 static_error_m: Optional[float] = None,
@@ -137,13 +145,14 @@ def analyse(estimators: Dict[str, Callable], kp: float = DEFAULT_GAINS.kp,
     """estimators: "diagonal", "full", "model" (and optionally more) -> callables of q."""
     path = path_configurations(trajectory, arm=arm)
     region = region_configurations(trajectory, arm=arm)
-    rho_path, rho_region = {}, {}
+    loops = {name: loop_matrices(est, path, arm) for name, est in estimators.items()}
+    rho_path, rho_region, along = {}, {}, {}
     for name, est in estimators.items():
-        r = afc_spectral_radius(est, path, arm)
+        along[name] = r = spectral_radii(loops[name])
         rho_path[name] = [float(r.min()), float(r.max())]
         r = afc_spectral_radius(est, region, arm)
         rho_region[name] = [float(r.min()), float(r.max())]
-    gains = loop_gains(estimators["diagonal"], path, arm)
-    gain_max = float(gains.max())
+    gain_max = float(np.linalg.eigvals(loops["diagonal"]).real.max())  # as loop_gains
     return LoopAnalysis(kp, kd, rho_path, rho_region, gain_max,
-                        pd_step_limit(round(gain_max, 12), kp, kd), pd_step_limit(1.0, kp, kd))
+                        pd_step_limit(round(gain_max, 12), kp, kd), pd_step_limit(1.0, kp, kd),
+                        along)

@@ -18,7 +18,7 @@ from controller.rmac import DEFAULT_GAINS  # noqa: E402
 from plant.params import PAPER_ARM  # noqa: E402
 
 from . import conditions, paper  # noqa: E402
-from .analysis import afc_spectral_radius, analyse, path_configurations, static_torque_error_m  # noqa: E402
+from .analysis import analyse, static_torque_error_m  # noqa: E402
 from ..experiment.runner import read_result_csv, scenario_start_q  # noqa: E402
 from ..experiment.scenario import Scenario  # noqa: E402
 
@@ -206,12 +206,12 @@ def _label_panels(scenario: str, runs: List[dict], drawn: int, ax_xy, ax_err, ax
                   f"{FLOOR_MM:g} mm drawn at it", title_fontsize=7)
 
 
-def plot_spectral_radius(out_dir: Path, ests: dict) -> Path:
-    qs = path_configurations()
-    t = np.linspace(0, math.pi, len(qs))
+def plot_spectral_radius(out_dir: Path, rho_along_path: Dict[str, np.ndarray]) -> Path:
+    """rho along the path, as the loop analysis computed it (LoopAnalysis.rho_along_path)."""
     fig, ax = plt.subplots(figsize=(8, 4))
-    for name, est in ests.items():
-        ax.semilogy(t, np.maximum(afc_spectral_radius(est, qs), 1e-16), label=f"IN {name}")
+    for name, rho in rho_along_path.items():
+        t = np.linspace(0, math.pi, len(rho))
+        ax.semilogy(t, np.maximum(rho, 1e-16), label=f"IN {name}")
     ax.axhline(1.0, color="k", lw=0.8, ls="--", label="stability limit")
     ax.set_xlabel("time along the circle (s)")
     ax.set_ylabel("rho(I - H$^{-1}$ IN)")
@@ -434,7 +434,7 @@ def loop_part(out_dir: Path, kp: float, kd: float):
     campaign computes it beside the runs). Returns the LoopAnalysis."""
     ests = estimators()
     analysis = analyse(ests, kp, kd)
-    plot_spectral_radius(Path(out_dir), ests)
+    plot_spectral_radius(Path(out_dir), analysis.rho_along_path)
     return analysis
 
 
@@ -456,7 +456,7 @@ def write_report(summary: dict, scenarios: Sequence[Scenario], out_dir: Path,
     kp, kd = gains(scenarios)
     if analysis is None:
         analysis = analyse(ests, kp, kd)
-        plot_spectral_radius(out_dir, ests)
+        plot_spectral_radius(out_dir, analysis.rho_along_path)
     preds = _predictions(summary, scenarios, analysis, ests)
     summary["analysis"] = {"kp": kp, "kd": kd, "rho_path": analysis.rho_path,
                            "rho_region": analysis.rho_region,
