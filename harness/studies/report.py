@@ -19,7 +19,7 @@ from plant.params import PAPER_ARM  # noqa: E402
 
 from . import conditions, paper  # noqa: E402
 from .analysis import analyse, static_torque_error_m  # noqa: E402
-from ..experiment.runner import read_result_csv, scenario_start_q  # noqa: E402
+from ..experiment.runner import scenario_start_q  # noqa: E402
 from ..experiment.scenario import Scenario  # noqa: E402
 
 
@@ -95,11 +95,29 @@ def _settle_times(runs: List[dict]) -> List[float]:
     return sorted({r.get("settle_s") for r in runs if r.get("settle_s") is not None})
 
 
+#: the columns of a result.csv the scenario figures draw
+DRAWN_COLUMNS = ("time", "plant.x", "plant.y", "controller.x_ref", "controller.y_ref",
+                 "controller.IN[1]", "controller.IN[2]", "controller.IN[3]")
+
+
+def read_drawn_columns(path: Path) -> np.ndarray:
+    """The DRAWN_COLUMNS of a result.csv as read_result_csv reads them (the same doubles),
+    the other columns left unparsed: parsing was most of a figure's cost outside drawing."""
+    with open(path) as f:
+        names = [n.strip('"') for n in f.readline().rstrip("\n").split(",")]
+    missing = [c for c in DRAWN_COLUMNS if c not in names]
+    if missing:
+        raise ValueError(f"{path}: no column {', '.join(missing)}")
+    values = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2,
+                        usecols=[names.index(c) for c in DRAWN_COLUMNS])
+    return np.ascontiguousarray(values).view([(c, np.float64) for c in DRAWN_COLUMNS]).reshape(-1)
+
+
 def _series(out_dir: Path, run: dict):
     path = out_dir / "runs" / run["run_id"] / "result.csv"
     if not path.exists():
         return None
-    d = read_result_csv(path)
+    d = read_drawn_columns(path)
     err = np.hypot(d["plant.x"] - d["controller.x_ref"], d["plant.y"] - d["controller.y_ref"])
     return d, err * 1e3
 
