@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 from tqdm import tqdm
 
 from ..engine.fmu import InstancePool
@@ -109,11 +110,14 @@ _INHERITED: List[InstancePool] = []  # a forked worker's copy of its parent's, n
 def _forked_worker():
     """A forked worker's start: the instances it inherited in ``_POOL`` are its parent's
     (their libraries' state is the parent's): kept, so that nothing resets or frees them
-    here, and out of the way of the worker's own."""
+    here, and out of the way of the worker's own. BLAS gets one thread, as dask's workers
+    have it: with a worker per core, OpenBLAS' threads only wait for each other (a 3x3
+    matrix exponential of the loop analysis took 3.5 ms of CPU with two, 0.06 ms with one)."""
     global _POOL
     if _POOL is not None:
         _INHERITED.append(_POOL)
     _POOL = None
+    threadpool_limits(1, user_api="blas")
 
 
 def _run_one(args):
