@@ -4,6 +4,8 @@ saying where):
 
     python hostile_host.py bytes FOLDER MODEL GUID [STRIDE]   every byte of a state changed
     python hostile_host.py memory FOLDER MODEL GUID CYCLES STATES   states left to freeInstance
+    python hostile_host.py bytes3 / memory3 ...   the same for an FMI 3.0 FMU (GUID: its
+                                                  instantiationToken)
 
 ``bytes``: a state is taken after a few steps and serialized; each byte in turn (every
 STRIDE-th, plus all of the header) is changed, once as it is (the checksum no longer holds)
@@ -30,6 +32,7 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi3 import FMU3Slave, fmi3LogMessageCallback
 
 HEADER_SIZE = 56        # fmi2_layer.c's SerHeader
 CHECKSUM_AT = 48        # its checksum field (4 bytes)
@@ -67,6 +70,74 @@ class Host:
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
         return fmu
+
+
+class Fmi3Host(Host):
+    """The same tries on an FMI 3.0 FMU: its fmi3 calls behind FMU2Slave's names, so that
+    changed_bytes runs as it is (the serialized state is the FMI 2.0 layer's, header and
+    checksum included)."""
+
+    def __init__(self, folder: str, model: str, token: str):
+        self.folder, self.model, self.guid = folder, model, token
+        md = read_model_description(folder)
+        outputs = [v for v in md.modelVariables
+                   if v.causality == "output" and v.type == "Float64"]
+        self.outputs = [v.valueReference for v in outputs]
+        self.n_outputs = sum(math.prod(d.start for d in v.dimensions) for v in outputs)
+        self.log_message = fmi3LogMessageCallback(self._log3)
+        self.messages = 0
+
+    def _log3(self, env, status, category, message):
+        self._log(env, b"", status, category, message)
+
+    def started(self):
+        fmu = FMU3Slave(guid=self.guid, unzipDirectory=self.folder,
+                        modelIdentifier=self.model, instanceName="hostile")
+        fmu.instantiate(logMessage=self.log_message)
+        fmu.enterInitializationMode(startTime=0.0)
+        fmu.exitInitializationMode()
+        n = self.n_outputs
+        fmu.getReal = lambda vrs: fmu.getFloat64(vrs, n)
+        fmu.getFMUstate, fmu.setFMUstate = fmu.getFMUState, fmu.setFMUState
+        fmu.serializeFMUstate = fmu.serializeFMUState
+        fmu.deSerializeFMUstate = fmu.deserializeFMUState
+        fmu.freeFMUstate = fmu.freeFMUState
+        return fmu
+
+
+def left_states3(host: Fmi3Host, cycles: int, states: int):
+    """left_states through the fmi3 calls (fmi3InstantiateCoSimulation's arguments)."""
+    lib = ctypes.CDLL(str(Path(host.folder, "binaries", "x86_64-linux", host.model + ".so")))
+    P, N = ctypes.c_void_p, ctypes.c_size_t
+    lib.fmi3InstantiateCoSimulation.restype = P
+    lib.fmi3InstantiateCoSimulation.argtypes = [
+        ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_bool, ctypes.c_bool,
+        ctypes.c_bool, ctypes.c_bool, P, N, P, fmi3LogMessageCallback, P]
+    for name, args in (("fmi3GetFMUState", [P, P]), ("fmi3SerializedFMUStateSize", [P, P, P]),
+                       ("fmi3SerializeFMUState", [P, P, P, N]),
+                       ("fmi3DeserializeFMUState", [P, P, N, P]), ("fmi3FreeInstance", [P])):
+        getattr(lib, name).argtypes = args
+    resources = (str(Path(host.folder, "resources")) + "/").encode()
+    warm = max(1, cycles // 10)
+    for n in range(cycles):
+        c = lib.fmi3InstantiateCoSimulation(b"hostile", host.guid.encode(), resources, False,
+                                            False, False, False, None, 0, None,
+                                            host.log_message, None)
+        assert c, "instantiation failed"
+        state = ctypes.c_void_p()
+        for _ in range(states - 1):
+            state = ctypes.c_void_p()
+            assert lib.fmi3GetFMUState(c, ctypes.byref(state)) == 0
+        size = ctypes.c_size_t()
+        assert lib.fmi3SerializedFMUStateSize(c, state, ctypes.byref(size)) == 0
+        data = ctypes.create_string_buffer(size.value)
+        assert lib.fmi3SerializeFMUState(c, state, data, size.value) == 0
+        read = ctypes.c_void_p()
+        assert lib.fmi3DeserializeFMUState(c, data, size.value, ctypes.byref(read)) == 0
+        lib.fmi3FreeInstance(c)  # the states were never freed by this host
+        if n + 1 == warm:
+            print(f"warm {rss_kb()}", flush=True)
+    print(f"end {rss_kb()}", flush=True)
 
 
 def same(a, b) -> bool:
@@ -154,8 +225,10 @@ def left_states(host: Host, cycles: int, states: int):
 
 if __name__ == "__main__":
     what, folder, model, guid = sys.argv[1:5]
-    host = Host(folder, model, guid)
-    if what == "bytes":
+    host = (Fmi3Host if what.endswith("3") else Host)(folder, model, guid)
+    if what.startswith("bytes"):
         changed_bytes(host, int(sys.argv[5]) if len(sys.argv) > 5 else 1)
+    elif what == "memory3":
+        left_states3(host, int(sys.argv[5]), int(sys.argv[6]))
     else:
         left_states(host, int(sys.argv[5]), int(sys.argv[6]))
