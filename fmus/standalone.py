@@ -381,6 +381,7 @@ def _model_info(cls) -> List[str]:
     if getattr(cls, "MODEL_EXCHANGE", None) is not None:
         fields += ["nStates = N_STATES", "stateRefs = state_refs",
                    "derivativeRefs = derivative_refs"]
+    fields += ["realStarts = real_starts", "intStarts = int_starts"]
     lines = "".join(f" \\\n    .{f}," for f in fields)
     return ["\n/* the tables above as the layer reads them (fmi2_layer.h, FmiModelInfo) */\n"
             f"#define MODEL_INFO_TABLES{lines[:-1]}\n", "\n#endif\n"]

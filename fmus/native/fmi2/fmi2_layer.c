@@ -59,6 +59,7 @@ typedef enum {
 struct FmiInstance {
     char *instanceName;
     char *guid;            /* the FMU's GUID: whose FMU states this instance accepts */
+    char *resources;       /* the decoded fmuResourceLocation (fmi_resources) */
     fmi2CallbackFunctions cb;
     int loggingOn;
     int me;                /* instantiated for Model Exchange */
@@ -133,6 +134,14 @@ void fmi_log(FmiInstance *c, fmi2Status status, const char *category, const char
 
 double fmi_time(const FmiInstance *c) { return c->time; }
 const char *fmi_instance_name(const FmiInstance *c) { return c->instanceName; }
+const char *fmi_resources(const FmiInstance *c) { return c->resources; }
+
+void fmi_write_starts(const FmiModelInfo *info)
+{
+    if (info->realStarts) memcpy(info->reals, info->realStarts, info->nReals * sizeof(double));
+    if (info->intStarts)
+        memcpy(info->ints, info->intStarts, info->nInts * sizeof(fmi2Integer));
+}
 const char *fmi_guid(const FmiInstance *c) { return c->guid; }
 int fmi_in_initialization(const FmiInstance *c) { return c->state == ST_INIT; }
 int fmi_model_exchange(const FmiInstance *c) { return c->me; }
@@ -298,6 +307,7 @@ static void free_instance(FmiInstance *c)
     free_categories(c);
     free(c->instanceName);
     free(c->guid);
+    free(c->resources);
     free(c);
 }
 
@@ -383,7 +393,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         free_instance(c);
         return NULL;
     }
-    char *resources = file_uri_to_path(fmuResourceLocation);
+    char *resources = c->resources = file_uri_to_path(fmuResourceLocation);
     if (!resources) {
         LOG_ERROR(c, "fmi2Instantiate: fmuResourceLocation must be a file URI of this machine "
                      "(file:///...), got '%s'", fmuResourceLocation ? fmuResourceLocation
@@ -400,7 +410,6 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     } else if (incomplete) {
         LOG_ERROR(c, "fmi2Instantiate: the model gave no %s", incomplete);
     }
-    free(resources);
     if (!c->model || incomplete) {
         free_instance(c);
         return NULL;
@@ -512,6 +521,7 @@ fmi2Status fmi2Reset(fmi2Component c)
 {
     CHECK_COMP(c);
     FmiInstance *m = INST(c);
+    fmi_write_starts(&m->info);
     fmi2Status s = HOOKS.reset(m->model);
     m->dirty = 1;
     m->dirtyInputs = 0;

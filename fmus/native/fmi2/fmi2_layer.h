@@ -91,6 +91,11 @@ typedef struct {
      * reads them for directional derivatives. 0: Co-Simulation only. */
     size_t nStates;
     const unsigned int *stateRefs, *derivativeRefs;
+    /* The model description's start values of `reals` and `ints` (nReals, nInts): the layer
+     * writes them into the buffers (fmi_write_starts) when the model hands them over and at
+     * fmi2Reset, before the reset hook. NULL: the model writes its own. */
+    const double *realStarts;
+    const fmi2Integer *intStarts;
 } FmiModelInfo;
 
 /* What a model's event update did (FmiModelHooks.update_discrete): the layer turns it into
@@ -198,6 +203,10 @@ void fmi_log(FmiInstance *inst, fmi2Status status, const char *category,
     ;
 double fmi_time(const FmiInstance *inst);          /* the FMU's current time (s) */
 const char *fmi_instance_name(const FmiInstance *inst);
+/* the decoded path of fmuResourceLocation, alive as long as the instance */
+const char *fmi_resources(const FmiInstance *inst);
+/* the start values of *info (realStarts, intStarts) into its buffers */
+void fmi_write_starts(const FmiModelInfo *info);
 /* Python's repr of a float (0.1, 800.0, 1e-05, inf, nan) and of a str ('a/b.fis'), for
  * messages that read as the Python FMUs' do */
 void fmi_repr_double(double v, char *out, size_t size);

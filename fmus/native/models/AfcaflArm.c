@@ -133,15 +133,13 @@ typedef struct {
 
 typedef struct {
     FmiInstance *inst;
-    char *resources;
     LoopData d;
     CtlBinding b;                   /* the estimator and controller bound to d.cfg */
 } Loop;
 
-static void write_starts(LoopData *d)
+/* the String starts (the layer writes the Real and Integer ones) */
+static void write_string_starts(LoopData *d)
 {
-    memcpy(d->reals, real_starts, sizeof d->reals);
-    for (int i = 0; i < N_INTEGERS; i++) d->ints[i] = int_starts[i];
     for (int i = 0; i < N_STRINGS; i++) snprintf(d->strings[i], STRING_SIZE, "%s", str_starts[i]);
 }
 
@@ -173,7 +171,7 @@ static int configure(Loop *m, int reread, char *err, size_t size)
     if (plant_check(d->reals, d->ints, &plant_parameters, MODEL_IDENTIFIER, err, size))
         return 1;
     afc_config cfg;
-    if (ctl_configure(&m->b, &ctl_parameters, m->resources, d->reals, d->ints, d->strings,
+    if (ctl_configure(&m->b, &ctl_parameters, fmi_resources(m->inst), d->reals, d->ints, d->strings,
                       reread, &cfg, err, size))
         return 1;
     traj_shape tr;
@@ -383,17 +381,17 @@ static const FmiModelInfo model_tables = {MODEL_INFO_TABLES};
 
 static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo *info)
 {
+    (void)resources; /* the layer keeps it (fmi_resources) */
     Loop *m = calloc(1, sizeof *m);
-    if (!m || !(m->resources = strdup(resources ? resources : ""))) {
-        free(m);
+    if (!m) {
         fmi_log(inst, fmi2Error, NULL, "instantiate: out of memory");
         return NULL;
     }
     m->inst = inst;
-    write_starts(&m->d);
-    clear_state(m);
     /* not eager: the outputs need the inputs of the new point */
     sa_model_info(info, &model_tables, m->d.reals, m->d.ints, 0, &m->d, sizeof m->d);
+    write_string_starts(&m->d);
+    clear_state(m);
     return m;
 }
 
@@ -401,7 +399,6 @@ static void free_model(void *p)
 {
     Loop *m = p;
     ctl_unbind(&m->b);
-    free(m->resources);
     free(m);
 }
 
@@ -566,7 +563,7 @@ static fmi2Status update_discrete(void *p, FmiEventUpdate *e)
 static fmi2Status reset(void *p)
 {
     Loop *m = p;
-    write_starts(&m->d);
+    write_string_starts(&m->d);
     clear_state(m);
     return fmi2OK;
 }
@@ -623,11 +620,11 @@ static fmi2Status state_restored(void *p)
         ctl_unbind(&m->b);
         return fmi2OK;
     }
-    if (ctl_is_bound_to(&m->b, &ctl_parameters, m->resources, &m->d.cfg, m->d.strings))
+    if (ctl_is_bound_to(&m->b, &ctl_parameters, fmi_resources(m->inst), &m->d.cfg, m->d.strings))
         return fmi2OK;
     afc_config cfg;
     char err[SA_MESSAGE_SIZE];
-    if (ctl_configure(&m->b, &ctl_parameters, m->resources, m->d.reals, m->d.ints,
+    if (ctl_configure(&m->b, &ctl_parameters, fmi_resources(m->inst), m->d.reals, m->d.ints,
                       m->d.strings, 0, &cfg, err, sizeof err)) {
         fmi_log(m->inst, fmi2Error, NULL, "set_state: %s", err);
         return fmi2Error;

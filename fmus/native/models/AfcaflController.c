@@ -69,16 +69,14 @@ typedef struct {
 
 typedef struct {
     FmiInstance *inst;
-    char *resources;
     CtlData d;
     CtlBinding b;   /* what is bound to d (not part of an FMU state) */
     LastOutputs last;
 } Ctl;
 
-static void write_starts(CtlData *d)
+/* the String starts (the layer writes the Real and Integer ones) */
+static void write_string_starts(CtlData *d)
 {
-    memcpy(d->reals, real_starts, sizeof d->reals);
-    for (int i = 0; i < N_INTEGERS; i++) d->ints[i] = int_starts[i];
     for (int i = 0; i < N_STRINGS; i++) snprintf(d->strings[i], STRING_SIZE, "%s", str_starts[i]);
 }
 
@@ -99,7 +97,7 @@ static int configure(Ctl *c, int reread, char *err, size_t size)
 {
     CtlData *d = &c->d;
     c->last.valid = 0;
-    if (ctl_configure(&c->b, &ctl_parameters, c->resources, d->reals, d->ints, d->strings,
+    if (ctl_configure(&c->b, &ctl_parameters, fmi_resources(c->inst), d->reals, d->ints, d->strings,
                       reread, &d->cfg, err, size))
         return 1;
     d->configured = 1;
@@ -161,17 +159,17 @@ static const FmiModelInfo model_tables = {MODEL_INFO_TABLES};
 
 static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo *info)
 {
+    (void)resources; /* the layer keeps it (fmi_resources) */
     Ctl *c = calloc(1, sizeof *c);
-    if (!c || !(c->resources = strdup(resources ? resources : ""))) {
-        free(c);
+    if (!c) {
         fmi_log(inst, fmi2Error, NULL, "instantiate: out of memory");
         return NULL;
     }
     c->inst = inst;
-    write_starts(&c->d);
-    clear_state(c);
     /* not eager: the inputs always change before the outputs are read */
     sa_model_info(info, &model_tables, c->d.reals, c->d.ints, 0, &c->d, sizeof c->d);
+    write_string_starts(&c->d);
+    clear_state(c);
     return c;
 }
 
@@ -179,7 +177,6 @@ static void free_model(void *m)
 {
     Ctl *c = m;
     ctl_unbind(&c->b);
-    free(c->resources);
     free(c);
 }
 
@@ -234,7 +231,7 @@ static fmi2Status do_step(void *m, double t, double h)
 static fmi2Status reset(void *m)
 {
     Ctl *c = m;
-    write_starts(&c->d);
+    write_string_starts(&c->d);
     clear_state(c);
     return fmi2OK;
 }
@@ -271,7 +268,7 @@ static fmi2Status state_restored(void *m)
         ctl_unbind(&c->b);
         return fmi2OK;
     }
-    if (ctl_is_bound_to(&c->b, &ctl_parameters, c->resources, &c->d.cfg, c->d.strings))
+    if (ctl_is_bound_to(&c->b, &ctl_parameters, fmi_resources(c->inst), &c->d.cfg, c->d.strings))
         return fmi2OK;
     afc_state state = c->d.state;
     int32_t singular = c->d.singular;

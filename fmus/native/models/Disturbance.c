@@ -162,12 +162,6 @@ static fmi2Status compute_outputs(SourceModel *base)
 static const FmiModelInfo model_tables = {MODEL_INFO_TABLES};
 static const SourceHooks source_hooks = {MODEL_IDENTIFIER, initialize, compute_outputs};
 
-static void write_starts(DistData *d)
-{
-    memcpy(d->reals, real_starts, sizeof d->reals);
-    for (int i = 0; i < N_INTEGERS; i++) d->ints[i] = int_starts[i];
-}
-
 static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo *info)
 {
     (void)resources;
@@ -178,10 +172,9 @@ static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo 
     }
     p->base.inst = inst;
     p->base.hooks = &source_hooks;
-    write_starts(&p->d);
-    p->d.kind = KIND_NONE;
     /* not eager: the outputs need the tip of the new point */
     sa_model_info(info, &model_tables, p->d.reals, p->d.ints, 0, &p->d, sizeof p->d);
+    p->d.kind = KIND_NONE;
     return p;
 }
 
@@ -223,7 +216,6 @@ static fmi2Status do_step(void *m, double t, double h)
 static fmi2Status reset(void *m)
 {
     Dist *p = m;
-    write_starts(&p->d);
     p->d.kind = KIND_NONE;
     p->d.t = 0.0;
     return fmi2OK;

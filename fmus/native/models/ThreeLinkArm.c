@@ -66,12 +66,6 @@ static void clear_state(PlantData *d)
     }
 }
 
-static void write_starts(PlantData *d)
-{
-    memcpy(d->reals, real_starts, sizeof d->reals);
-    for (int i = 0; i < N_INTEGERS; i++) d->ints[i] = int_starts[i];
-}
-
 /* plant_fmu.initialize; `hook` names the call in the message ("enter_initialization") */
 static fmi2Status initialize(Plant *p, const char *hook)
 {
@@ -143,10 +137,9 @@ static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo 
         return NULL;
     }
     p->inst = inst;
-    write_starts(&p->d);
-    clear_state(&p->d);
     /* eager: a master reads q, qd and the tip after every step */
     sa_model_info(info, &model_tables, p->d.reals, p->d.ints, 1, &p->d, sizeof p->d);
+    clear_state(&p->d);
     return p;
 }
 
@@ -192,7 +185,6 @@ static fmi2Status do_step(void *m, double t, double h)
 static fmi2Status reset(void *m)
 {
     Plant *p = m;
-    write_starts(&p->d);
     clear_state(&p->d);
     return fmi2OK;
 }

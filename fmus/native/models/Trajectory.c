@@ -114,12 +114,6 @@ static fmi2Status compute_outputs(SourceModel *base)
 static const FmiModelInfo model_tables = {MODEL_INFO_TABLES};
 static const SourceHooks source_hooks = {MODEL_IDENTIFIER, initialize, compute_outputs};
 
-static void write_starts(TrajData *d)
-{
-    memcpy(d->reals, real_starts, sizeof d->reals);
-    for (int i = 0; i < N_INTEGERS; i++) d->ints[i] = int_starts[i];
-}
-
 static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo *info)
 {
     (void)resources;
@@ -130,10 +124,9 @@ static void *instantiate(FmiInstance *inst, const char *resources, FmiModelInfo 
     }
     p->base.inst = inst;
     p->base.hooks = &source_hooks;
-    write_starts(&p->d);
-    traj_circle(&p->d.tr, 0, 0, 1, 0);
     /* eager: do_step writes the outputs of the new point */
     sa_model_info(info, &model_tables, p->d.reals, p->d.ints, 1, &p->d, sizeof p->d);
+    traj_circle(&p->d.tr, 0, 0, 1, 0);
     return p;
 }
 
@@ -148,7 +141,6 @@ static fmi2Status do_step(void *m, double t, double h)
 static fmi2Status reset(void *m)
 {
     Traj *p = m;
-    write_starts(&p->d);
     traj_circle(&p->d.tr, 0, 0, 1, 0);
     p->d.t = 0.0;
     return fmi2OK;

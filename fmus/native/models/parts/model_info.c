@@ -13,6 +13,7 @@ void sa_model_info(FmiModelInfo *info, const FmiModelInfo *tables, double *reals
     info->eagerOutputs = eager;
     info->state = state;
     info->stateSize = size;
+    fmi_write_starts(info);
 }
 
 void sa_repr(double v, char *out, size_t size) { fmi_repr_double(v, out, size); }

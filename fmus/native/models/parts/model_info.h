@@ -17,7 +17,8 @@
 
 /* *info: the model's generated tables (`tables`, its <Model>_variables.h's
  * {MODEL_INFO_TABLES}), its buffers (eager: do_step leaves the new point's outputs in them)
- * and its FMU state: the plain struct `state` of `size` bytes (buffers included) */
+ * and its FMU state: the plain struct `state` of `size` bytes (buffers included). The buffers
+ * then hold the start values (the layer writes them again at fmi2Reset). */
 void sa_model_info(FmiModelInfo *info, const FmiModelInfo *tables, double *reals,
                    fmi2Integer *ints, int eager, void *state, size_t size);
 
