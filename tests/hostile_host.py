@@ -105,41 +105,6 @@ class Fmi3Host(Host):
         return fmu
 
 
-def left_states3(host: Fmi3Host, cycles: int, states: int):
-    """left_states through the fmi3 calls (fmi3InstantiateCoSimulation's arguments)."""
-    lib = ctypes.CDLL(str(Path(host.folder, "binaries", "x86_64-linux", host.model + ".so")))
-    P, N = ctypes.c_void_p, ctypes.c_size_t
-    lib.fmi3InstantiateCoSimulation.restype = P
-    lib.fmi3InstantiateCoSimulation.argtypes = [
-        ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_bool, ctypes.c_bool,
-        ctypes.c_bool, ctypes.c_bool, P, N, P, fmi3LogMessageCallback, P]
-    for name, args in (("fmi3GetFMUState", [P, P]), ("fmi3SerializedFMUStateSize", [P, P, P]),
-                       ("fmi3SerializeFMUState", [P, P, P, N]),
-                       ("fmi3DeserializeFMUState", [P, P, N, P]), ("fmi3FreeInstance", [P])):
-        getattr(lib, name).argtypes = args
-    resources = (str(Path(host.folder, "resources")) + "/").encode()
-    warm = max(1, cycles // 10)
-    for n in range(cycles):
-        c = lib.fmi3InstantiateCoSimulation(b"hostile", host.guid.encode(), resources, False,
-                                            False, False, False, None, 0, None,
-                                            host.log_message, None)
-        assert c, "instantiation failed"
-        state = ctypes.c_void_p()
-        for _ in range(states - 1):
-            state = ctypes.c_void_p()
-            assert lib.fmi3GetFMUState(c, ctypes.byref(state)) == 0
-        size = ctypes.c_size_t()
-        assert lib.fmi3SerializedFMUStateSize(c, state, ctypes.byref(size)) == 0
-        data = ctypes.create_string_buffer(size.value)
-        assert lib.fmi3SerializeFMUState(c, state, data, size.value) == 0
-        read = ctypes.c_void_p()
-        assert lib.fmi3DeserializeFMUState(c, data, size.value, ctypes.byref(read)) == 0
-        lib.fmi3FreeInstance(c)  # the states were never freed by this host
-        if n + 1 == warm:
-            print(f"warm {rss_kb()}", flush=True)
-    print(f"end {rss_kb()}", flush=True)
-
-
 def same(a, b) -> bool:
     return all(x == y or (math.isnan(x) and math.isnan(y)) for x, y in zip(a, b))
 
@@ -191,33 +156,59 @@ def rss_kb() -> int:
         return int(f.read().split()[1]) * 4  # resident pages of 4 KiB
 
 
-def left_states(host: Host, cycles: int, states: int):
-    # the fmi2 calls themselves (FMPy's FMU2Slave loads and wraps the binary per instance,
-    # and its freeInstance unloads it: milliseconds a cycle)
-    lib = ctypes.CDLL(str(Path(host.folder, "binaries", "linux64", host.model + ".so")))
-    lib.fmi2Instantiate.restype = ctypes.c_void_p
+def native_calls(host: Host):
+    """The binary's own state calls, by what they do, and a function making an instance
+    (FMPy's slaves load and wrap the binary per instance, and their freeInstance unloads it:
+    milliseconds a cycle)."""
     P, N = ctypes.c_void_p, ctypes.c_size_t
-    for name, args in (("fmi2GetFMUstate", [P, P]), ("fmi2SerializedFMUstateSize", [P, P, P]),
-                       ("fmi2SerializeFMUstate", [P, P, P, N]),
-                       ("fmi2DeSerializeFMUstate", [P, P, N, P]), ("fmi2FreeInstance", [P])):
-        getattr(lib, name).argtypes = args
-    uri = Path(host.folder, "resources").as_uri().encode()
+    fmi3 = isinstance(host, Fmi3Host)
+    lib = ctypes.CDLL(str(Path(host.folder, "binaries", "x86_64-linux" if fmi3 else "linux64",
+                               host.model + ".so")))
+    names = (("get", "fmi3GetFMUState" if fmi3 else "fmi2GetFMUstate", [P, P]),
+             ("size", "fmi3SerializedFMUStateSize" if fmi3 else "fmi2SerializedFMUstateSize",
+              [P, P, P]),
+             ("serialize", "fmi3SerializeFMUState" if fmi3 else "fmi2SerializeFMUstate",
+              [P, P, P, N]),
+             ("deserialize", "fmi3DeserializeFMUState" if fmi3 else "fmi2DeSerializeFMUstate",
+              [P, P, N, P]),
+             ("free", "fmi3FreeInstance" if fmi3 else "fmi2FreeInstance", [P]))
+    calls = {}
+    for what, name, args in names:
+        calls[what] = getattr(lib, name)
+        calls[what].argtypes = args
+    if fmi3:
+        new = lib.fmi3InstantiateCoSimulation
+        new.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_bool,
+                        ctypes.c_bool, ctypes.c_bool, ctypes.c_bool, P, N, P,
+                        fmi3LogMessageCallback, P]
+        folder = (str(Path(host.folder, "resources")) + "/").encode()
+        args = (b"hostile", host.guid.encode(), folder, False, False, False, False, None, 0,
+                None, host.log_message, None)
+    else:
+        new = lib.fmi2Instantiate
+        uri = Path(host.folder, "resources").as_uri().encode()
+        args = (b"hostile", 1, host.guid.encode(), uri, ctypes.byref(host.callbacks), 0, 0)
+    new.restype = P
+    return calls, lambda: new(*args)
+
+
+def left_states(host: Host, cycles: int, states: int):
+    calls, instantiate = native_calls(host)
     warm = max(1, cycles // 10)
     for n in range(cycles):
-        c = lib.fmi2Instantiate(b"hostile", 1, host.guid.encode(), uri,
-                                ctypes.byref(host.callbacks), 0, 0)
+        c = instantiate()
         assert c, "instantiation failed"
         state = ctypes.c_void_p()
         for _ in range(states - 1):
             state = ctypes.c_void_p()
-            assert lib.fmi2GetFMUstate(c, ctypes.byref(state)) == 0
+            assert calls["get"](c, ctypes.byref(state)) == 0
         size = ctypes.c_size_t()
-        assert lib.fmi2SerializedFMUstateSize(c, state, ctypes.byref(size)) == 0
+        assert calls["size"](c, state, ctypes.byref(size)) == 0
         data = ctypes.create_string_buffer(size.value)
-        assert lib.fmi2SerializeFMUstate(c, state, data, size.value) == 0
+        assert calls["serialize"](c, state, data, size.value) == 0
         read = ctypes.c_void_p()
-        assert lib.fmi2DeSerializeFMUstate(c, data, size.value, ctypes.byref(read)) == 0
-        lib.fmi2FreeInstance(c)  # the states were never freed by this host
+        assert calls["deserialize"](c, data, size.value, ctypes.byref(read)) == 0
+        calls["free"](c)  # the states were never freed by this host
         if n + 1 == warm:
             print(f"warm {rss_kb()}", flush=True)
     print(f"end {rss_kb()}", flush=True)
@@ -228,7 +219,5 @@ if __name__ == "__main__":
     host = (Fmi3Host if what.endswith("3") else Host)(folder, model, guid)
     if what.startswith("bytes"):
         changed_bytes(host, int(sys.argv[5]) if len(sys.argv) > 5 else 1)
-    elif what == "memory3":
-        left_states3(host, int(sys.argv[5]), int(sys.argv[6]))
     else:
         left_states(host, int(sys.argv[5]), int(sys.argv[6]))

@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from fmpy.fmi3 import fmi3LogMessageCallback
 from test_fmi3_rules import MODELS, Host, unzipped  # noqa: F401 (unzipped: a fixture)
-from test_fmi_rules import hostile_files  # noqa: F401 (a fixture)
+from test_fmi_rules import check_hostile_report, hostile_files  # noqa: F401 (a fixture)
 
 from fmus.fmi3_build import FMI3_DIR
 
@@ -146,15 +146,7 @@ def test_a_hostile_estimator_file_is_refused_at_once_with_bounded_memory(
                            cwd=ROOT, capture_output=True, text=True, timeout=60)
     except subprocess.TimeoutExpired:
         pytest.fail(f"{model}: reading {paths} did not end within 60 s")
-    assert p.returncode == 0, p.stderr
-    report = json.loads(p.stdout.splitlines()[-1])
-    for attempt in report["attempts"]:
-        path = attempt["path"]
-        assert attempt["s"] < 1.0, attempt
-        assert len(attempt["errors"]) == 1, attempt
-        assert attempt["errors"][0].endswith(f"{path}: cannot read: {hostile_files[path]}"), \
-            attempt
-    assert report["grown_kib"] < 64 * 1024, report  # nothing of the size of the files read
+    check_hostile_report(p, hostile_files)
 
 
 # --- a hostile host: states ----------------------------------------------------------------

@@ -161,6 +161,12 @@ def test_a_hostile_estimator_file_is_refused_at_once_with_bounded_memory(fmu, ho
                            cwd=ROOT, capture_output=True, text=True, timeout=60)
     except subprocess.TimeoutExpired:
         pytest.fail(f"{fmu.name}: reading {paths} did not end within 60 s")
+    check_hostile_report(p, hostile_files)
+
+
+def check_hostile_report(p: subprocess.CompletedProcess, hostile_files):
+    """A probe's report: each file refused at once, in one line naming it and why, with the
+    memory of none of them read."""
     assert p.returncode == 0, p.stderr
     report = json.loads(p.stdout.splitlines()[-1])
     for attempt in report["attempts"]:
