@@ -40,10 +40,29 @@ PLANT_START = {"I[1]": 0.4, "I[2]": -0.2, "I[3]": 0.1, "F_tip[1]": 1.0}
 CONTROLLER_START = {"mode": 3, "qdd[1]": 0.5, "tau[2]": 0.01, "xd_ref": 0.0, "yd_ref": 0.2}
 
 
+def _as_arrays(path, start):
+    """Start values named by element ("I[1]") for an FMI 3.0 FMU, whose vectors are arrays:
+    each array whole, its other elements at their start values."""
+    md = fmpy.read_model_description(path)
+    if not md.fmiVersion.startswith("3"):
+        return start
+    variables = {v.name: v for v in md.modelVariables}
+    out = {}
+    for name, value in start.items():
+        array, _, index = name.partition("[")
+        if not index:
+            out[name] = value
+            continue
+        values = out.setdefault(array, [float(x) for x in variables[array].start.split()])
+        values[int(index.rstrip("]")) - 1] = value
+    return out
+
+
 def _run(path, start=None, stop=0.02, validate=True):
     r = fmpy.simulate_fmu(path, stop_time=stop, step_size=1e-3, output_interval=1e-3,
-                          start_values=dict(start or {}), validate=validate)
-    return {name: [float(x) for x in r[name]] for name in r.dtype.names}
+                          start_values=_as_arrays(path, dict(start or {})), validate=validate)
+    # an FMI 3.0 array is a column of rows: its values row by row
+    return {name: [float(x) for x in r[name].ravel()] for name in r.dtype.names}
 
 
 def _rss_mb():
