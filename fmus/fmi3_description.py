@@ -5,7 +5,11 @@ From a model class (fmus/model.py's ``FmuModel``) this module writes
     array variable with a ``<Dimension>`` (``q``, not ``q[1]`` .. ``q[3]``), Reals are
     ``Float64``, Integers ``Int32``, an Integer with ``Choices`` an ``Enumeration`` of its own
     ``<EnumerationType>``; units, declared types, ranges and start values as in FMI 2.0;
-    ``<ModelStructure>`` with ``<Output>`` and ``<InitialUnknown>`` by value reference;
+    ``<ModelStructure>`` with ``<Output>`` and ``<InitialUnknown>`` by value reference; a
+    model with a Model Exchange side (fmus/standalone.py's ``ModelExchange``, the FMI 2.0
+    FMU's) gets ``<ModelExchange>`` beside ``<CoSimulation>`` (one binary serves both), the
+    derivatives' ``derivative`` attributes, ``<ContinuousStateDerivative>`` in the states'
+    order and the states among the knowns of the outputs, as in FMI 2.0;
   - ``buildDescription.xml`` (``build_description``: FMI 3.0's list of the C sources);
   - the C table of the FMI 3.0 front end (``c_table``, fmus/native/fmi3/fmi3_layer.h): each
     FMI 3.0 value reference as the FMI 2.0 layer's type and element value references.
@@ -19,7 +23,7 @@ from __future__ import annotations
 
 import datetime
 from dataclasses import dataclass
-from typing import List, Sequence
+from typing import Dict, List, Sequence
 from xml.etree.ElementTree import Element, SubElement
 
 from fmus.variables import REAL_TYPES, UNITS, Var
@@ -65,7 +69,9 @@ def _fmt(v) -> str:
 
 
 def model_description(cls, generation_tool: str) -> Element:
-    """The complete FMI 3.0 modelDescription of an FmuModel class (Co-Simulation)."""
+    """The complete FMI 3.0 modelDescription of an FmuModel class (Co-Simulation; and Model
+    Exchange for a class with a ``MODEL_EXCHANGE``)."""
+    me = getattr(cls, "MODEL_EXCHANGE", None)
     now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     root = Element("fmiModelDescription", {
         "fmiVersion": "3.0", "modelName": cls.MODEL_NAME,
@@ -73,12 +79,18 @@ def model_description(cls, generation_tool: str) -> Element:
         "author": cls.AUTHOR, "version": cls.VERSION, "license": cls.LICENSE,
         "generationTool": generation_tool, "generationDateAndTime": now.replace("+00:00", "Z"),
         "variableNamingConvention": "structured"})
+    common = {"modelIdentifier": cls.MODEL_NAME, "needsExecutionTool": "false",
+              "canBeInstantiatedOnlyOncePerProcess": "false", "canGetAndSetFMUState": "true",
+              "canSerializeFMUState": "true", "providesPerElementDependencies": "false"}
+    if me is not None:  # the schema's order: ModelExchange before CoSimulation
+        # the derivatives: the FMI 2.0 layer's central differences over the states and inputs
+        SubElement(root, "ModelExchange", {
+            **common, "providesDirectionalDerivatives": "true",
+            "providesAdjointDerivatives": "true", "needsCompletedIntegratorStep": "false",
+            "providesEvaluateDiscreteStates": "false"})
     SubElement(root, "CoSimulation", {
-        "modelIdentifier": cls.MODEL_NAME, "needsExecutionTool": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false", "canGetAndSetFMUState": "true",
-        "canSerializeFMUState": "true", "providesDirectionalDerivatives": "false",
-        "providesAdjointDerivatives": "false", "providesPerElementDependencies": "false",
-        "canHandleVariableCommunicationStepSize": "true", "maxOutputDerivativeOrder": "0",
+        **common, "providesDirectionalDerivatives": "false",
+        "providesAdjointDerivatives": "false", "canHandleVariableCommunicationStepSize": "true", "maxOutputDerivativeOrder": "0",
         "providesIntermediateUpdate": "false", "mightReturnEarlyFromDoStep": "false",
         "canReturnEarlyAfterIntermediateUpdate": "false", "hasEventMode": "false",
         "providesEvaluateDiscreteStates": "false"})
@@ -91,9 +103,15 @@ def model_description(cls, generation_tool: str) -> Element:
                {"startTime": _fmt(float(start)), "stopTime": _fmt(float(stop)),
                 "stepSize": _fmt(float(step))})
     vars_ = variables(cls)
-    _model_variables(root, vars_)
-    _model_structure(root, vars_)
+    _model_variables(root, vars_, _derivatives(vars_, me))
+    _model_structure(root, vars_, me)
     return root
+
+
+def _derivatives(vars_: Sequence[Fmi3Variable], me) -> Dict[str, int]:
+    """Model Exchange: each derivative's name -> its state's value reference."""
+    vr_of = {f.var.name: f.vr for f in vars_}
+    return {me.derivative_of(state): vr_of[state] for state in me.states} if me else {}
 
 
 def _units_and_types(root: Element, cls) -> None:
@@ -124,7 +142,8 @@ def _units_and_types(root: Element, cls) -> None:
             SubElement(et, "Item", {"name": item, "value": str(value), "description": text})
 
 
-def _model_variables(root: Element, vars_: Sequence[Fmi3Variable]) -> None:
+def _model_variables(root: Element, vars_: Sequence[Fmi3Variable],
+                     derivatives: Dict[str, int]) -> None:
     mv = SubElement(root, "ModelVariables")
     SubElement(mv, "Float64", {"name": "time", "valueReference": str(TIME_VR),
                                "description": "simulation time", "causality": "independent",
@@ -140,6 +159,8 @@ def _model_variables(root: Element, vars_: Sequence[Fmi3Variable]) -> None:
             attrs["unit"] = REAL_TYPES[v.declared_type][1]
         if v.resolved_initial:
             attrs["initial"] = v.resolved_initial
+        if v.name in derivatives:
+            attrs["derivative"] = str(derivatives[v.name])
         if v.choices is None:
             lo, hi = v.bounds()
             if lo is not None:
@@ -162,23 +183,33 @@ def _model_variables(root: Element, vars_: Sequence[Fmi3Variable]) -> None:
             SubElement(el, "Dimension", {"start": str(v.size)})
 
 
-def _model_structure(root: Element, vars_: Sequence[Fmi3Variable]) -> None:
-    """Outputs and InitialUnknowns with their dependencies, as whole variables (FMI 3.0
-    names an array by its one value reference)."""
-    vr_of = {f.var.name: f.vr for f in vars_}
+def _model_structure(root: Element, vars_: Sequence[Fmi3Variable], me=None) -> None:
+    """Outputs, ContinuousStateDerivatives (Model Exchange) and InitialUnknowns with their
+    dependencies, as whole variables (FMI 3.0 names an array by its one value reference).
+    In Model Exchange the states are knowns of the outputs as the inputs are; the states
+    and derivatives computed at initialization are initial unknowns (as in FMI 2.0)."""
+    by_name = {f.var.name: f for f in vars_}
 
     def deps(names: Sequence[str]) -> str:
-        return " ".join(str(i) for i in sorted({vr_of[n] for n in names}))
+        return " ".join(str(i) for i in sorted({by_name[n].vr for n in names}))
 
     structure = SubElement(root, "ModelStructure")
     for f in vars_:
         if f.var.causality == "output":
+            knowns = f.var.depends_on + (me.states_of_output(f.var.name) if me else ())
             SubElement(structure, "Output", {"valueReference": str(f.vr),
-                                             "dependencies": deps(f.var.depends_on)})
+                                             "dependencies": deps(knowns)})
+    me_unknowns = set()
+    for state in me.states if me is not None else ():
+        f = by_name[me.derivative_of(state)]
+        SubElement(structure, "ContinuousStateDerivative",
+                   {"valueReference": str(f.vr), "dependencies": deps(f.var.depends_on)})
+        me_unknowns |= {state, f.var.name}
     for f in vars_:
         v = f.var
         if v.causality == "output" and v.resolved_initial in ("approx", "calculated") or \
-                v.causality == "calculatedParameter":
+                v.causality == "calculatedParameter" or \
+                (v.name in me_unknowns and v.resolved_initial != "exact"):
             SubElement(structure, "InitialUnknown", {"valueReference": str(f.vr),
                                                      "dependencies": deps(v.init_depends_on)})
 
@@ -225,5 +256,14 @@ def c_table(cls) -> str:
             f"    .instantiationToken = {_c_string(cls.guid_text(FLAVOUR))},\n"
             f"    .fmi2Guid = {_c_string(cls.guid_text(FMI2_FLAVOUR))},\n"
             f"    .variables = variables,\n"
-            f"    .nVariables = sizeof variables / sizeof variables[0],\n}};\n")
+            f"    .nVariables = sizeof variables / sizeof variables[0],\n"
+            f"    .nContinuousStates = {n_states(cls)},\n}};\n")
+
+
+def n_states(cls) -> int:
+    """Model Exchange: the number of continuous states (the elements of the states, in
+    the order of <ContinuousStateDerivative>); 0 for Co-Simulation only."""
+    me = getattr(cls, "MODEL_EXCHANGE", None)
+    slots = cls.slots()
+    return sum(slots[state].var.size for state in me.states) if me is not None else 0
 

@@ -120,9 +120,11 @@ def test_the_variables_are_the_var_records(model):
                 [float(x) for x in v.resolved_starts()]
     outputs = [u.variable.name for u in md.outputs]
     assert outputs == [v.name for v in cls.VARIABLES if v.causality == "output"]
+    me = getattr(cls, "MODEL_EXCHANGE", None)  # its states are knowns of the outputs too
     for u in md.outputs:
-        want = sorted({w for w in next(v for v in cls.VARIABLES
-                                       if v.name == u.variable.name).depends_on})
+        want = sorted(set(next(v for v in cls.VARIABLES
+                               if v.name == u.variable.name).depends_on)
+                      | set(me.states_of_output(u.variable.name) if me else ()))
         assert sorted(d.name for d in u.dependencies) == want
 
 

@@ -110,14 +110,15 @@ def test_event_mode_is_refused_at_instantiation(unzipped):
                             '(hasEventMode="false")')]
 
 
-def test_model_exchange_is_refused(unzipped, plant):
+def test_model_exchange_is_refused_by_a_co_simulation_only_fmu(unzipped, controller):
     from ctypes import c_void_p
     messages = []
     cb = fmi3LogMessageCallback(lambda e, s, c, m: messages.append(m.decode()))
-    inst = plant.fmu.fmi3InstantiateModelExchange(b"me", plant.md.guid.encode(), b"/tmp/",
-                                                  False, False, c_void_p(), cb)
+    inst = controller.fmu.fmi3InstantiateModelExchange(
+        b"me", controller.md.guid.encode(), b"/tmp/", False, False, c_void_p(), cb)
     assert not inst
-    assert messages == ["fmi3InstantiateModelExchange: this FMU supports Co-Simulation only"]
+    assert messages == ["fmi3InstantiateModelExchange: this FMU supports Co-Simulation only "
+                        "(its modelDescription.xml has no <ModelExchange>)"]
 
 
 def test_an_unknown_value_reference_names_the_fmi3_function(plant):
@@ -187,7 +188,7 @@ def test_a_call_in_the_wrong_state_names_the_fmi3_function(plant):
     assert said == "fmi3DoStep is not allowed in state 'instantiated'"
     plant.start()
     said = plant.refused(plant.fmu.setFloat64, [plant.vr["Kt"]], [1.0])
-    assert said == "fmi3SetFloat64: Kt may not be set in state 'step complete'"
+    assert said == "fmi3SetFloat64: Kt may not be set in state 'step mode'"
 
 
 def test_a_bad_start_time_names_fmi3EnterInitializationMode(plant):
@@ -195,12 +196,16 @@ def test_a_bad_start_time_names_fmi3EnterInitializationMode(plant):
     assert said.startswith("fmi3EnterInitializationMode: invalid arguments")
 
 
+CS_INSTANCE = ("this instance was made for Co-Simulation (fmi3InstantiateCoSimulation): "
+               "Model Exchange functions are refused")
+
+
 @pytest.mark.parametrize("call,args,why", [
-    ("fmi3EnterEventMode", (), "this FMU has no event mode"),
-    ("fmi3EnterStepMode", (), "this FMU has no event mode"),
+    ("fmi3EnterEventMode", (), "this FMU has no event mode in Co-Simulation"),
+    ("fmi3EnterStepMode", (), "this FMU has no event mode in Co-Simulation"),
     ("fmi3EnterConfigurationMode", (), "this FMU has no structural parameters"),
-    ("fmi3EnterContinuousTimeMode", (), "this FMU supports Co-Simulation only"),
-    ("fmi3SetTime", (0.5,), "this FMU supports Co-Simulation only"),
+    ("fmi3EnterContinuousTimeMode", (), CS_INSTANCE),
+    ("fmi3SetTime", (0.5,), CS_INSTANCE),
 ])
 def test_what_these_fmus_do_not_provide_is_refused_in_one_line(plant, call, args, why):
     said = plant.refused(getattr(plant.fmu, call), plant.fmu.component, *args)

@@ -1,13 +1,16 @@
 /*
- * The FMI 3.0 Co-Simulation front end (fmi3_layer.h): every fmi3* function, each a
- * translation onto the FMI 2.0 layer's fmi2* function that owns the rule (compiled with
- * FMI2_FUNCTION_PREFIX into the same binary, hidden). What FMI 3.0 has and these FMUs do not
- * (Model Exchange, Scheduled Execution, event mode, clocks, the other numeric types,
- * derivatives) is refused with fmi3Error and one line saying so.
+ * The FMI 3.0 front end (fmi3_layer.h): every fmi3* function, each a translation onto the
+ * FMI 2.0 layer's fmi2* function that owns the rule (compiled with FMI2_FUNCTION_PREFIX into
+ * the same binary, hidden): Co-Simulation, and Model Exchange where the model has it (its
+ * event and continuous-time modes, states, derivatives and directional derivatives are the
+ * layer's). What FMI 3.0 has and these FMUs do not (Scheduled Execution, event mode in
+ * Co-Simulation, clocks, the other numeric types, output derivatives) is refused with
+ * fmi3Error and one line saying so.
  *
  * The layer's messages reach the host through relay(): FMI 3.0's logger, the FMI 2.0 name of
  * the function called through (fmi2SetReal) at the start of a message read as the FMI 3.0
- * one the host called (fmi3SetFloat64). The FMI 3.0 headers are the standard's (include/,
+ * one the host called (fmi3SetFloat64), and what else names FMI 2.0 (functions, arguments,
+ * attributes, states) in FMI 3.0's words (FMI3_WORDS). The FMI 3.0 headers are the standard's (include/,
  * with their licence).
  */
 #include <ctype.h>
@@ -51,6 +54,56 @@ static fmi3Status status3(fmi2Status s)
     }
 }
 
+/* What the FMI 2.0 layer's messages say in FMI 2.0's words, in FMI 3.0's: its functions,
+ * arguments, attributes and states (the function called through, at a message's start, is
+ * relay's renaming) */
+static const char *const FMI3_WORDS[][2] = {
+    {"fmi2Instantiate with fmi2ModelExchange", "fmi3InstantiateModelExchange"},
+    {"fmi2Instantiate with fmi2CoSimulation", "fmi3InstantiateCoSimulation"},
+    {"fmi2GetFMUstate or fmi2DeSerializeFMUstate", "fmi3GetFMUState or fmi3DeserializeFMUState"},
+    {"fmi2SerializedFMUstateSize", "fmi3SerializedFMUStateSize"},
+    {"fmi2DeSerializeFMUstate", "fmi3DeserializeFMUState"}, /* a model's own check */
+    {"(numberOfContinuousStates)", "(fmi3GetNumberOfContinuousStates)"},
+    {"(numberOfEventIndicators 0)", "(no <EventIndicator>)"},
+    {": nx is ", ": nContinuousStates is "},
+    {": ni is ", ": nEventIndicators is "},
+    {": x is NULL", ": continuousStates is NULL"},
+    {": x_nominal is NULL", ": nominals is NULL"},
+    {": vUnknown_ref is NULL", ": unknowns is NULL"},
+    {": vKnown_ref is NULL", ": knowns is NULL"},
+    {"dvKnown[", "seed["},
+    {"providesDirectionalDerivative is", "providesDirectionalDerivatives is"},
+    {"'step complete'", "'step mode'"},
+    {"'step failed'", "'step mode after a discarded step'"},
+};
+
+/* text with FMI3_WORDS replaced (malloc'ed; NULL: out of memory) */
+static char *in_fmi3_words(const char *text)
+{
+    size_t n = strlen(text) + 1;
+    char *out = malloc(n);
+    if (out) memcpy(out, text, n);
+    for (size_t w = 0; out && w < sizeof FMI3_WORDS / sizeof FMI3_WORDS[0]; w++) {
+        const char *from = FMI3_WORDS[w][0], *to = FMI3_WORDS[w][1];
+        size_t nf = strlen(from), nt = strlen(to);
+        for (char *at = strstr(out, from); at; at = strstr(at, from)) {
+            size_t before = (size_t)(at - out), after = strlen(at + nf);
+            char *grown = malloc(before + nt + after + 1);
+            if (!grown) {
+                free(out);
+                return NULL;
+            }
+            memcpy(grown, out, before);
+            memcpy(grown + before, to, nt);
+            memcpy(grown + before + nt, at + nf, after + 1);
+            free(out);
+            out = grown;
+            at = out + before + nt;
+        }
+    }
+    return out;
+}
+
 /* the layer's logger: its message is plain text already (host_text.h: no bare '%') */
 static void relay(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Status status,
                   fmi2String category, fmi2String message, ...)
@@ -59,17 +112,18 @@ static void relay(fmi2ComponentEnvironment env, fmi2String instanceName, fmi2Sta
     Front *f = env;
     if (!f || !f->log || !message) return;
     size_t n2 = f->fn2 ? strlen(f->fn2) : 0;
-    if (n2 && strncmp(message, f->fn2, n2) == 0 && !isalnum((unsigned char)message[n2])) {
-        size_t size = strlen(f->fn3) + strlen(message + n2) + 1;
-        char *text = malloc(size);
-        if (text) {
-            snprintf(text, size, "%s%s", f->fn3, message + n2);
-            f->log(f->env, status3(status), category, text);
-            free(text);
-            return;
-        }
+    int renamed = n2 && strncmp(message, f->fn2, n2) == 0 &&
+                  !isalnum((unsigned char)message[n2]);
+    size_t size = (renamed ? strlen(f->fn3) : 0) + strlen(message + (renamed ? n2 : 0)) + 1;
+    char *text = malloc(size), *words = NULL;
+    if (text) {
+        snprintf(text, size, "%s%s", renamed ? f->fn3 : "", message + (renamed ? n2 : 0));
+        words = in_fmi3_words(text);
     }
-    f->log(f->env, status3(status), category, message);
+    /* out of memory: the layer's own words rather than none */
+    f->log(f->env, status3(status), category, words ? words : message);
+    free(words);
+    free(text);
 }
 
 /* a message before (or without) a layer instance: through the same text rules */
@@ -125,25 +179,14 @@ static char *path_to_uri(const char *path)
     return uri;
 }
 
-fmi3Instance fmi3InstantiateCoSimulation(
-    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
-    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
-    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
-    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
-    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate)
+/* An instance of either interface: the token and resource path checked here (FMI 3.0's),
+ * the rest (the interface this FMU has, the model) by fmi2Instantiate */
+static fmi3Instance instantiate(const char *fn, fmi2Type type, fmi3String instanceName,
+                                fmi3String instantiationToken, fmi3String resourcePath,
+                                fmi3Boolean visible, fmi3Boolean loggingOn,
+                                fmi3InstanceEnvironment instanceEnvironment,
+                                fmi3LogMessageCallback logMessage)
 {
-    (void)earlyReturnAllowed; /* no step returns early here: allowed or not, nothing changes */
-    (void)requiredIntermediateVariables;
-    (void)intermediateUpdate;
-    const char *fn = "fmi3InstantiateCoSimulation";
-    const char *problem = NULL;
-    if (eventModeUsed) problem = "this FMU has no event mode (hasEventMode=\"false\")";
-    else if (nRequiredIntermediateVariables)
-        problem = "this FMU provides no intermediate update";
-    if (problem) {
-        say(instanceEnvironment, logMessage, "%s: %s", fn, problem);
-        return NULL;
-    }
     if (!instantiationToken || strcmp(instantiationToken, fmi3_model.instantiationToken)) {
         say(instanceEnvironment, logMessage, "%s: instantiationToken %s is not this FMU's %s: "
             "the modelDescription.xml read is not the one this binary was built with", fn,
@@ -169,14 +212,37 @@ fmi3Instance fmi3InstantiateCoSimulation(
     f->fn2 = "fmi2Instantiate";
     f->fn3 = fn;
     const fmi2CallbackFunctions callbacks = {relay, calloc, free, NULL, f};
-    f->c = fmi2Instantiate(instanceName, fmi2CoSimulation, fmi3_model.fmi2Guid, uri,
-                           &callbacks, visible, loggingOn);
+    f->c = fmi2Instantiate(instanceName, type, fmi3_model.fmi2Guid, uri, &callbacks, visible,
+                           loggingOn);
     free(uri);
     if (!f->c) {
         free(f);
         return NULL;
     }
     return f;
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
+    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
+    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate)
+{
+    (void)earlyReturnAllowed; /* no step returns early here: allowed or not, nothing changes */
+    (void)requiredIntermediateVariables;
+    (void)intermediateUpdate;
+    const char *fn = "fmi3InstantiateCoSimulation";
+    const char *problem = NULL;
+    if (eventModeUsed) problem = "this FMU has no event mode (hasEventMode=\"false\")";
+    else if (nRequiredIntermediateVariables)
+        problem = "this FMU provides no intermediate update";
+    if (problem) {
+        say(instanceEnvironment, logMessage, "%s: %s", fn, problem);
+        return NULL;
+    }
+    return instantiate(fn, fmi2CoSimulation, instanceName, instantiationToken, resourcePath,
+                       visible, loggingOn, instanceEnvironment, logMessage);
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
@@ -186,11 +252,9 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName,
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage)
 {
-    (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible;
-    (void)loggingOn;
-    say(instanceEnvironment, logMessage,
-        "fmi3InstantiateModelExchange: this FMU supports Co-Simulation only");
-    return NULL;
+    return instantiate("fmi3InstantiateModelExchange", fmi2ModelExchange, instanceName,
+                       instantiationToken, resourcePath, visible, loggingOn,
+                       instanceEnvironment, logMessage);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(
@@ -274,9 +338,9 @@ static const char *type_name(Fmi3Type t)
 /* The FMI 2.0 value references of the elements of vr[] (into `stack`, or malloc'ed beyond
  * STACK_ELEMENTS: free *out when it is not `stack`), time's elements left out (*nTime of
  * them): 0 after logging the first value reference that is not of `want` (of the function
- * `fn` of type `what`), or when the elements are not nValues. */
+ * `fn` of type `what`), or when the elements are not nValues (the argument `count`). */
 static int elements(Front *f, const char *fn, const char *what, Fmi3Type want, int setting,
-                    const fmi3ValueReference vr[], size_t nvr, size_t nValues,
+                    const fmi3ValueReference vr[], size_t nvr, const char *count, size_t nValues,
                     fmi2ValueReference stack[], fmi2ValueReference **out, size_t *n,
                     size_t *nTime)
 {
@@ -305,7 +369,7 @@ static int elements(Front *f, const char *fn, const char *what, Fmi3Type want, i
         total += v->size;
     }
     if (total != nValues) {
-        ERROR(f, "%s: nValues is %zu, but the %zu value references have %zu values", fn,
+        ERROR(f, "%s: %s is %zu, but the %zu value references have %zu values", fn, count,
               nValues, nvr, total);
         return 0;
     }
@@ -339,7 +403,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     fmi2ValueReference stack[STACK_ELEMENTS], *e;
     size_t n, nTime;
     if (!values && nValues) { ERROR(f, "fmi3GetFloat64: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3GetFloat64", "Float64", FMI3_FLOAT64, 0, vr, nvr, nValues, stack,
+    if (!elements(f, "fmi3GetFloat64", "Float64", FMI3_FLOAT64, 0, vr, nvr, "nValues", nValues, stack,
                   &e, &n, &nTime))
         return fmi3Error;
     if (!nTime) {
@@ -372,7 +436,7 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     fmi2ValueReference stack[STACK_ELEMENTS], *e;
     size_t n, nTime;
     if (!values && nValues) { ERROR(f, "fmi3SetFloat64: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3SetFloat64", "Float64", FMI3_FLOAT64, 1, vr, nvr, nValues, stack,
+    if (!elements(f, "fmi3SetFloat64", "Float64", FMI3_FLOAT64, 1, vr, nvr, "nValues", nValues, stack,
                   &e, &n, &nTime))
         return fmi3Error;
     fmi2Status s = fmi2SetReal(f->c, e, n, values);
@@ -387,7 +451,7 @@ fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
     fmi2ValueReference stack[STACK_ELEMENTS], *e;
     size_t n, nTime;
     if (!values && nValues) { ERROR(f, "fmi3GetInt32: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3GetInt32", "Int32", FMI3_INT32, 0, vr, nvr, nValues, stack, &e, &n,
+    if (!elements(f, "fmi3GetInt32", "Int32", FMI3_INT32, 0, vr, nvr, "nValues", nValues, stack, &e, &n,
                   &nTime))
         return fmi3Error;
     fmi2Status s = fmi2GetInteger(f->c, e, n, (fmi2Integer *)values);
@@ -402,7 +466,7 @@ fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], si
     fmi2ValueReference stack[STACK_ELEMENTS], *e;
     size_t n, nTime;
     if (!values && nValues) { ERROR(f, "fmi3SetInt32: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3SetInt32", "Int32", FMI3_INT32, 1, vr, nvr, nValues, stack, &e, &n,
+    if (!elements(f, "fmi3SetInt32", "Int32", FMI3_INT32, 1, vr, nvr, "nValues", nValues, stack, &e, &n,
                   &nTime))
         return fmi3Error;
     fmi2Status s = fmi2SetInteger(f->c, e, n, (const fmi2Integer *)values);
@@ -419,7 +483,7 @@ fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference vr[], si
     size_t n, nTime;
     if (!values && nValues) { ERROR(f, "fmi3GetInt64: values is NULL"); return fmi3Error; }
     if (!elements(f, "fmi3GetInt64", "Int64 (an Enumeration)", FMI3_ENUMERATION, 0, vr, nvr,
-                  nValues, stack, &e, &n, &nTime))
+                  "nValues", nValues, stack, &e, &n, &nTime))
         return fmi3Error;
     fmi2Integer *got = malloc((n ? n : 1) * sizeof *got);
     fmi2Status s = got ? fmi2GetInteger(f->c, e, n, got) : fmi2Error;
@@ -439,7 +503,7 @@ fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference vr[], si
     size_t n, nTime;
     if (!values && nValues) { ERROR(f, "fmi3SetInt64: values is NULL"); return fmi3Error; }
     if (!elements(f, "fmi3SetInt64", "Int64 (an Enumeration)", FMI3_ENUMERATION, 1, vr, nvr,
-                  nValues, stack, &e, &n, &nTime))
+                  "nValues", nValues, stack, &e, &n, &nTime))
         return fmi3Error;
     fmi2Integer *narrow = malloc((n ? n : 1) * sizeof *narrow);
     fmi2Status s = fmi2Error;
@@ -471,7 +535,7 @@ fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], s
     fmi2ValueReference stack[STACK_ELEMENTS], *e;
     size_t n, nTime;
     if (!values && nValues) { ERROR(f, "fmi3GetString: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3GetString", "String", FMI3_STRING, 0, vr, nvr, nValues, stack, &e,
+    if (!elements(f, "fmi3GetString", "String", FMI3_STRING, 0, vr, nvr, "nValues", nValues, stack, &e,
                   &n, &nTime))
         return fmi3Error;
     fmi2Status s = fmi2GetString(f->c, e, n, values);
@@ -486,7 +550,7 @@ fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], s
     fmi2ValueReference stack[STACK_ELEMENTS], *e;
     size_t n, nTime;
     if (!values && nValues) { ERROR(f, "fmi3SetString: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3SetString", "String", FMI3_STRING, 1, vr, nvr, nValues, stack, &e,
+    if (!elements(f, "fmi3SetString", "String", FMI3_STRING, 1, vr, nvr, "nValues", nValues, stack, &e,
                   &n, &nTime))
         return fmi3Error;
     fmi2Status s = fmi2SetString(f->c, e, n, values);
@@ -591,8 +655,8 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     return status3(s);
 }
 
-/* What these FMUs do not have (hasEventMode="false", maxOutputDerivativeOrder="0", no
- * directional derivatives, no structural parameters, Co-Simulation only). */
+/* What these FMUs do not have (hasEventMode="false" in Co-Simulation,
+ * maxOutputDerivativeOrder="0", no structural parameters, no clocks). */
 static fmi3Status unsupported(fmi3Instance instance, const char *fn, const char *why)
 {
     ENTER(instance, NULL, fn);
@@ -600,18 +664,25 @@ static fmi3Status unsupported(fmi3Instance instance, const char *fn, const char 
     return fmi3Error;
 }
 
-#define NO_EVENT_MODE "this FMU has no event mode"
-#define CS_ONLY "this FMU supports Co-Simulation only"
+#define NO_EVENT_MODE "this FMU has no event mode in Co-Simulation (hasEventMode=\"false\")"
 
+static int model_exchange(Front *f) { return fmi_model_exchange(INST(f)); }
+
+/* Event mode is Model Exchange's here: a Co-Simulation instance has none */
 fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
-    return unsupported(instance, "fmi3EnterEventMode", NO_EVENT_MODE);
+    ENTER(instance, "fmi2EnterEventMode", "fmi3EnterEventMode");
+    if (!model_exchange(f)) return unsupported(instance, f->fn3, NO_EVENT_MODE);
+    return status3(fmi2EnterEventMode(f->c));
 }
 
 fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 {
-    return unsupported(instance, "fmi3EnterStepMode",
-                       NO_EVENT_MODE ": it is in step mode from fmi3ExitInitializationMode on");
+    ENTER(instance, NULL, "fmi3EnterStepMode");
+    return unsupported(instance, f->fn3, model_exchange(f)
+        ? "this instance was made for Model Exchange (fmi3InstantiateModelExchange): it has "
+          "no step mode"
+        : NO_EVENT_MODE ": it is in step mode from fmi3ExitInitializationMode on");
 }
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[],
@@ -625,9 +696,12 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueRefere
 
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
 {
-    return unsupported(instance, "fmi3EvaluateDiscreteStates", NO_EVENT_MODE);
+    return unsupported(instance, "fmi3EvaluateDiscreteStates",
+                       "providesEvaluateDiscreteStates is false");
 }
 
+/* fmi2NewDiscreteStates' event information in FMI 3.0's out-arguments (the same facts:
+ * discreteStatesNeedUpdate is FMI 2.0's newDiscreteStatesNeeded) */
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
                                     fmi3Boolean *terminateSimulation,
                                     fmi3Boolean *nominalsOfContinuousStatesChanged,
@@ -635,10 +709,26 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime)
 {
-    (void)discreteStatesNeedUpdate, (void)terminateSimulation;
-    (void)nominalsOfContinuousStatesChanged, (void)valuesOfContinuousStatesChanged;
-    (void)nextEventTimeDefined, (void)nextEventTime;
-    return unsupported(instance, "fmi3UpdateDiscreteStates", NO_EVENT_MODE);
+    ENTER(instance, "fmi2NewDiscreteStates", "fmi3UpdateDiscreteStates");
+    if (!model_exchange(f)) return unsupported(instance, f->fn3, NO_EVENT_MODE);
+    if (!discreteStatesNeedUpdate || !terminateSimulation ||
+        !nominalsOfContinuousStatesChanged || !valuesOfContinuousStatesChanged ||
+        !nextEventTimeDefined || !nextEventTime) {
+        ERROR(f, "fmi3UpdateDiscreteStates: discreteStatesNeedUpdate, terminateSimulation, "
+                 "nominalsOfContinuousStatesChanged, valuesOfContinuousStatesChanged, "
+                 "nextEventTimeDefined and nextEventTime must point to the host's variables");
+        return fmi3Error;
+    }
+    fmi2EventInfo e;
+    fmi2Status s = fmi2NewDiscreteStates(f->c, &e);
+    if (s > fmi2Warning) return status3(s);
+    *discreteStatesNeedUpdate = e.newDiscreteStatesNeeded == fmi2True;
+    *terminateSimulation = e.terminateSimulation == fmi2True;
+    *nominalsOfContinuousStatesChanged = e.nominalsOfContinuousStatesChanged == fmi2True;
+    *valuesOfContinuousStatesChanged = e.valuesOfContinuousStatesChanged == fmi2True;
+    *nextEventTimeDefined = e.nextEventTimeDefined == fmi2True;
+    *nextEventTime = e.nextEventTime;
+    return status3(s);
 }
 
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance)
@@ -679,22 +769,97 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
     fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,            \
         const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],          \
         size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity
-#define UNUSED_DERIVATIVE_ARGS                                                                \
-    (void)unknowns, (void)nUnknowns, (void)knowns, (void)nKnowns, (void)seed, (void)nSeed,    \
-        (void)sensitivity, (void)nSensitivity
 
-fmi3Status fmi3GetDirectionalDerivative(DERIVATIVE_ARGS)
+/* The FMI 2.0 elements of a derivative's unknowns and knowns (the Float64 variables named;
+ * time is neither) into *u / *k (malloc'ed, or NULL: fmi3Error logged); nU / nK of them
+ * must be nUnknownElements / nKnownElements (the arguments named so). */
+static int derivative_elements(Front *f, const fmi3ValueReference unknowns[],
+                               size_t nUnknowns, const char *uCount, size_t nUElements,
+                               const fmi3ValueReference knowns[], size_t nKnowns,
+                               const char *kCount, size_t nKElements, fmi2ValueReference **u,
+                               fmi2ValueReference **k)
 {
-    UNUSED_DERIVATIVE_ARGS;
-    return unsupported(instance, "fmi3GetDirectionalDerivative",
-                       "no directional derivatives (providesDirectionalDerivatives=\"false\")");
+    fmi2ValueReference su[STACK_ELEMENTS], sk[STACK_ELEMENTS], *eu = NULL, *ek = NULL;
+    size_t nu, nk, tu = 0, tk = 0;
+    *u = *k = NULL;
+    int ok = elements(f, f->fn3, "Float64", FMI3_FLOAT64, 0, unknowns, nUnknowns, uCount,
+                      nUElements, su, &eu, &nu, &tu);
+    ok = ok && elements(f, f->fn3, "Float64", FMI3_FLOAT64, 0, knowns, nKnowns, kCount,
+                        nKElements, sk, &ek, &nk, &tk);
+    if (ok && (tu || tk))
+        ERROR(f, "%s: time (value reference 0) is the independent variable: no unknown or "
+                 "known of a derivative", f->fn3);
+    ok = ok && !tu && !tk;
+    /* copies the caller owns (the elements' own may be on this stack) */
+    if (ok) {
+        *u = malloc((nu ? nu : 1) * sizeof **u);
+        *k = malloc((nk ? nk : 1) * sizeof **k);
+        if (!*u || !*k) {
+            ERROR(f, "%s: out of memory", f->fn3);
+            ok = 0;
+        } else {
+            memcpy(*u, eu, nu * sizeof **u);
+            memcpy(*k, ek, nk * sizeof **k);
+        }
+    }
+    if (eu) RELEASE(eu, su);
+    if (ek) RELEASE(ek, sk);
+    if (!ok) {
+        free(*u);
+        free(*k);
+        *u = *k = NULL;
+    }
+    return ok;
 }
 
+/* The FMI 2.0 layer's central differences (its rules: Model Exchange only, states and
+ * inputs as knowns), over the arrays' elements */
+fmi3Status fmi3GetDirectionalDerivative(DERIVATIVE_ARGS)
+{
+    ENTER(instance, "fmi2GetDirectionalDerivative", "fmi3GetDirectionalDerivative");
+    fmi2ValueReference *u, *k;
+    if ((nSeed && !seed) || (nSensitivity && !sensitivity)) {
+        ERROR(f, "fmi3GetDirectionalDerivative: seed or sensitivity is NULL");
+        return fmi3Error;
+    }
+    if (!derivative_elements(f, unknowns, nUnknowns, "nSensitivity", nSensitivity, knowns,
+                             nKnowns, "nSeed", nSeed, &u, &k))
+        return fmi3Error;
+    fmi2Status s = fmi2GetDirectionalDerivative(f->c, u, nSensitivity, k, nSeed, seed,
+                                                sensitivity);
+    free(u);
+    free(k);
+    return status3(s);
+}
+
+/* seed^T J: one directional derivative a known element (the unit direction), each column
+ * weighted by the seed */
 fmi3Status fmi3GetAdjointDerivative(DERIVATIVE_ARGS)
 {
-    UNUSED_DERIVATIVE_ARGS;
-    return unsupported(instance, "fmi3GetAdjointDerivative",
-                       "no adjoint derivatives (providesAdjointDerivatives=\"false\")");
+    ENTER(instance, "fmi2GetDirectionalDerivative", "fmi3GetAdjointDerivative");
+    fmi2ValueReference *u, *k;
+    if ((nSeed && !seed) || (nSensitivity && !sensitivity)) {
+        ERROR(f, "fmi3GetAdjointDerivative: seed or sensitivity is NULL");
+        return fmi3Error;
+    }
+    if (!derivative_elements(f, unknowns, nUnknowns, "nSeed", nSeed, knowns, nKnowns,
+                             "nSensitivity", nSensitivity, &u, &k))
+        return fmi3Error;
+    double *column = malloc((nSeed ? nSeed : 1) * sizeof *column);
+    const double one = 1.0;
+    fmi2Status s = column ? fmi2OK : fmi2Error;
+    if (!column) ERROR(f, "fmi3GetAdjointDerivative: out of memory");
+    for (size_t j = 0; s <= fmi2Warning && j < nSensitivity; j++) {
+        fmi2Status d = fmi2GetDirectionalDerivative(f->c, u, nSeed, &k[j], 1, &one, column);
+        if (d > s) s = d;
+        double sum = 0.0;
+        for (size_t i = 0; i < nSeed; i++) sum += seed[i] * column[i];
+        if (d <= fmi2Warning) sensitivity[j] = sum;
+    }
+    free(column);
+    free(u);
+    free(k);
+    return status3(s);
 }
 
 /* clocks: none */
@@ -764,13 +929,15 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference 
                                       fmi3Float64 activationTime)
 {
     (void)clockReference, (void)activationTime;
-    return unsupported(instance, "fmi3ActivateModelPartition", CS_ONLY);
+    return unsupported(instance, "fmi3ActivateModelPartition",
+                       "this FMU has no Scheduled Execution");
 }
 
-/* Model Exchange: none (fmi3InstantiateModelExchange makes no instance) */
+/* Model Exchange: the layer's functions and rules (a Co-Simulation instance refused there) */
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
 {
-    return unsupported(instance, "fmi3EnterContinuousTimeMode", CS_ONLY);
+    ENTER(instance, "fmi2EnterContinuousTimeMode", "fmi3EnterContinuousTimeMode");
+    return status3(fmi2EnterContinuousTimeMode(f->c));
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
@@ -778,38 +945,82 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation)
 {
-    (void)noSetFMUStatePriorToCurrentPoint, (void)enterEventMode, (void)terminateSimulation;
-    return unsupported(instance, "fmi3CompletedIntegratorStep", CS_ONLY);
+    ENTER(instance, "fmi2CompletedIntegratorStep", "fmi3CompletedIntegratorStep");
+    fmi2Boolean event = fmi2False, terminate = fmi2False;
+    fmi2Status s = fmi2CompletedIntegratorStep(
+        f->c, noSetFMUStatePriorToCurrentPoint ? fmi2True : fmi2False,
+        enterEventMode ? &event : NULL, terminateSimulation ? &terminate : NULL);
+    if (s <= fmi2Warning) {
+        *enterEventMode = event == fmi2True;
+        *terminateSimulation = terminate == fmi2True;
+    }
+    return status3(s);
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
 {
-    (void)time;
-    return unsupported(instance, "fmi3SetTime", CS_ONLY);
+    ENTER(instance, "fmi2SetTime", "fmi3SetTime");
+    return status3(fmi2SetTime(f->c, time));
 }
 
-#define STATES_FN(Name, Const)                                                                \
-    fmi3Status fmi3##Name(fmi3Instance instance, Const fmi3Float64 x[], size_t n)            \
-    {                                                                                         \
-        (void)x, (void)n;                                                                     \
-        return unsupported(instance, "fmi3" #Name, CS_ONLY);                                  \
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 x[], size_t n)
+{
+    ENTER(instance, "fmi2SetContinuousStates", "fmi3SetContinuousStates");
+    return status3(fmi2SetContinuousStates(f->c, x, n));
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_t n)
+{
+    ENTER(instance, "fmi2GetContinuousStates", "fmi3GetContinuousStates");
+    return status3(fmi2GetContinuousStates(f->c, x, n));
+}
+
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 dx[], size_t n)
+{
+    ENTER(instance, "fmi2GetDerivatives", "fmi3GetContinuousStateDerivatives");
+    return status3(fmi2GetDerivatives(f->c, dx, n));
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_t n)
+{
+    ENTER(instance, "fmi2GetNominalsOfContinuousStates", "fmi3GetNominalsOfContinuousStates");
+    return status3(fmi2GetNominalsOfContinuousStates(f->c, x, n));
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 z[], size_t n)
+{
+    ENTER(instance, "fmi2GetEventIndicators", "fmi3GetEventIndicators");
+    return status3(fmi2GetEventIndicators(f->c, z, n));
+}
+
+/* The counts of the model description (no structural parameter changes them), for a Model
+ * Exchange instance alone ("Not allowed in Co-Simulation") */
+static fmi3Status count(fmi3Instance instance, const char *fn, size_t *out, size_t n)
+{
+    ENTER(instance, NULL, fn);
+    if (!model_exchange(f)) {
+        ERROR(f, "%s: this instance was made for Co-Simulation (fmi3InstantiateCoSimulation): "
+                 "Model Exchange functions are refused", fn);
+        return fmi3Error;
     }
-STATES_FN(SetContinuousStates, const)
-STATES_FN(GetContinuousStateDerivatives, )
-STATES_FN(GetEventIndicators, )
-STATES_FN(GetContinuousStates, )
-STATES_FN(GetNominalsOfContinuousStates, )
+    if (!out) {
+        ERROR(f, "%s: the count's pointer is NULL", fn);
+        return fmi3Error;
+    }
+    *out = n;
+    return fmi3OK;
+}
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
 {
-    (void)nEventIndicators;
-    return unsupported(instance, "fmi3GetNumberOfEventIndicators", CS_ONLY);
+    /* no state events: no <EventIndicator> */
+    return count(instance, "fmi3GetNumberOfEventIndicators", nEventIndicators, 0);
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
 {
-    (void)nContinuousStates;
-    return unsupported(instance, "fmi3GetNumberOfContinuousStates", CS_ONLY);
+    return count(instance, "fmi3GetNumberOfContinuousStates", nContinuousStates,
+                 fmi3_model.nContinuousStates);
 }
 
 /* ------------------------------------------------------------------------------------------ */

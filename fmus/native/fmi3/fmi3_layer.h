@@ -1,5 +1,6 @@
 /*
- * The FMI 3.0 Co-Simulation front end (fmi3_layer.c): the fmi3* functions as a thin
+ * The FMI 3.0 front end (fmi3_layer.c; Co-Simulation, and Model Exchange where the model has
+ * it): the fmi3* functions as a thin
  * translation onto the project's one FMI layer (fmus/native/fmi2/fmi2_layer.h), which keeps
  * every FMI rule: the state machine, the access and range checks, the FMU state format, the
  * messages, the files named by a parameter. The same model files run under both; in an FMI
@@ -10,8 +11,9 @@
  * variable of any type (an array's one value reference stands for its elements, which are
  * consecutive FMI 2.0 value references), Float64 / Int32 / Enumeration (through Int64) /
  * String access, the instantiationToken, a resource path instead of a URI, the logger's
- * signature, fmi3DoStep's out-arguments. The table of the model's value references is
- * generated from its Var records (fmus/fmi3_description.py, <Model>_fmi3_variables.c).
+ * signature, fmi3DoStep's and fmi3UpdateDiscreteStates' out-arguments. The table of the
+ * model's value references is generated from its Var records (fmus/fmi3_description.py,
+ * <Model>_fmi3_variables.c).
  */
 #ifndef AFCAFL_FMI3_LAYER_H
 #define AFCAFL_FMI3_LAYER_H
@@ -40,6 +42,8 @@ typedef struct {
     const char *fmi2Guid;           /* what the model's hooks were generated with */
     const Fmi3Variable *variables;  /* by FMI 3.0 value reference */
     size_t nVariables;
+    size_t nContinuousStates;       /* Model Exchange: its <ContinuousStateDerivative>s'
+                                       elements (0: Co-Simulation only) */
 } Fmi3Model;
 
 /* the model's table, generated beside it (<Model>_fmi3_variables.c) */
