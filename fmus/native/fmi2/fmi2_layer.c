@@ -135,6 +135,7 @@ double fmi_time(const FmiInstance *c) { return c->time; }
 const char *fmi_instance_name(const FmiInstance *c) { return c->instanceName; }
 const char *fmi_guid(const FmiInstance *c) { return c->guid; }
 int fmi_in_initialization(const FmiInstance *c) { return c->state == ST_INIT; }
+int fmi_initialized(const FmiInstance *c) { return !(c->state & (ST_INSTANTIATED | ST_INIT)); }
 int fmi_model_exchange(const FmiInstance *c) { return c->me; }
 
 /* ------------------------------------------------------------------------------------------ */

@@ -216,6 +216,9 @@ int fmi_read_file(const char *path, size_t max_bytes, char **text, size_t *len, 
 const char *fmi_guid(const FmiInstance *inst);
 /* 1 in initialization mode (a refresh must re-validate the parameters) */
 int fmi_in_initialization(const FmiInstance *inst);
+/* 1 once initialization mode was exited (not instantiated, not in initialization mode: what
+ * an FMU state restored or fmi2Reset made of the instance included) */
+int fmi_initialized(const FmiInstance *inst);
 /* 1 when the instance was made for Model Exchange (known from instantiate on) */
 int fmi_model_exchange(const FmiInstance *inst);
 
