@@ -12,7 +12,9 @@ From a model class (fmus/model.py's ``FmuModel``) this module writes
     order and the states among the knowns of the outputs, as in FMI 2.0;
   - ``buildDescription.xml`` (``build_description``: FMI 3.0's list of the C sources);
   - the C table of the FMI 3.0 front end (``c_table``, fmus/native/fmi3/fmi3_layer.h): each
-    FMI 3.0 value reference as the FMI 2.0 layer's type and element value references.
+    FMI 3.0 value reference as the FMI 2.0 layer's type and element value references, and
+    the ModelStructure's dependencies (``structure``, the lists the description writes) that
+    fmi3GetVariableDependencies answers.
 
 FMI 3.0 value references: 0 is ``time`` (the independent variable FMI 3.0 asks for), then
 one per ``Var`` in declaration order from 1, whatever its type (FMI 3.0 numbers all types
@@ -23,7 +25,7 @@ from __future__ import annotations
 
 import datetime
 from dataclasses import dataclass
-from typing import Dict, List, Sequence
+from typing import Dict, List, Sequence, Tuple
 from xml.etree.ElementTree import Element, SubElement
 
 from fmus.variables import REAL_TYPES, UNITS, Var
@@ -104,7 +106,7 @@ def model_description(cls, generation_tool: str) -> Element:
                 "stepSize": _fmt(float(step))})
     vars_ = variables(cls)
     _model_variables(root, vars_, _derivatives(vars_, me))
-    _model_structure(root, vars_, me)
+    _model_structure(root, cls)
     return root
 
 
@@ -183,35 +185,57 @@ def _model_variables(root: Element, vars_: Sequence[Fmi3Variable],
             SubElement(el, "Dimension", {"start": str(v.size)})
 
 
-def _model_structure(root: Element, vars_: Sequence[Fmi3Variable], me=None) -> None:
+@dataclass(frozen=True)
+class Structure:
+    """The ModelStructure as value references, each unknown's knowns by value reference (FMI
+    3.0 names an array by its one value reference): what modelDescription.xml writes and the
+    front end's fmi3GetVariableDependencies answers (the same lists, from here)."""
+
+    outputs: Tuple[Tuple[int, Tuple[int, ...]], ...]
+    derivatives: Tuple[Tuple[int, Tuple[int, ...]], ...]  # <ContinuousStateDerivative>
+    initial: Tuple[Tuple[int, Tuple[int, ...]], ...]      # <InitialUnknown>
+
+    @property
+    def runtime(self) -> Tuple[Tuple[int, Tuple[int, ...]], ...]:
+        """The unknowns after initialization: the outputs and the state derivatives."""
+        return self.outputs + self.derivatives
+
+
+def structure(cls) -> Structure:
     """Outputs, ContinuousStateDerivatives (Model Exchange) and InitialUnknowns with their
-    dependencies, as whole variables (FMI 3.0 names an array by its one value reference).
-    In Model Exchange the states are knowns of the outputs as the inputs are; the states
-    and derivatives computed at initialization are initial unknowns (as in FMI 2.0)."""
+    dependencies. In Model Exchange the states are knowns of the outputs as the inputs are;
+    the states and derivatives computed at initialization are initial unknowns (as in FMI
+    2.0)."""
+    vars_ = variables(cls)
+    me = getattr(cls, "MODEL_EXCHANGE", None)
     by_name = {f.var.name: f for f in vars_}
 
-    def deps(names: Sequence[str]) -> str:
-        return " ".join(str(i) for i in sorted({by_name[n].vr for n in names}))
+    def deps(names: Sequence[str]) -> Tuple[int, ...]:
+        return tuple(sorted({by_name[n].vr for n in names}))
 
-    structure = SubElement(root, "ModelStructure")
-    for f in vars_:
-        if f.var.causality == "output":
-            knowns = f.var.depends_on + (me.states_of_output(f.var.name) if me else ())
-            SubElement(structure, "Output", {"valueReference": str(f.vr),
-                                             "dependencies": deps(knowns)})
-    me_unknowns = set()
+    outputs = tuple((f.vr, deps(f.var.depends_on + (me.states_of_output(f.var.name)
+                                                    if me else ())))
+                    for f in vars_ if f.var.causality == "output")
+    derivatives, me_unknowns = [], set()
     for state in me.states if me is not None else ():
         f = by_name[me.derivative_of(state)]
-        SubElement(structure, "ContinuousStateDerivative",
-                   {"valueReference": str(f.vr), "dependencies": deps(f.var.depends_on)})
+        derivatives.append((f.vr, deps(f.var.depends_on)))
         me_unknowns |= {state, f.var.name}
-    for f in vars_:
-        v = f.var
-        if v.causality == "output" and v.resolved_initial in ("approx", "calculated") or \
-                v.causality == "calculatedParameter" or \
-                (v.name in me_unknowns and v.resolved_initial != "exact"):
-            SubElement(structure, "InitialUnknown", {"valueReference": str(f.vr),
-                                                     "dependencies": deps(v.init_depends_on)})
+    initial = tuple((f.vr, deps(f.var.init_depends_on)) for f in vars_
+                    if f.var.causality == "output" and f.var.resolved_initial in
+                    ("approx", "calculated") or f.var.causality == "calculatedParameter"
+                    or (f.var.name in me_unknowns and f.var.resolved_initial != "exact"))
+    return Structure(outputs, tuple(derivatives), initial)
+
+
+def _model_structure(root: Element, cls) -> None:
+    s = structure(cls)
+    element = SubElement(root, "ModelStructure")
+    for tag, unknowns in (("Output", s.outputs), ("ContinuousStateDerivative", s.derivatives),
+                          ("InitialUnknown", s.initial)):
+        for vr, on in unknowns:
+            SubElement(element, tag, {"valueReference": str(vr),
+                                      "dependencies": " ".join(map(str, on))})
 
 
 def build_description(model: str, source_files: Sequence[str]) -> Element:
@@ -239,25 +263,43 @@ C_TYPES = {"Float64": "FMI3_FLOAT64", "Int32": "FMI3_INT32", "Enumeration": "FMI
            "String": "FMI3_STRING", "Boolean": "FMI3_BOOLEAN"}
 
 
+def _c_dependencies(name: str, unknowns) -> str:
+    """A table of Fmi3Dependencies (fmi3_layer.h) and its knowns' value references (C has
+    no empty array: an unused zero row where there are none)."""
+    knowns = [vr for _, on in unknowns for vr in on] or [0]
+    rows, at = [], 0
+    for vr, on in unknowns:
+        rows.append(f"    {{{vr}, {len(on)}, {name}_knowns + {at}}},\n")
+        at += len(on)
+    body = "".join(rows) or "    {0, 0, 0},\n"
+    return (f"static const unsigned {name}_knowns[] = {{{', '.join(map(str, knowns))}}};\n"
+            f"static const Fmi3Dependencies {name}[] = {{\n{body}}};\n")
+
+
 def c_table(cls) -> str:
-    """The C source of the model's Fmi3Model (fmi3_layer.h): the tokens and every FMI 3.0
-    value reference's type, FMI 2.0 first element and size, by value reference."""
+    """The C source of the model's Fmi3Model (fmi3_layer.h): the tokens, every FMI 3.0
+    value reference's type, FMI 2.0 first element and size, by value reference, and the
+    ModelStructure's dependencies (``structure``: the modelDescription's lists)."""
     from fmus.standalone import _c_string  # one C string writer for the generated files
     rows = ["    {FMI3_TIME, 0, 1, \"time\"}, /* 0 */\n"]
     for f in variables(cls):
         rows.append(f"    {{{C_TYPES[f.element]}, {f.fmi2_first}, {f.var.size}, "
                     f"{_c_string(f.var.name)}}}, /* {f.vr} */\n")
+    s = structure(cls)
     return (f"/* Generated by fmus/fmi3_description.py from the Var definitions of "
             f"{cls.__module__}.{cls.__name__}:\n * do not edit. The FMI 3.0 value references "
-            f"of the model, as the FMI 2.0 layer's. */\n"
+            f"of the model, as the FMI 2.0 layer's, and its ModelStructure. */\n"
             '#include "fmus/native/fmi3/fmi3_layer.h"\n\n'
             f"static const Fmi3Variable variables[] = {{\n{''.join(rows)}}};\n\n"
+            f"{_c_dependencies('runtime', s.runtime)}\n{_c_dependencies('initial', s.initial)}\n"
             "const Fmi3Model fmi3_model = {\n"
             f"    .instantiationToken = {_c_string(cls.guid_text(FLAVOUR))},\n"
             f"    .fmi2Guid = {_c_string(cls.guid_text(FMI2_FLAVOUR))},\n"
             f"    .variables = variables,\n"
             f"    .nVariables = sizeof variables / sizeof variables[0],\n"
-            f"    .nContinuousStates = {n_states(cls)},\n}};\n")
+            f"    .nContinuousStates = {n_states(cls)},\n"
+            f"    .runtime = runtime,\n    .nRuntime = {len(s.runtime)},\n"
+            f"    .initial = initial,\n    .nInitial = {len(s.initial)},\n}};\n")
 
 
 def n_states(cls) -> int:

@@ -262,3 +262,62 @@ def test_reset_gives_a_new_instance(plant):
     plant.fmu.reset()
     plant.start()
     assert _step(plant, 20) == first
+
+
+# --- fmi3GetVariableDependencies: the ModelStructure's lists --------------------------------
+
+def _dependencies(h, vr):
+    """(count, [(element of dependent, independent, its element, kind)]) by the raw calls
+    (FMPy's getNumberOfVariableDependencies passes a type, not a variable)."""
+    from ctypes import POINTER, byref, c_int, c_size_t, c_uint32, c_void_p
+    lib, inst = h.fmu.dll, c_void_p(h.fmu.component)
+    lib.fmi3GetNumberOfVariableDependencies.argtypes = [c_void_p, c_uint32, POINTER(c_size_t)]
+    lib.fmi3GetVariableDependencies.argtypes = [c_void_p, c_uint32, POINTER(c_size_t),
+                                                POINTER(c_uint32), POINTER(c_size_t),
+                                                POINTER(c_int), c_size_t]
+    n = c_size_t()
+    assert lib.fmi3GetNumberOfVariableDependencies(inst, vr, byref(n)) == 0
+    n = n.value
+    e, ind, ei, kind = (c_size_t * n)(), (c_uint32 * n)(), (c_size_t * n)(), (c_int * n)()
+    assert lib.fmi3GetVariableDependencies(inst, vr, e, ind, ei, kind, n) == 0
+    return n, list(zip(e, ind, ei, kind))
+
+
+def _structure(md, initial):
+    unknowns = md.initialUnknowns if initial else md.outputs + md.derivatives
+    return {u.variable.valueReference: sorted(d.valueReference for d in u.dependencies)
+            for u in unknowns}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_variable_dependencies_are_the_model_descriptions_structure(unzipped, model):
+    h = Host(unzipped, model)
+    checked = 0
+    for initial in (True, False):
+        if not initial:
+            h.start()
+        listed = _structure(h.md, initial)
+        for v in h.md.modelVariables:
+            n, rows = _dependencies(h, v.valueReference)
+            want = listed.get(v.valueReference, [])  # not an unknown of the phase: none
+            assert n == len(want) and [r[1] for r in rows] == want, (v.name, initial)
+            # whole variables (element index 0), all of kind dependent (fmi3Dependent = 5)
+            assert all((r[0], r[2], r[3]) == (0, 0, 5) for r in rows)
+            checked += n
+    assert checked > 0
+    h.fmu.freeInstance()
+
+
+def test_variable_dependencies_refusals(plant):
+    from ctypes import byref, c_size_t, c_void_p
+    lib, inst = plant.fmu.dll, c_void_p(plant.fmu.component)
+    before = len(plant.messages)
+    assert lib.fmi3GetNumberOfVariableDependencies(inst, 999, byref(c_size_t())) == 3
+    assert plant.messages[before:] == [
+        (3, "fmi3GetNumberOfVariableDependencies: no variable has value reference 999")]
+    qdd = plant.vr["qdd"]
+    n, _ = _dependencies(plant, qdd)
+    assert n > 1
+    assert lib.fmi3GetVariableDependencies(inst, qdd, None, None, None, None, n - 1) == 3
+    assert plant.messages[-1] == (3, f"fmi3GetVariableDependencies: nDependencies is {n - 1}, "
+                                     f"but qdd has {n} (fmi3GetNumberOfVariableDependencies)")

@@ -743,13 +743,41 @@ fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance)
                        "parameters");
 }
 
+/* The ModelStructure's dependencies (the generated table: modelDescription.xml's lists),
+ * whole variables (element index 0: all elements, as providesPerElementDependencies is
+ * false), all of kind dependent (no dependenciesKind): before fmi3ExitInitializationMode
+ * the <InitialUnknown>s', from then on the <Output>s' and <ContinuousStateDerivative>s'. A
+ * variable the phase lists as no unknown (an input, a parameter, a state, a known) has
+ * none. */
+static int dependencies(Front *f, const char *fn, fmi3ValueReference vr,
+                        const Fmi3Dependencies **out)
+{
+    if (vr >= fmi3_model.nVariables) {
+        ERROR(f, "%s: no variable has value reference %u", fn, (unsigned)vr);
+        return 0;
+    }
+    int runtime = fmi_initialized(INST(f));
+    const Fmi3Dependencies *table = runtime ? fmi3_model.runtime : fmi3_model.initial;
+    size_t n = runtime ? fmi3_model.nRuntime : fmi3_model.nInitial;
+    *out = NULL;
+    for (size_t i = 0; i < n; i++)
+        if (table[i].vr == vr) *out = &table[i];
+    return 1;
+}
+
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance,
                                                fmi3ValueReference valueReference,
                                                size_t *nDependencies)
 {
-    (void)valueReference, (void)nDependencies;
-    return unsupported(instance, "fmi3GetNumberOfVariableDependencies",
-                       "the dependencies are those of modelDescription.xml's ModelStructure");
+    ENTER(instance, NULL, "fmi3GetNumberOfVariableDependencies");
+    const Fmi3Dependencies *d;
+    if (!nDependencies) {
+        ERROR(f, "%s: nDependencies is NULL", f->fn3);
+        return fmi3Error;
+    }
+    if (!dependencies(f, f->fn3, valueReference, &d)) return fmi3Error;
+    *nDependencies = d ? d->nKnowns : 0;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
@@ -759,10 +787,28 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                                        fmi3DependencyKind dependencyKinds[],
                                        size_t nDependencies)
 {
-    (void)dependent, (void)elementIndicesOfDependent, (void)independents;
-    (void)elementIndicesOfIndependents, (void)dependencyKinds, (void)nDependencies;
-    return unsupported(instance, "fmi3GetVariableDependencies",
-                       "the dependencies are those of modelDescription.xml's ModelStructure");
+    ENTER(instance, NULL, "fmi3GetVariableDependencies");
+    const Fmi3Dependencies *d;
+    if (!dependencies(f, f->fn3, dependent, &d)) return fmi3Error;
+    size_t n = d ? d->nKnowns : 0;
+    if (nDependencies != n) {
+        ERROR(f, "%s: nDependencies is %zu, but %s has %zu (fmi3GetNumberOfVariableDependencies)",
+              f->fn3, nDependencies, fmi3_model.variables[dependent].name, n);
+        return fmi3Error;
+    }
+    if (n && (!elementIndicesOfDependent || !independents || !elementIndicesOfIndependents ||
+              !dependencyKinds)) {
+        ERROR(f, "%s: elementIndicesOfDependent, independents, elementIndicesOfIndependents "
+                 "and dependencyKinds must point to the host's arrays", f->fn3);
+        return fmi3Error;
+    }
+    for (size_t i = 0; i < n; i++) {
+        elementIndicesOfDependent[i] = 0;
+        independents[i] = d->knowns[i];
+        elementIndicesOfIndependents[i] = 0;
+        dependencyKinds[i] = fmi3Dependent;
+    }
+    return fmi3OK;
 }
 
 #define DERIVATIVE_ARGS                                                                       \

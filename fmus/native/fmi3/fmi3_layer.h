@@ -37,6 +37,13 @@ typedef struct {
     const char *name;
 } Fmi3Variable;
 
+/* an unknown of the ModelStructure and its knowns (whole variables, by value reference) */
+typedef struct {
+    unsigned vr;
+    unsigned nKnowns;
+    const unsigned *knowns;
+} Fmi3Dependencies;
+
 typedef struct {
     const char *instantiationToken; /* of the FMI 3.0 modelDescription.xml */
     const char *fmi2Guid;           /* what the model's hooks were generated with */
@@ -44,6 +51,10 @@ typedef struct {
     size_t nVariables;
     size_t nContinuousStates;       /* Model Exchange: its <ContinuousStateDerivative>s'
                                        elements (0: Co-Simulation only) */
+    /* the modelDescription's ModelStructure: after initialization (<Output>,
+     * <ContinuousStateDerivative>) and before (<InitialUnknown>) */
+    const Fmi3Dependencies *runtime, *initial;
+    size_t nRuntime, nInitial;
 } Fmi3Model;
 
 /* the model's table, generated beside it (<Model>_fmi3_variables.c) */
