@@ -37,6 +37,7 @@ from fmus.fmi3_build import FMI3_DIR
 from fmus.standalone import ARM_STATES, STANDALONE_DIR
 from harness.experiment.model_exchange import disturbance_signal, start_values
 from harness.studies.campaign import load_campaign
+from test_fmi3_rules import heard, no_message_in_fmi2_words  # noqa: F401 (autouse fixture)
 
 ME_MODELS = ("ThreeLinkArm", "AfcaflArm")
 DERIVATIVES = [f"der({s})" for s in ARM_STATES]
@@ -215,7 +216,7 @@ class Me:
     def __init__(self, unzipped, model, cs=False, name="me"):
         self.md, folder = unzipped[model]
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.messages = []
+        self.messages = heard([])
         cls = FMU3Slave if cs else FMU3Model
         self.fmu = cls(guid=self.md.guid, unzipDirectory=folder, modelIdentifier=model,
                        instanceName=name)
@@ -325,7 +326,7 @@ def test_the_interfaces_are_kept_apart(unzipped):
     cs.fmu.freeInstance()
     # a Co-Simulation-only FMU refuses Model Exchange, in one line
     md, folder = unzipped["AfcaflController"]
-    messages = []
+    messages = heard([])
     ctl = FMU3Model(guid=md.guid, unzipDirectory=folder, modelIdentifier="AfcaflController",
                     instanceName="ctl")
     cb = fmi3LogMessageCallback(lambda e, s, c, msg: messages.append((s, msg.decode())))
@@ -338,7 +339,7 @@ def test_the_interfaces_are_kept_apart(unzipped):
 
 def test_a_wrong_token_is_refused_in_model_exchange(unzipped):
     md, folder = unzipped["ThreeLinkArm"]
-    messages = []
+    messages = heard([])
     fmu = FMU3Model(guid="{other}", unzipDirectory=folder, modelIdentifier="ThreeLinkArm",
                     instanceName="x")
     with pytest.raises(Exception, match="Failed to instantiate"):

@@ -10,6 +10,7 @@ do not have, the interfaces they do not provide, time as the independent variabl
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 from fmpy import extract, read_model_description
@@ -20,6 +21,29 @@ from fmus.controller_fmu import MODE
 from fmus.fmi3_build import FMI3_DIR
 
 MODELS = ("ThreeLinkArm", "AfcaflController", "Trajectory", "Disturbance", "AfcaflArm")
+
+#: what the FMI 2.0 layer underneath says in FMI 2.0's words: its functions, arguments,
+#: attributes and states, none of which an FMI 3.0 host knows
+FMI2_WORDS = re.compile(r"fmi2|fmuGUID|fmuResourceLocation|numberOf|'step complete'|"
+                        r"'step failed'|\b(nx|ni|dvKnown|vKnown_ref|vUnknown_ref)\b")
+#: every message list of the test running (Host's and the instantiations' without one)
+HEARD: list = []
+
+
+def heard(messages: list) -> list:
+    """``messages`` (a list the FMU's logger appends to) checked after the test."""
+    HEARD.append(messages)
+    return messages
+
+
+@pytest.fixture(autouse=True)
+def no_message_in_fmi2_words():
+    """Every message of every test here, refusals above all, in FMI 3.0's words."""
+    HEARD.clear()
+    yield
+    said = [m[1] if isinstance(m, tuple) else m for messages in HEARD for m in messages]
+    fmi2 = [m for m in said if FMI2_WORDS.search(m)]
+    assert not fmi2, fmi2
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +64,7 @@ class Host:
     def __init__(self, unzipped, model, token=None, **instantiate):
         self.md, folder = unzipped[model]
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.messages = []
+        self.messages = heard([])
         self.fmu = FMU3Slave(guid=token or self.md.guid, unzipDirectory=folder,
                              modelIdentifier=model, instanceName="rules")
         self.fmu.instantiate(logMessage=self._log, **instantiate)
@@ -78,7 +102,7 @@ def controller(unzipped):
 
 
 def _instantiate_messages(unzipped, model, **kwargs):
-    messages = []
+    messages = heard([])
     md, folder = unzipped[model]
     fmu = FMU3Slave(guid=kwargs.pop("token", md.guid), unzipDirectory=folder,
                     modelIdentifier=model, instanceName="x")
@@ -112,7 +136,7 @@ def test_event_mode_is_refused_at_instantiation(unzipped):
 
 def test_model_exchange_is_refused_by_a_co_simulation_only_fmu(unzipped, controller):
     from ctypes import c_void_p
-    messages = []
+    messages = heard([])
     cb = fmi3LogMessageCallback(lambda e, s, c, m: messages.append(m.decode()))
     inst = controller.fmu.fmi3InstantiateModelExchange(
         b"me", controller.md.guid.encode(), b"/tmp/", False, False, c_void_p(), cb)
@@ -254,6 +278,20 @@ def test_a_state_of_another_fmu_is_refused(unzipped):
     assert said.startswith("fmi3DeserializeFMUState:"), said
     a.fmu.freeInstance()
     b.fmu.freeInstance()
+
+
+def test_the_fmi2_words_check_can_fail():
+    """The check sees the FMI 2.0 layer's words (as the messages said them before FMI 3.0's
+    were mapped in the front end)."""
+    for said in ("fmi3DoStep: this instance was made for Model Exchange (fmi2Instantiate "
+                 "with fmi2ModelExchange): its host integrates it",
+                 "fmi3SetFloat64: Kt may not be set in state 'step complete'",
+                 "fmi3GetContinuousStates: nx is 8, but this FMU has 9 continuous states "
+                 "(numberOfContinuousStates)"):
+        assert FMI2_WORDS.search(said), said
+    assert not FMI2_WORDS.search("fmi3GetContinuousStates: nContinuousStates is 8, but "
+                                 "this FMU has 9 continuous states "
+                                 "(fmi3GetNumberOfContinuousStates)")
 
 
 def test_reset_gives_a_new_instance(plant):
