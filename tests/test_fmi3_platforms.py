@@ -9,8 +9,9 @@ aarch64-linux binaries, built with the same flags (-ffp-contract=off) from its s
   FMI 3.0 C host (harness/conformance/native/fmu3_host.c) built for that platform, against
   the same host and inputs on x86_64-linux: every output after each of 1,000 steps within
   1e-12 of that output's range (plant, controller, the sources; the closed loop with its
-  loop solved to 1e-12, within 1e-10). The C libraries' sin / cos may differ in the last
-  bit; that is what the tolerance is for.
+  loop solved to 1e-12, within 1e-10); and the same on the Model Exchange side of
+  ThreeLinkArm and AfcaflArm (the host's explicit Euler steps and the time events). The C
+  libraries' sin / cos may differ in the last bit; that is what the tolerance is for.
 
 The emulated runs skip where wine or qemu-user is missing, except in CI (CI=true), where
 `.ci/run` installs them and a missing one fails them.
@@ -53,7 +54,9 @@ def fmi3_functions() -> frozenset:
 def test_the_standard_header_declares_what_we_expect():
     functions = fmi3_functions()
     assert {"fmi3DoStep", "fmi3InstantiateCoSimulation", "fmi3GetFloat64",
-            "fmi3SerializeFMUState", "fmi3ActivateModelPartition"} <= functions
+            "fmi3SerializeFMUState", "fmi3ActivateModelPartition",
+            "fmi3InstantiateModelExchange", "fmi3GetContinuousStateDerivatives",
+            "fmi3UpdateDiscreteStates", "fmi3GetAdjointDerivative"} <= functions
     assert len(functions) == 75  # every interface's: an FMU exports them all
 
 
@@ -174,7 +177,7 @@ CASES = ([("ThreeLinkArm", {}, 1e-12)]
 STEP_OF = {"AfcaflArm": 1e-4}
 
 
-def compare(host_exes, extracted, platform, model, settings, steps=1000):
+def compare(host_exes, extracted, platform, model, settings, steps=1000, interface="cs"):
     """(relative difference, bit-identical) of ``platform``'s run against x86_64-linux's."""
     md = _md(model)
     h = STEP_OF.get(model, 1e-3)
@@ -182,7 +185,7 @@ def compare(host_exes, extracted, platform, model, settings, steps=1000):
     inputs, outputs, values = _signals(md, steps, h)
     folder = extracted[model]
     runs = [hosts.trace(host_exes[p], p, folder, model, md.guid, h, inputs, outputs, values,
-                        args) for p in ("x86_64-linux", platform)]
+                        args, interface=interface) for p in ("x86_64-linux", platform)]
     assert np.ptp(runs[0], axis=0).max() > 0, "the run must move"
     return _relative_difference(runs[1], runs[0]), runs[0].tobytes() == runs[1].tobytes()
 
@@ -197,6 +200,35 @@ def test_the_numbers_of_x86_64_linux(host_exes, extracted, platform, model, sett
     difference, identical = compare(host_exes, extracted, platform, model, settings)
     print(f"{model} {platform}: {difference:.3g} relative, bit-identical {identical}")
     assert difference <= tolerance, f"{model}: {platform} differs by {difference:.3g}"
+
+
+#: Model Exchange: the plant with its actuator lag (its current a state too), the closed loop
+#: with its controller sampled at time events every step (Ts, its default, is the step)
+ME_CASES = [("ThreeLinkArm", {"tau_a": ("R", 0.02)}, 1e-12),
+            ("AfcaflArm", {"loop_tolerance": ("R", 1e-12)}, 1e-10)]
+
+
+@pytest.mark.parametrize("platform", EMULATED)
+@pytest.mark.parametrize("model,settings,tolerance", ME_CASES, ids=[m for m, _, _ in ME_CASES])
+def test_the_model_exchange_numbers_of_x86_64_linux(host_exes, extracted, platform, model,
+                                                    settings, tolerance):
+    _runner(platform)
+    difference, identical = compare(host_exes, extracted, platform, model, settings,
+                                    interface="me")
+    print(f"{model} ME {platform}: {difference:.3g} relative, bit-identical {identical}")
+    assert difference <= tolerance, f"{model} ME: {platform} differs by {difference:.3g}"
+
+
+def test_the_model_exchange_run_is_not_the_co_simulation_run(host_exes, extracted):
+    """The host's "me" scenario runs Model Exchange: other numbers than the same inputs'
+    Co-Simulation (rk4 inside the FMU, not the host's Euler), both moving."""
+    md = _md("ThreeLinkArm")
+    inputs, outputs, values = _signals(md, 200, 1e-3)
+    folder, exe = extracted["ThreeLinkArm"], host_exes["x86_64-linux"]
+    cs, me = (hosts.trace(exe, "x86_64-linux", folder, "ThreeLinkArm", md.guid, 1e-3, inputs,
+                          outputs, values, interface=i) for i in ("cs", "me"))
+    assert np.ptp(me, axis=0).max() > 0 and np.array_equal(me[0], cs[0])
+    assert 1e-9 < _relative_difference(me, cs) < 1e-1
 
 
 def test_the_comparison_can_fail(host_exes, extracted):

@@ -8,7 +8,8 @@ builds the FMUs' binaries for it (fmus/platforms.py's FMI3_PLATFORMS):
   library (Debian's libc6-arm64-cross) as its root: a dynamically linked host, as a static
   one cannot dlopen.
 ``trace`` runs the host's "trace" scenario (inputs from stdin, every output printed exactly
-after each step) and returns the outputs, one row a step.
+after each step) and returns the outputs, one row a step; ``interface="me"`` the same on
+the FMU's Model Exchange side (the host's explicit Euler steps and its time events).
 """
 from __future__ import annotations
 
@@ -64,14 +65,18 @@ def build_host(platform: str, out_dir: Path) -> Path:
     return exe
 
 
+#: the host's scenario of each interface
+SCENARIOS = {"cs": "trace", "me": "me"}
+
+
 def _command(exe: Path, platform: str, folder: Path, model: str, token: str,
-             settings: Sequence[str]) -> Tuple[list, dict]:
+             settings: Sequence[str], scenario: str = "trace") -> Tuple[list, dict]:
     env = {k: v for k, v in os.environ.items()
            if not k.startswith(("PYTHON", "LD_PRELOAD", "VIRTUAL_ENV"))}
     if platform == "x86_64-windows":
-        return [wine(), str(exe), windows_path(folder), model, token, "trace", *settings], \
+        return [wine(), str(exe), windows_path(folder), model, token, scenario, *settings], \
             wine_env()
-    args = [str(exe), str(folder), model, token, "trace", *settings]
+    args = [str(exe), str(folder), model, token, scenario, *settings]
     if platform == "aarch64-linux":
         args = [qemu(), "-L", str(AARCH64_ROOT), *args]
     return args, env
@@ -90,9 +95,11 @@ def trace_input(h: float, inputs: Sequence[Tuple[int, int]], outputs: Sequence[T
 
 def trace(exe: Path, platform: str, folder: Path, model: str, token: str, h: float,
           inputs: Sequence[Tuple[int, int]], outputs: Sequence[Tuple[int, int]],
-          values: np.ndarray, settings: Sequence[str] = (), timeout: float = 600) -> np.ndarray:
-    """The outputs after initialization and after each step (len(values) + 1 rows)."""
-    cmd, env = _command(exe, platform, folder, model, token, settings)
+          values: np.ndarray, settings: Sequence[str] = (), timeout: float = 600,
+          interface: str = "cs") -> np.ndarray:
+    """The outputs after initialization and after each step (len(values) + 1 rows), in
+    Co-Simulation (``interface="cs"``) or Model Exchange (``"me"``)."""
+    cmd, env = _command(exe, platform, folder, model, token, settings, SCENARIOS[interface])
     p = subprocess.run(cmd, input=trace_input(h, inputs, outputs, values), capture_output=True,
                        text=True, timeout=timeout, env=env)
     rows = [line.split()[2:] for line in p.stdout.splitlines() if line.startswith("row ")]

@@ -1,15 +1,21 @@
 /*
- * A minimal native FMI 3.0 Co-Simulation host for the tests (fmu_host.c's counterpart): it
- * loads an extracted FMU's binary for the platform it was built for (FMI3_PLATFORM, e.g.
+ * A minimal native FMI 3.0 host for the tests (fmu_host.c's counterpart): it loads an
+ * extracted FMU's binary for the platform it was built for (FMI3_PLATFORM, e.g.
  * "aarch64-linux"; dlopen(RTLD_LOCAL), or LoadLibrary on Windows) and runs one scenario:
  *
- *   fmu3_host DIR MODEL TOKEN trace [SETTINGS...]
+ *   fmu3_host DIR MODEL TOKEN trace|me [SETTINGS...]
  *
  * "trace" reads from standard input: a line "h N NIN NOUT", a line of NIN inputs and a line
  * of NOUT outputs, each "vr:count" (an FMI 3.0 value reference and its number of Float64
  * values), then N lines of the inputs' values (one line a step, set before the step). It
  * prints "row 0 v1 .. vM" (%.17g, exact) after initialization and "row K ..." after step K,
  * "trace_failed K STATUS" if a step fails.
+ *
+ * "me" reads and prints the same on the FMU's Model Exchange side: explicit Euler steps of h
+ * over its continuous states (inputs set in continuous-time mode before each step), the time
+ * events it announces (fmi3UpdateDiscreteStates' nextEventTime) handled in event mode at the
+ * end of the step that reaches them (an announced time within h * 1e-9 after a step's end
+ * counts as reached).
  *
  * SETTINGS set parameters before initialization: "E<vr>=n" an Enumeration (fmi3SetInt64),
  * "I<vr>=n" an Int32, "R<vr>=x" a Float64, "S<vr>=text" a String. The FMU's log messages are
@@ -68,6 +74,17 @@ typedef struct {
     fmi3SetStringTYPE *set_string;
     fmi3DoStepTYPE *do_step;
     fmi3TerminateTYPE *terminate;
+    /* Model Exchange */
+    fmi3InstantiateModelExchangeTYPE *instantiate_me;
+    fmi3GetNumberOfContinuousStatesTYPE *n_states;
+    fmi3UpdateDiscreteStatesTYPE *update_discrete;
+    fmi3EnterContinuousTimeModeTYPE *enter_continuous;
+    fmi3EnterEventModeTYPE *enter_event;
+    fmi3GetContinuousStatesTYPE *get_states;
+    fmi3SetContinuousStatesTYPE *set_states;
+    fmi3GetContinuousStateDerivativesTYPE *get_derivatives;
+    fmi3SetTimeTYPE *set_time;
+    fmi3CompletedIntegratorStepTYPE *completed_step;
 } Api;
 
 static int load(Library lib, Api *a)
@@ -82,6 +99,13 @@ static int load(Library lib, Api *a)
     SYM(set_float64, "fmi3SetFloat64") SYM(get_float64, "fmi3GetFloat64")
     SYM(set_int32, "fmi3SetInt32") SYM(set_int64, "fmi3SetInt64")
     SYM(set_string, "fmi3SetString") SYM(do_step, "fmi3DoStep") SYM(terminate, "fmi3Terminate")
+    SYM(instantiate_me, "fmi3InstantiateModelExchange")
+    SYM(n_states, "fmi3GetNumberOfContinuousStates")
+    SYM(update_discrete, "fmi3UpdateDiscreteStates")
+    SYM(enter_continuous, "fmi3EnterContinuousTimeMode") SYM(enter_event, "fmi3EnterEventMode")
+    SYM(get_states, "fmi3GetContinuousStates") SYM(set_states, "fmi3SetContinuousStates")
+    SYM(get_derivatives, "fmi3GetContinuousStateDerivatives") SYM(set_time, "fmi3SetTime")
+    SYM(completed_step, "fmi3CompletedIntegratorStep")
 #undef SYM
     return 1;
 }
@@ -119,10 +143,46 @@ static int read_refs(size_t n, fmi3ValueReference *vr, size_t *count, size_t *to
     return 1;
 }
 
+/* Model Exchange: the event iteration at the FMU's time (in event mode), then back to
+ * continuous-time mode; the next time event in *next (*defined 0: none), the states read
+ * again into x */
+static int handle_event(const Api *a, fmi3Instance inst, double *x, size_t nx, int *defined,
+                        double *next)
+{
+    fmi3Boolean need = fmi3True, terminate, nominals, values, has_next;
+    fmi3Float64 t_next = 0.0;
+    while (need) {
+        if (a->update_discrete(inst, &need, &terminate, &nominals, &values, &has_next,
+                               &t_next) > fmi3Warning || terminate)
+            return 0;
+    }
+    *defined = has_next == fmi3True;
+    *next = t_next;
+    return a->enter_continuous(inst) <= fmi3Warning &&
+           a->get_states(inst, x, nx) <= fmi3Warning;
+}
+
+/* one explicit Euler step of h from t; time events reached are handled */
+static int me_step(const Api *a, fmi3Instance inst, double t, double h, double *x, double *dx,
+                   size_t nx, int *defined, double *next)
+{
+    if (a->get_derivatives(inst, dx, nx) > fmi3Warning) return 0;
+    for (size_t i = 0; i < nx; i++) x[i] += h * dx[i];
+    fmi3Boolean enter, terminate;
+    if (a->set_time(inst, t + h) > fmi3Warning || a->set_states(inst, x, nx) > fmi3Warning ||
+        a->completed_step(inst, fmi3True, &enter, &terminate) > fmi3Warning || terminate)
+        return 0;
+    if (enter || (*defined && *next <= t + h + 1e-9 * h))
+        return a->enter_event(inst) <= fmi3Warning &&
+               handle_event(a, inst, x, nx, defined, next);
+    return 1;
+}
+
 int main(int argc, char **argv)
 {
-    if (argc < 5 || strcmp(argv[4], "trace") != 0) {
-        fprintf(stderr, "usage: %s DIR MODEL TOKEN trace [SETTINGS...]\n", argv[0]);
+    int me = argc >= 5 && strcmp(argv[4], "me") == 0;
+    if (argc < 5 || (!me && strcmp(argv[4], "trace") != 0)) {
+        fprintf(stderr, "usage: %s DIR MODEL TOKEN trace|me [SETTINGS...]\n", argv[0]);
         return 2;
     }
     const char *dir = argv[1], *model = argv[2], *token = argv[3];
@@ -136,8 +196,11 @@ int main(int argc, char **argv)
     }
     Api a;
     if (!load(lib, &a)) return 1;
-    fmi3Instance inst = a.instantiate("fmu3_host", token, resources, fmi3False, fmi3False,
-                                      fmi3False, fmi3False, NULL, 0, NULL, log_message, NULL);
+    fmi3Instance inst =
+        me ? a.instantiate_me("fmu3_host", token, resources, fmi3False, fmi3False, NULL,
+                              log_message)
+           : a.instantiate("fmu3_host", token, resources, fmi3False, fmi3False, fmi3False,
+                           fmi3False, NULL, 0, NULL, log_message, NULL);
     if (!inst) {
         printf("instantiate_failed\n");
         return 1;
@@ -163,6 +226,17 @@ int main(int argc, char **argv)
         printf("initialization_failed\n");
         return 1;
     }
+    size_t nx = 0;
+    double *x = NULL, *dx = NULL, next = 0.0;
+    int defined = 0;
+    if (me) {
+        if (a.n_states(inst, &nx) > fmi3Warning || !(x = calloc(nx + 1, sizeof *x)) ||
+            !(dx = calloc(nx + 1, sizeof *dx)) ||
+            !handle_event(&a, inst, x, nx, &defined, &next)) {
+            printf("initialization_failed me\n");
+            return 1;
+        }
+    }
     for (size_t k = 0; k <= steps; k++) {
         if (k > 0) {
             for (size_t i = 0; i < tin; i++)
@@ -171,13 +245,21 @@ int main(int argc, char **argv)
                 printf("trace_failed %zu set\n", k);
                 return 1;
             }
-            fmi3Boolean event, terminate, early;
-            fmi3Float64 last;
-            fmi3Status s = a.do_step(inst, (double)(k - 1) * h, h, fmi3True, &event, &terminate,
-                                     &early, &last);
-            if (s > fmi3Warning) {
-                printf("trace_failed %zu %d\n", k, (int)s);
-                return 1;
+            double t = (double)(k - 1) * h;
+            if (me) {
+                if (!me_step(&a, inst, t, h, x, dx, nx, &defined, &next)) {
+                    printf("trace_failed %zu me\n", k);
+                    return 1;
+                }
+            } else {
+                fmi3Boolean event, terminate, early;
+                fmi3Float64 last;
+                fmi3Status s = a.do_step(inst, t, h, fmi3True, &event, &terminate, &early,
+                                         &last);
+                if (s > fmi3Warning) {
+                    printf("trace_failed %zu %d\n", k, (int)s);
+                    return 1;
+                }
             }
         }
         if (a.get_float64(inst, out, nout, y, tout) > fmi3Warning) {
