@@ -10,6 +10,7 @@ do not have, the interfaces they do not provide, time as the independent variabl
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 from fmpy import extract, read_model_description
@@ -20,6 +21,29 @@ from fmus.controller_fmu import MODE
 from fmus.fmi3_build import FMI3_DIR
 
 MODELS = ("ThreeLinkArm", "AfcaflController", "Trajectory", "Disturbance", "AfcaflArm")
+
+#: what the FMI 2.0 layer underneath says in FMI 2.0's words: its functions, arguments,
+#: attributes and states, none of which an FMI 3.0 host knows
+FMI2_WORDS = re.compile(r"fmi2|fmuGUID|fmuResourceLocation|numberOf|'step complete'|"
+                        r"'step failed'|\b(nx|ni|dvKnown|vKnown_ref|vUnknown_ref)\b")
+#: every message list of the test running (Host's and the instantiations' without one)
+HEARD: list = []
+
+
+def heard(messages: list) -> list:
+    """``messages`` (a list the FMU's logger appends to) checked after the test."""
+    HEARD.append(messages)
+    return messages
+
+
+@pytest.fixture(autouse=True)
+def no_message_in_fmi2_words():
+    """Every message of every test here, refusals above all, in FMI 3.0's words."""
+    HEARD.clear()
+    yield
+    said = [m[1] if isinstance(m, tuple) else m for messages in HEARD for m in messages]
+    fmi2 = [m for m in said if FMI2_WORDS.search(m)]
+    assert not fmi2, fmi2
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +64,7 @@ class Host:
     def __init__(self, unzipped, model, token=None, **instantiate):
         self.md, folder = unzipped[model]
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.messages = []
+        self.messages = heard([])
         self.fmu = FMU3Slave(guid=token or self.md.guid, unzipDirectory=folder,
                              modelIdentifier=model, instanceName="rules")
         self.fmu.instantiate(logMessage=self._log, **instantiate)
@@ -78,7 +102,7 @@ def controller(unzipped):
 
 
 def _instantiate_messages(unzipped, model, **kwargs):
-    messages = []
+    messages = heard([])
     md, folder = unzipped[model]
     fmu = FMU3Slave(guid=kwargs.pop("token", md.guid), unzipDirectory=folder,
                     modelIdentifier=model, instanceName="x")
@@ -110,14 +134,15 @@ def test_event_mode_is_refused_at_instantiation(unzipped):
                             '(hasEventMode="false")')]
 
 
-def test_model_exchange_is_refused(unzipped, plant):
+def test_model_exchange_is_refused_by_a_co_simulation_only_fmu(unzipped, controller):
     from ctypes import c_void_p
-    messages = []
+    messages = heard([])
     cb = fmi3LogMessageCallback(lambda e, s, c, m: messages.append(m.decode()))
-    inst = plant.fmu.fmi3InstantiateModelExchange(b"me", plant.md.guid.encode(), b"/tmp/",
-                                                  False, False, c_void_p(), cb)
+    inst = controller.fmu.fmi3InstantiateModelExchange(
+        b"me", controller.md.guid.encode(), b"/tmp/", False, False, c_void_p(), cb)
     assert not inst
-    assert messages == ["fmi3InstantiateModelExchange: this FMU supports Co-Simulation only"]
+    assert messages == ["fmi3InstantiateModelExchange: this FMU supports Co-Simulation only "
+                        "(its modelDescription.xml has no <ModelExchange>)"]
 
 
 def test_an_unknown_value_reference_names_the_fmi3_function(plant):
@@ -187,7 +212,7 @@ def test_a_call_in_the_wrong_state_names_the_fmi3_function(plant):
     assert said == "fmi3DoStep is not allowed in state 'instantiated'"
     plant.start()
     said = plant.refused(plant.fmu.setFloat64, [plant.vr["Kt"]], [1.0])
-    assert said == "fmi3SetFloat64: Kt may not be set in state 'step complete'"
+    assert said == "fmi3SetFloat64: Kt may not be set in state 'step mode'"
 
 
 def test_a_bad_start_time_names_fmi3EnterInitializationMode(plant):
@@ -195,12 +220,16 @@ def test_a_bad_start_time_names_fmi3EnterInitializationMode(plant):
     assert said.startswith("fmi3EnterInitializationMode: invalid arguments")
 
 
+CS_INSTANCE = ("this instance was made for Co-Simulation (fmi3InstantiateCoSimulation): "
+               "Model Exchange functions are refused")
+
+
 @pytest.mark.parametrize("call,args,why", [
-    ("fmi3EnterEventMode", (), "this FMU has no event mode"),
-    ("fmi3EnterStepMode", (), "this FMU has no event mode"),
+    ("fmi3EnterEventMode", (), "this FMU has no event mode in Co-Simulation"),
+    ("fmi3EnterStepMode", (), "this FMU has no event mode in Co-Simulation"),
     ("fmi3EnterConfigurationMode", (), "this FMU has no structural parameters"),
-    ("fmi3EnterContinuousTimeMode", (), "this FMU supports Co-Simulation only"),
-    ("fmi3SetTime", (0.5,), "this FMU supports Co-Simulation only"),
+    ("fmi3EnterContinuousTimeMode", (), CS_INSTANCE),
+    ("fmi3SetTime", (0.5,), CS_INSTANCE),
 ])
 def test_what_these_fmus_do_not_provide_is_refused_in_one_line(plant, call, args, why):
     said = plant.refused(getattr(plant.fmu, call), plant.fmu.component, *args)
@@ -251,9 +280,82 @@ def test_a_state_of_another_fmu_is_refused(unzipped):
     b.fmu.freeInstance()
 
 
+def test_the_fmi2_words_check_can_fail():
+    """The check sees the FMI 2.0 layer's words (as the messages said them before FMI 3.0's
+    were mapped in the front end)."""
+    for said in ("fmi3DoStep: this instance was made for Model Exchange (fmi2Instantiate "
+                 "with fmi2ModelExchange): its host integrates it",
+                 "fmi3SetFloat64: Kt may not be set in state 'step complete'",
+                 "fmi3GetContinuousStates: nx is 8, but this FMU has 9 continuous states "
+                 "(numberOfContinuousStates)"):
+        assert FMI2_WORDS.search(said), said
+    assert not FMI2_WORDS.search("fmi3GetContinuousStates: nContinuousStates is 8, but "
+                                 "this FMU has 9 continuous states "
+                                 "(fmi3GetNumberOfContinuousStates)")
+
+
 def test_reset_gives_a_new_instance(plant):
     plant.start()
     first = _step(plant, 20)
     plant.fmu.reset()
     plant.start()
     assert _step(plant, 20) == first
+
+
+# --- fmi3GetVariableDependencies: the ModelStructure's lists --------------------------------
+
+def _dependencies(h, vr):
+    """(count, [(element of dependent, independent, its element, kind)]) by the raw calls
+    (FMPy's getNumberOfVariableDependencies passes a type, not a variable)."""
+    from ctypes import POINTER, byref, c_int, c_size_t, c_uint32, c_void_p
+    lib, inst = h.fmu.dll, c_void_p(h.fmu.component)
+    lib.fmi3GetNumberOfVariableDependencies.argtypes = [c_void_p, c_uint32, POINTER(c_size_t)]
+    lib.fmi3GetVariableDependencies.argtypes = [c_void_p, c_uint32, POINTER(c_size_t),
+                                                POINTER(c_uint32), POINTER(c_size_t),
+                                                POINTER(c_int), c_size_t]
+    n = c_size_t()
+    assert lib.fmi3GetNumberOfVariableDependencies(inst, vr, byref(n)) == 0
+    n = n.value
+    e, ind, ei, kind = (c_size_t * n)(), (c_uint32 * n)(), (c_size_t * n)(), (c_int * n)()
+    assert lib.fmi3GetVariableDependencies(inst, vr, e, ind, ei, kind, n) == 0
+    return n, list(zip(e, ind, ei, kind))
+
+
+def _structure(md, initial):
+    unknowns = md.initialUnknowns if initial else md.outputs + md.derivatives
+    return {u.variable.valueReference: sorted(d.valueReference for d in u.dependencies)
+            for u in unknowns}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_variable_dependencies_are_the_model_descriptions_structure(unzipped, model):
+    h = Host(unzipped, model)
+    checked = 0
+    for initial in (True, False):
+        if not initial:
+            h.start()
+        listed = _structure(h.md, initial)
+        for v in h.md.modelVariables:
+            n, rows = _dependencies(h, v.valueReference)
+            want = listed.get(v.valueReference, [])  # not an unknown of the phase: none
+            assert n == len(want) and [r[1] for r in rows] == want, (v.name, initial)
+            # whole variables (element index 0), all of kind dependent (fmi3Dependent = 5)
+            assert all((r[0], r[2], r[3]) == (0, 0, 5) for r in rows)
+            checked += n
+    assert checked > 0
+    h.fmu.freeInstance()
+
+
+def test_variable_dependencies_refusals(plant):
+    from ctypes import byref, c_size_t, c_void_p
+    lib, inst = plant.fmu.dll, c_void_p(plant.fmu.component)
+    before = len(plant.messages)
+    assert lib.fmi3GetNumberOfVariableDependencies(inst, 999, byref(c_size_t())) == 3
+    assert plant.messages[before:] == [
+        (3, "fmi3GetNumberOfVariableDependencies: no variable has value reference 999")]
+    qdd = plant.vr["qdd"]
+    n, _ = _dependencies(plant, qdd)
+    assert n > 1
+    assert lib.fmi3GetVariableDependencies(inst, qdd, None, None, None, None, n - 1) == 3
+    assert plant.messages[-1] == (3, f"fmi3GetVariableDependencies: nDependencies is {n - 1}, "
+                                     f"but qdd has {n} (fmi3GetNumberOfVariableDependencies)")

@@ -144,6 +144,7 @@ void fmi_write_starts(const FmiModelInfo *info)
 }
 const char *fmi_guid(const FmiInstance *c) { return c->guid; }
 int fmi_in_initialization(const FmiInstance *c) { return c->state == ST_INIT; }
+int fmi_initialized(const FmiInstance *c) { return !(c->state & (ST_INSTANTIATED | ST_INIT)); }
 int fmi_model_exchange(const FmiInstance *c) { return c->me; }
 
 /* ------------------------------------------------------------------------------------------ */
