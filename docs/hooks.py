@@ -102,16 +102,20 @@ def fmu_page(model: str) -> str:
     from fmus import documentation
     from fmus.build import PLATFORM
     from fmus.model_description import model_description
-    from fmus.platforms import PLATFORM_NAMES
+    from fmus.platforms import FMI3_PLATFORMS, PLATFORM_NAMES
 
     root = model_description(_model_class(model))
-    flavours = [f"standalone C (`fmus/build/standalone/`: {', '.join(PLATFORM_NAMES)})"]
+    flavours = [f"standalone C (`fmus/build/standalone/`: {', '.join(PLATFORM_NAMES)})",
+                f"FMI 3.0 of the standalone C (`fmus/build/fmi3/`: "
+                f"{', '.join(p.name for p in FMI3_PLATFORMS)})"]
     if model in _python_models():
         flavours.insert(0, f"Python (`fmus/build/`: {PLATFORM})")
     start, stop, step = (root.find("DefaultExperiment").get(k)
                          for k in ("startTime", "stopTime", "stepSize"))
     parts = [_cell(root.get("description")), "",
              f"- interfaces: {', '.join(documentation.interfaces(root))}",
+             "- FMI versions: 2.0 (the flavours below but the last) and 3.0 (its vectors "
+             "are arrays, its choices enumerations; `afcafl run --fmus fmi3` runs it)",
              f"- flavours and platforms: {'; '.join(flavours)}",
              f"- default experiment: {start} to {stop} s, step {step} s",
              f"- version {root.get('version')}, licence {root.get('license')}", "",

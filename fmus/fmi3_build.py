@@ -23,6 +23,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import List, Sequence, Tuple
 
+from fmus import documentation
 from fmus import fmi3_description as d3
 from fmus import standalone
 from fmus.platforms import FMI3_PLATFORMS, Platform, PlatformError, compile_library
@@ -97,6 +98,7 @@ def build_fmu(spec: standalone.StandaloneSpec, out_dir: Path = FMI3_DIR) -> Path
         folder = Path(tmp)
         c_files = stage(spec, folder)
         compile_binaries(folder / "sources", spec.model, c_files, folder)
+        documentation.write(folder)  # of what the zip holds, binaries included
         fmu = out_dir / f"{spec.model}.fmu"
         standalone._zip(folder, fmu)
     return fmu

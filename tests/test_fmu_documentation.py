@@ -1,5 +1,6 @@
-"""documentation/index.html in every built FMU, both flavours (fmus/documentation.py): well
-formed, every ScalarVariable of the FMU's modelDescription.xml on it with its attributes,
+"""documentation/index.html in every built FMU, both flavours and the FMI 3.0 ones
+(fmus/documentation.py): well formed, every variable of the FMU's modelDescription.xml on it
+with its attributes (an FMI 3.0 array with its dimensions, an enumeration with its items),
 the interfaces the model description declares and the platforms the zip holds; the FMUs
 stay valid for FMPy; the README's table of the FMUs is the one the built FMUs give."""
 from __future__ import annotations
@@ -14,13 +15,17 @@ from fmpy.validation import validate_fmu
 
 from fmus import documentation
 from fmus.build import BUILD_DIR, FMUS, STANDALONE_DIR
+from fmus.fmi3_build import FMI3_DIR
 from fmus.model_description import model_description
+from fmus import fmi3_description as d3
+from fmus.controller_fmu import AfcaflController
 from fmus.plant_fmu import ThreeLinkArm
 from fmus.standalone import SPECS
 
 ROOT = Path(__file__).resolve().parent.parent
 BUILT = ([BUILD_DIR / f"{s.model}.fmu" for s in FMUS]
-         + [STANDALONE_DIR / f"{s.model}.fmu" for s in SPECS])
+         + [STANDALONE_DIR / f"{s.model}.fmu" for s in SPECS]
+         + [FMI3_DIR / f"{s.model}.fmu" for s in SPECS])
 VOID = {"meta", "br", "hr", "img", "link", "input", "col", "wbr"}
 
 
@@ -79,15 +84,20 @@ def _read(fmu: Path):
 
 
 def _expected_rows(root: ET.Element):
-    """Each ScalarVariable as the page must show it, straight from the XML."""
+    """Each variable as the page must show it, straight from the XML: FMI 2.0's
+    ScalarVariables, or FMI 3.0's typed elements with their dimensions as ``[3]``."""
     units = {t.get("name"): t[0].get("unit", "") for t in root.iter("SimpleType")}
+    units.update((t.get("name"), t.get("unit", "")) for t in root.iter("Float64Type"))
     rows = []
-    for v in root.iter("ScalarVariable"):
-        t = v[0]
+    for v in root.find("ModelVariables"):
+        t = v[0] if v.tag == "ScalarVariable" else v
+        kind = t.tag + "".join(f"[{d.get('start')}]" for d in v.iter("Dimension"))
+        if t.tag == "Enumeration":
+            kind += f" {t.get('declaredType')}"
         rows.append([v.get("name"), v.get("causality", "local"), v.get("variability", ""),
-                     t.tag, t.get("unit") or units.get(t.get("declaredType"), ""),
-                     t.get("start", ""), t.get("min", ""), t.get("max", ""),
-                     v.get("description", "")])
+                     kind, t.get("unit") or units.get(t.get("declaredType"), ""),
+                     t.get("start", " ".join(x.get("value") for x in t.iter("Start"))),
+                     t.get("min", ""), t.get("max", ""), v.get("description", "")])
     return rows
 
 
@@ -105,7 +115,11 @@ def test_every_fmu_carries_its_page(fmu):
     # every variable, in the model description's order, with its attributes
     rows = page.tables["variables"][1:]  # the header row has no <td>
     assert rows == _expected_rows(root)
-    assert [r[0] for r in rows] == [v.get("name") for v in root.iter("ScalarVariable")]
+    assert [r[0] for r in rows] == [v.get("name") for v in root.find("ModelVariables")]
+    # every enumeration type with its items, in order
+    for enum in root.iter("EnumerationType"):
+        assert page.tables[f"enumeration-{enum.get('name')}"][1:] == [
+            [i.get("value"), i.get("name"), i.get("description", "")] for i in enum.iter("Item")]
     facts = _facts(page)
     assert facts["interfaces"] == ", ".join(
         f"FMI {root.get('fmiVersion')} {label}" for tag, label in documentation.INTERFACES
@@ -144,6 +158,19 @@ def test_the_check_sees_a_variable_missing_from_the_page():
     assert rows[0][:5] == ["I[1]", "input", "continuous", "Real", "A"]
 
 
+def test_the_check_sees_an_fmi3_array_or_enumeration_item_missing_from_the_page():
+    root = d3.model_description(AfcaflController, "test")
+    page = Page(documentation.page(ET.tostring(root), ["binaries/x86_64-linux/m.so"]))
+    rows = page.tables["variables"][1:]
+    assert rows == _expected_rows(root)
+    assert any(r[3] == "Float64[3]" for r in rows)
+    enum = next(root.iter("EnumerationType"))
+    items = page.tables[f"enumeration-{enum.get('name')}"][1:]
+    assert [i[1] for i in items] == [i.get("name") for i in enum.iter("Item")]
+    next(root.iter("Dimension")).set("start", "4")  # the page said 3
+    assert rows != _expected_rows(root)
+
+
 def test_interfaces_and_variables_follow_the_model_description():
     """Model Exchange beside Co-Simulation, and an FMI 3.0 description, need no change
     here: the page reads both from the XML."""
@@ -152,13 +179,24 @@ def test_interfaces_and_variables_follow_the_model_description():
     assert documentation.interfaces(root) == ["FMI 2.0 Model Exchange", "FMI 2.0 Co-Simulation"]
     fmi3 = ET.fromstring(
         '<fmiModelDescription fmiVersion="3.0" modelName="M"><CoSimulation/><UnitDefinitions/>'
-        '<TypeDefinitions><Float64Type name="Angle" unit="rad"/></TypeDefinitions>'
-        '<ModelVariables><Float64 name="q" causality="output" declaredType="Angle"/>'
-        '<Int32 name="n" causality="parameter" start="3" min="1"/></ModelVariables>'
+        '<TypeDefinitions><Float64Type name="Angle" unit="rad"/>'
+        '<EnumerationType name="Mode"><Item name="a" value="1"/><Item name="b" value="2" '
+        'description="the second"/></EnumerationType></TypeDefinitions>'
+        '<ModelVariables><Float64 name="q" valueReference="1" causality="output" '
+        'declaredType="Angle"><Dimension valueReference="2"/></Float64>'
+        '<Int32 name="n" valueReference="2" causality="structuralParameter" start="3" min="1"/>'
+        '<Float64 name="l" valueReference="3" causality="parameter" start="1 2"><Dimension '
+        'start="2"/></Float64><Enumeration name="mode" valueReference="4" declaredType="Mode" '
+        'causality="parameter" start="2"/><String name="file" valueReference="5" '
+        'causality="parameter"><Start value="a.fis"/></String></ModelVariables>'
         '</fmiModelDescription>')
     assert documentation.interfaces(fmi3) == ["FMI 3.0 Co-Simulation"]
     got = [(v.name, v.type, v.unit, v.start, v.min) for v in documentation.variables(fmi3)]
-    assert got == [("q", "Float64", "rad", "", ""), ("n", "Int32", "", "3", "1")]
+    assert got == [("q", "Float64[n]", "rad", "", ""), ("n", "Int32", "", "3", "1"),
+                   ("l", "Float64[2]", "", "1 2", ""), ("mode", "Enumeration Mode", "", "2", ""),
+                   ("file", "String", "", "a.fis", "")]
+    assert documentation.enumerations(fmi3) == [documentation.Enumeration(
+        "Mode", "", (("1", "a", ""), ("2", "b", "the second")))]
     assert documentation.platforms(["binaries/x86_64-linux/m.so", "binaries/", "sources/a.c",
                                     "binaries/win64/"]) == ["x86_64-linux"]
 
