@@ -11,7 +11,7 @@ from controller import modes
 from controller.rmac import DEFAULT_GAINS
 
 from .engine.errors import BadInput
-from .experiment.flavours import DEFAULT_FLAVOUR, FLAVOURS
+from .experiment.flavours import DEFAULT_FLAVOUR, FLAVOURS, RUN_FLAVOURS
 from .experiment.runner import FMU_DIR
 
 FMU_DIR_HELP = ("the build folder: the python FMUs, the standalone ones in its standalone/ "
@@ -19,8 +19,9 @@ FMU_DIR_HELP = ("the build folder: the python FMUs, the standalone ones in its s
 
 
 def _add_flavour(p: argparse.ArgumentParser, default, what: str) -> None:
-    p.add_argument("--fmus", choices=FLAVOURS, default=default,
-                   help=f"which FMUs: python (pythonfmu) or standalone (plain C) ({what})")
+    p.add_argument("--fmus", choices=RUN_FLAVOURS, default=default,
+                   help=f"which FMUs: python (pythonfmu), standalone (plain C) or fmi3 (the "
+                   f"plain C ones as FMI 3.0 FMUs) ({what})")
 
 
 def _positive_step(text: str) -> float:

@@ -1,6 +1,7 @@
 /* The master's stepping loop in C (harness/engine/master.py, Master._run_c): the
  * communication points of a run through the FMUs' own fmi2DoStep, fmi2GetReal and fmi2SetReal
- * (function pointers from the binaries fmpy loaded), from a plan the Python master computes:
+ * (function pointers from the binaries fmpy loaded; an FMI 3.0 instance's fmi3DoStep,
+ * fmi3GetFloat64 and fmi3SetFloat64 on whole arrays), from a plan the Python master computes:
  *
  *   loop_plan(plan) -> capsule       plan: a dict (master.py's _c_plan says what it holds)
  *   loop_run(capsule, k_from, k_to, rows, row, watch) -> (code, k, row, detail)
@@ -23,6 +24,7 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <stdbool.h>
 #include <string.h>
 
 #include "broyden.h"
@@ -32,10 +34,23 @@ PyObject *afcafl_list_of(const double *v, Py_ssize_t n);  /* _fmi_calls.c */
 
 typedef int (*RealFn)(void *, const unsigned int *, size_t, double *);
 typedef int (*DoStepFn)(void *, double, double, int);
+/* FMI 3.0's: the values' count after the value references; fmi3Boolean is C's bool */
+typedef int (*Float64Fn)(void *, const unsigned int *, size_t, double *, size_t);
+typedef int (*DoStep3Fn)(void *, double, double, bool, bool *, bool *, bool *, double *);
 
-typedef struct { void *component; DoStepFn step; RealFn get, set; } Inst;
-/* n variables of one instance, at positions pos of a transfer's values */
-typedef struct { int inst; size_t n; unsigned int *vr; Py_ssize_t *pos; double *buf; } Port;
+typedef struct {
+    void *component;
+    int fmi3;                 /* which of the two sets of functions it has */
+    DoStepFn step; RealFn get, set;
+    DoStep3Fn step3; Float64Fn get3, set3;
+} Inst;
+/* n variables of one instance, at positions pos of a transfer's values: their nvr value
+ * references give the nbuf values of buf, variable i at buf[at[i]] (at NULL: at i; an FMI
+ * 3.0 instance's arrays hold several, and a port that sets names each once) */
+typedef struct {
+    int inst; size_t n, nvr, nbuf;
+    unsigned int *vr; Py_ssize_t *pos, *at; double *buf;
+} Port;
 typedef struct { Py_ssize_t nget, nset, width; Port *get, *set; double *values; } Transfer;
 
 enum { OP_TRANSFER = 0, OP_SOURCE = 1 };
@@ -106,9 +121,12 @@ static int gets(Loop *L, const Transfer *T)
     for (Py_ssize_t g = 0; g < T->nget; g++) {
         const Port *p = &T->get[g];
         const Inst *in = &L->inst[p->inst];
-        int status = in->get(in->component, p->vr, p->n, p->buf);
-        if (status > 1) return failed(L, p->inst, "fmi2GetReal", status);
-        for (size_t i = 0; i < p->n; i++) T->values[p->pos[i]] = p->buf[i];
+        int status = in->fmi3 ? in->get3(in->component, p->vr, p->nvr, p->buf, p->nbuf)
+                              : in->get(in->component, p->vr, p->n, p->buf);
+        if (status > 1)
+            return failed(L, p->inst, in->fmi3 ? "fmi3GetFloat64" : "fmi2GetReal", status);
+        for (size_t i = 0; i < p->n; i++)
+            T->values[p->pos[i]] = p->buf[p->at ? (size_t)p->at[i] : i];
     }
     return 0;
 }
@@ -118,11 +136,29 @@ static int sets(Loop *L, const Transfer *T)
     for (Py_ssize_t s = 0; s < T->nset; s++) {
         const Port *p = &T->set[s];
         const Inst *in = &L->inst[p->inst];
-        for (size_t i = 0; i < p->n; i++) p->buf[i] = T->values[p->pos[i]];
-        int status = in->set(in->component, p->vr, p->n, p->buf);
-        if (status > 1) return failed(L, p->inst, "fmi2SetReal", status);
+        for (size_t i = 0; i < p->n; i++)
+            p->buf[p->at ? (size_t)p->at[i] : i] = T->values[p->pos[i]];
+        int status = in->fmi3 ? in->set3(in->component, p->vr, p->nvr, p->buf, p->nbuf)
+                              : in->set(in->component, p->vr, p->n, p->buf);
+        if (status > 1)
+            return failed(L, p->inst, in->fmi3 ? "fmi3SetFloat64" : "fmi2SetReal", status);
     }
     return 0;
+}
+
+/* one instance's doStep (FMI 3.0's results unused: these FMUs neither have events nor
+ * return early, and a discarded step is its status) */
+static int step_instance(Loop *L, Py_ssize_t i, double t, double h)
+{
+    const Inst *in = &L->inst[i];
+    if (!in->fmi3) {
+        int s = in->step(in->component, t, h, 1);
+        return s > 1 ? failed(L, (int)i, "fmi2DoStep", s) : 0;
+    }
+    bool event = false, terminate = false, early = false;
+    double last = t;
+    int s = in->step3(in->component, t, h, true, &event, &terminate, &early, &last);
+    return s > 1 ? failed(L, (int)i, "fmi3DoStep", s) : 0;
 }
 
 static int transfer(Loop *L, Py_ssize_t t)
@@ -330,7 +366,8 @@ static int index_of(PyObject *obj, Py_ssize_t limit, Py_ssize_t *out, int allow_
     return 0;
 }
 
-/* ports: a sequence of (instance, value references, positions in the transfer's values) */
+/* ports: a sequence of (instance, value references, positions in the transfer's values), an
+ * FMI 3.0 instance's with (..., each variable's place among the values, their count) */
 static int parse_ports(Loop *L, PyObject *list, Py_ssize_t width, Port **out, Py_ssize_t *count)
 {
     PyObject *seq = PySequence_Fast(list, "loop_plan: ports must be a sequence");
@@ -339,33 +376,49 @@ static int parse_ports(Loop *L, PyObject *list, Py_ssize_t width, Port **out, Py
     Port *ports = alloc(L, sizeof(Port) * (size_t)n);
     if (!ports) goto fail;
     for (Py_ssize_t i = 0; i < n; i++) {
-        PyObject *inst, *vrs, *pos;
-        if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(seq, i), "OOO", &inst, &vrs, &pos))
+        PyObject *inst, *vrs, *pos, *places = NULL;
+        Py_ssize_t nbuf = -1;
+        if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(seq, i), "OOO|On", &inst, &vrs, &pos,
+                              &places, &nbuf))
             goto fail;
         Py_ssize_t idx;
         if (index_of(inst, L->ninst, &idx, 0) < 0) goto fail;
-        Py_ssize_t m = PySequence_Size(vrs);
-        if (m < 0 || PySequence_Size(pos) != m) {
-            PyErr_SetString(PyExc_ValueError, "loop_plan: a port's vrs and positions differ");
+        Py_ssize_t m = PySequence_Size(pos), nvr = PySequence_Size(vrs);
+        if (m < 0 || nvr < 0 || (places ? PySequence_Size(places) != m || nbuf < 1
+                                        : nvr != m)) {
+            PyErr_SetString(PyExc_ValueError, "loop_plan: a port's vrs, positions and places "
+                            "differ");
             goto fail;
         }
+        if (!places) nbuf = m;
         Port *p = &ports[i];
         p->inst = (int)idx;
         p->n = (size_t)m;
-        p->vr = alloc(L, sizeof(unsigned int) * (size_t)m);
+        p->nvr = (size_t)nvr;
+        p->nbuf = (size_t)nbuf;
+        p->vr = alloc(L, sizeof(unsigned int) * (size_t)nvr);
         p->pos = alloc(L, sizeof(Py_ssize_t) * (size_t)m);
-        p->buf = alloc(L, sizeof(double) * (size_t)m);
-        if (!p->vr || !p->pos || !p->buf) goto fail;
-        for (Py_ssize_t j = 0; j < m; j++) {
-            PyObject *v = PySequence_GetItem(vrs, j), *q = PySequence_GetItem(pos, j);
+        p->buf = alloc(L, sizeof(double) * (size_t)nbuf);
+        p->at = places ? alloc(L, sizeof(Py_ssize_t) * (size_t)m) : NULL;
+        if (!p->vr || !p->pos || !p->buf || (places && !p->at)) goto fail;
+        for (Py_ssize_t j = 0; j < nvr; j++) {
+            PyObject *v = PySequence_GetItem(vrs, j);
             unsigned long vr = v ? PyLong_AsUnsignedLong(v) : 0;
-            Py_ssize_t at = -1;
-            int bad = !v || !q || PyErr_Occurred() || index_of(q, width, &at, 0) < 0;
             Py_XDECREF(v);
-            Py_XDECREF(q);
-            if (bad) goto fail;
+            if (!v || PyErr_Occurred()) goto fail;
             p->vr[j] = (unsigned int)vr;
+        }
+        for (Py_ssize_t j = 0; j < m; j++) {
+            PyObject *q = PySequence_GetItem(pos, j);
+            PyObject *a = places ? PySequence_GetItem(places, j) : NULL;
+            Py_ssize_t at = -1, in_buf = -1;
+            int bad = !q || index_of(q, width, &at, 0) < 0
+                      || (places && (!a || index_of(a, nbuf, &in_buf, 0) < 0));
+            Py_XDECREF(q);
+            Py_XDECREF(a);
+            if (bad) goto fail;
             p->pos[j] = at;
+            if (p->at) p->at[j] = in_buf;
         }
     }
     *out = ports;
@@ -487,15 +540,26 @@ static int parse_plan(Loop *L, PyObject *plan)
     L->inst = alloc(L, sizeof(Inst) * (size_t)L->ninst);
     for (Py_ssize_t i = 0; L->inst && i < L->ninst; i++) {
         PyObject *c, *st, *g, *s;
-        if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(seq, i), "OOOO", &c, &st, &g, &s)) {
+        int version = 2;
+        if (!PyArg_ParseTuple(PySequence_Fast_GET_ITEM(seq, i), "OOOO|i", &c, &st, &g, &s,
+                              &version)) {
             Py_DECREF(seq);
             return -1;
         }
-        L->inst[i].component = PyLong_AsVoidPtr(c);
-        L->inst[i].step = (DoStepFn)PyLong_AsVoidPtr(st);
-        L->inst[i].get = (RealFn)PyLong_AsVoidPtr(g);
-        L->inst[i].set = (RealFn)PyLong_AsVoidPtr(s);
-        if (!L->inst[i].step || !L->inst[i].get || !L->inst[i].set) {
+        Inst *in = &L->inst[i];
+        in->component = PyLong_AsVoidPtr(c);
+        in->fmi3 = version == 3;
+        void *fst = PyLong_AsVoidPtr(st), *fg = PyLong_AsVoidPtr(g), *fs = PyLong_AsVoidPtr(s);
+        if (in->fmi3) {
+            in->step3 = (DoStep3Fn)fst;
+            in->get3 = (Float64Fn)fg;
+            in->set3 = (Float64Fn)fs;
+        } else {
+            in->step = (DoStepFn)fst;
+            in->get = (RealFn)fg;
+            in->set = (RealFn)fs;
+        }
+        if (!fst || !fg || !fs || (version != 2 && version != 3)) {
             if (!PyErr_Occurred())
                 PyErr_SetString(PyExc_ValueError, "loop_plan: an instance without functions");
             Py_DECREF(seq);
@@ -756,11 +820,8 @@ PyObject *afcafl_loop_run(PyObject *self, PyObject *const *args, Py_ssize_t narg
     for (; k < k_to; k++) {
         if (k > 0) {
             double t = (double)(k - 1) * t_h;
-            for (Py_ssize_t i = 0; i < L->ninst; i++) {
-                Inst *in = &L->inst[i];
-                int s = in->step(in->component, t, t_h, 1);
-                if (s > 1) { failed(L, (int)i, "fmi2DoStep", s); status = -1; break; }
-            }
+            for (Py_ssize_t i = 0; i < L->ninst; i++)
+                if ((status = step_instance(L, i, t, t_h)) < 0) break;
             if (status == 0) status = couple(L, k);
             if (status < 0) { code = status == LOOP_FAILED ? RUN_LOOP : RUN_FMI; break; }
         }

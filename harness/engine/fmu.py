@@ -1,8 +1,14 @@
-"""FMU loading and instances by variable name, on top of fmpy's FMU2Slave.
+"""FMU loading and instances by variable name, on top of fmpy's FMU2Slave and FMU3Slave.
 
 ``load`` reads and extracts an FMU once per process (keyed by the file's hash);
 ``Instance`` wraps one fmpy instance with name-based access, value references resolved once,
-the FMU's log messages captured, and failures raised as ``FmuError`` with those messages.
+the FMU's log messages captured, and failures raised as ``FmuError`` with those messages;
+``open_instance`` makes the one its FMU's FMI version needs.
+
+An FMI 3.0 FMU's arrays are seen under FMI 2.0's element names (``q[2]``, the second value
+of the array ``q``: an ``Element``), so that the master plans an FMI 3.0 system with the
+names it plans an FMI 2.0 one with; ``Instance3`` gets and sets the named elements as the
+whole arrays that hold them (FMI 3.0 has no access to one element of an array).
 """
 from __future__ import annotations
 
@@ -23,6 +29,7 @@ from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi3 import FMU3Slave
 
 try:  # the per-step FMI calls made from C (harness/_fmi_calls.c); ctypes when not built
     from . import _fmi_calls
@@ -74,6 +81,10 @@ class LoadedFmu:
     def model_identifier(self) -> str:
         return self.model_description.coSimulation.modelIdentifier
 
+    @property
+    def fmi3(self) -> bool:
+        return self.model_description.fmiVersion.startswith("3.")
+
     def variable(self, name: str):
         try:
             return self.variables[name]
@@ -84,16 +95,74 @@ class LoadedFmu:
     def names(self, causality: str) -> List[str]:
         return [n for n, v in self.variables.items() if v.causality == causality]
 
+    def element_names(self, variable) -> List[str]:
+        """The names ``variables`` has for a model description's variable: its own in FMI
+        2.0, each element's for an FMI 3.0 array."""
+        return [e.name for e in elements(variable)] if self.fmi3 else [variable.name]
+
     def direct_dependencies(self) -> Dict[str, List[str]]:
-        """Output name -> names of the inputs it depends on directly (ModelStructure)."""
+        """Output name -> names of the inputs it depends on directly (ModelStructure; an
+        FMI 3.0 array's every element on every element of the arrays it names)."""
         out = {}
         for unknown in self.model_description.outputs:
             deps = unknown.dependencies
             if deps is None:  # no attribute: may depend on every input
-                out[unknown.variable.name] = self.names("input")
+                inputs = self.names("input")
             else:
-                out[unknown.variable.name] = [v.name for v in deps if v.causality == "input"]
+                inputs = [n for v in deps if v.causality == "input"
+                          for n in self.element_names(v)]
+            for name in self.element_names(unknown.variable):
+                out[name] = inputs
         return out
+
+
+#: FMI 3.0's types under the FMI 2.0 names the master and its checks know them by
+FMI2_TYPE_OF = {"Float64": "Real", "Int32": "Integer", "Enumeration": "Enumeration",
+                "Boolean": "Boolean", "String": "String"}
+
+
+@dataclass(frozen=True)
+class Element:
+    """One value of an FMI 3.0 variable under its FMI 2.0 element name (``q[2]``; a scalar
+    keeps its name): the variable's attributes (causality, valueReference of the whole
+    array, min, max, ...) with its type by FMI 2.0's name, its own start value and
+    ``index``, its place among the array's values."""
+
+    variable: object
+    name: str
+    index: int = 0
+
+    def __getattr__(self, attr):
+        if attr.startswith("__") or attr == "variable":  # copy and pickle ask before init
+            raise AttributeError(attr)
+        return getattr(self.variable, attr)
+
+    @property
+    def type(self) -> str:
+        return FMI2_TYPE_OF.get(self.variable.type, self.variable.type)
+
+    @property
+    def size(self) -> int:
+        """How many values the whole array holds."""
+        return int(np.prod(self.variable.shape or ()))
+
+    @property
+    def start(self):
+        start = self.variable.start
+        return start.split()[self.index] if self.variable.shape and start else start
+
+
+def elements(variable) -> List[Element]:
+    """An FMI 3.0 variable's elements in the order of its values (row-major, FMI 3.0's),
+    named as FMI 2.0 names them: ``q[1]`` .. ``q[3]``, ``A[1,2]``, ``der(q[1])``."""
+    shape = tuple(variable.shape or ())
+    if not shape:
+        return [Element(variable, variable.name)]
+    name, around = variable.name, "{}"
+    if name.startswith("der(") and name.endswith(")"):  # der(q) -> der(q[1]) .. der(q[3])
+        name, around = name[4:-1], "der({})"
+    return [Element(variable, around.format(f"{name}[{','.join(str(i + 1) for i in at)}]"), k)
+            for k, at in enumerate(np.ndindex(*shape))]
 
 
 _LOADED: Dict[str, LoadedFmu] = {}
@@ -143,7 +212,8 @@ def load(path) -> LoadedFmu:
             raise ValueError(f"{path} is not a Co-Simulation FMU")
         unzipdir = extract(str(path), unzipdir=str(_tmp_root() / digest[:16]))
         loaded = LoadedFmu(path, digest, unzipdir, md)
-        loaded.variables = {v.name: v for v in md.modelVariables}
+        loaded.variables = ({e.name: e for v in md.modelVariables for e in elements(v)}
+                            if loaded.fmi3 else {v.name: v for v in md.modelVariables})
         _LOADED[digest] = loaded
     return _LOADED[digest]
 
@@ -224,7 +294,8 @@ class Instance:
         self._mark = len(self.messages)
         raise FmuError(self.name, function, status, self.messages[mark:])
 
-    def port(self, names: Sequence[str]) -> "RealPort":
+    def port(self, names: Sequence[str], write: bool = False) -> "RealPort":
+        """Fast access to these Real variables (``write``: the port will set them)."""
         return RealPort(self, names)
 
     def errors(self) -> List[LogMessage]:
@@ -287,6 +358,20 @@ class Instance:
             if status > 1:
                 self._fail("fmi2DoStep", status)
         return step
+
+    def c_functions(self) -> tuple:
+        """The instance for cloop.c: its fmi2Component and its fmi2DoStep, fmi2GetReal and
+        fmi2SetReal (the addresses of the functions of the binary fmpy loaded)."""
+        lib = self.native()
+        return (self._slave.component, _address(lib.fmi2DoStep), _address(lib.fmi2GetReal),
+                _address(lib.fmi2SetReal))
+
+    def c_port(self, names: Sequence[str]) -> tuple:
+        """The named Real variables as cloop.c's port takes them: their value references."""
+        kind, vrs = self.resolve(names)
+        if kind != "Real":
+            raise TypeError(f"{list(names)} are {kind}, not Real")
+        return (vrs,)
 
     def terminate(self):
         self._call("fmi2Terminate", self._slave.terminate)
@@ -370,6 +455,200 @@ class Instance:
                           lambda: self._slave.deSerializeFMUstate(bytes(data)))
 
 
+class Instance3(Instance):
+    """An FMI 3.0 Co-Simulation instance (fmpy's FMU3Slave) with Instance's interface and
+    its names: an element name reads or writes its value inside the whole array. Where
+    FMI 3.0 differs from FMI 2.0: no fmi2SetupExperiment (the start and stop time go with
+    fmi3EnterInitializationMode), fmi3DoStep's extra results (these FMUs neither stop
+    early nor have events: a failed step is its status), one log callback per instance
+    (FMI 3.0 messages come formatted). A port's arrays are written whole (``write``)."""
+
+    def __init__(self, fmu: LoadedFmu | str | Path, name: str = "instance",
+                 logging_on: bool = False, echo=None):
+        self.fmu = fmu if isinstance(fmu, LoadedFmu) else load(fmu)
+        if not self.fmu.fmi3:
+            raise ValueError(f"{self.fmu.path} is an FMI {self.fmu.model_description.fmiVersion}"
+                             " FMU, not an FMI 3.0 one")
+        self.name = name
+        self.messages: List[LogMessage] = []
+        self._echo = echo
+        md = self.fmu.model_description
+        self._slave = FMU3Slave(guid=md.guid, unzipDirectory=self.fmu.unzipdir,
+                                modelIdentifier=self.fmu.model_identifier, instanceName=name)
+        me = weakref.ref(self)
+
+        def log_message(env, status, category, message):
+            inst = me()
+            if inst is not None:
+                inst._log(env, None, status, category, message)
+
+        self._vr_cache = {}
+        self._native = None
+        self._alive = False
+        self._experiment: Tuple[float, Optional[float], Optional[float]] = (0.0, None, None)
+        self._given: Dict[str, float] = {}  # the elements set since instantiate or reset
+        self._call("instantiate", lambda: self._slave.instantiate(
+            loggingOn=logging_on, logMessage=log_message))
+        self._env_id = None
+        self._alive = True
+
+    # --- lifecycle ---------------------------------------------------------------------------
+
+    def setup(self, start_time: float = 0.0, stop_time: Optional[float] = None,
+              tolerance: Optional[float] = None):
+        self._experiment = (start_time, stop_time, tolerance)
+
+    def enter_initialization(self):
+        start, stop, tolerance = self._experiment
+        self._call("fmi3EnterInitializationMode", lambda: self._slave.enterInitializationMode(
+            tolerance=tolerance, startTime=start, stopTime=stop))
+
+    def exit_initialization(self):
+        self._call("fmi3ExitInitializationMode", self._slave.exitInitializationMode)
+
+    def do_step(self, t: float, h: float):
+        return self._call("fmi3DoStep", lambda: self._slave.doStep(t, h))
+
+    def stepper(self):
+        """``step(t, h)``: fmi3DoStep through FMU3Slave (FmuError on failure)."""
+        return self.do_step
+
+    def terminate(self):
+        self._call("fmi3Terminate", self._slave.terminate)
+
+    def reset(self):
+        self._call("fmi3Reset", self._slave.reset)
+        self._given.clear()
+
+    def free(self):
+        if self._alive:
+            self._alive = False
+            self._slave.freeInstance()
+
+    def c_functions(self) -> tuple:
+        """The instance for cloop.c: its fmi3Instance and its fmi3DoStep, fmi3GetFloat64 and
+        fmi3SetFloat64, and 3 (the FMI version whose signatures they have)."""
+        lib = self.native()
+        return (self._slave.component, _address(lib.fmi3DoStep), _address(lib.fmi3GetFloat64),
+                _address(lib.fmi3SetFloat64), 3)
+
+    def c_port(self, names: Sequence[str]) -> tuple:
+        """cloop.c's port of the named Float64 elements: the arrays' value references, each
+        element's place among their values, how many values they hold."""
+        kind, _ = self.resolve(names)
+        if kind != "Real":
+            raise TypeError(f"{list(names)} are {kind}, not Float64")
+        return self.layout(names)
+
+    # --- values ------------------------------------------------------------------------------
+
+    def layout(self, names: Sequence[str]) -> Tuple[List[int], List[int], int]:
+        """(the value references of the arrays holding the named elements, in the order of
+        first use; each name's place among the arrays' values as FMI 3.0 lays them out one
+        after the other; how many values that is)."""
+        es = [self.fmu.variable(n) for n in names]
+        offsets: Dict[int, int] = {}
+        size = 0
+        for e in es:
+            if e.valueReference not in offsets:
+                offsets[e.valueReference] = size
+                size += e.size
+        return list(offsets), [offsets[e.valueReference] + e.index for e in es], size
+
+    def whole(self, names: Sequence[str]) -> None:
+        """ValueError unless the names hold every element of their arrays, once each."""
+        _, at, size = self.layout(names)
+        if sorted(at) != list(range(size)):
+            missing = sorted({e.name for n in names
+                              for e in elements(self.fmu.variable(n).variable)} - set(names))
+            raise ValueError(f"{self.name}: FMI 3.0 writes an array whole, and "
+                             f"{', '.join(missing) or 'an element named twice'} "
+                             f"{'is' if len(missing) == 1 else 'are'} not among "
+                             f"{', '.join(names)}")
+
+    #: the fmi3Get* / fmi3Set* of each FMI 3.0 type (an enumeration's are Int64's)
+    _FUNCTIONS = {"Float64": "Float64", "Int32": "Int32", "Enumeration": "Int64",
+                  "Boolean": "Boolean", "String": "String"}
+
+    def _function(self, names: Sequence[str]) -> str:
+        self.resolve(names)  # one type, or TypeError
+        return self._FUNCTIONS[self.fmu.variable(names[0]).variable.type]
+
+    def get(self, names: Sequence[str]) -> list:
+        names = [names] if isinstance(names, str) else list(names)
+        vrs, at, size = self.layout(names)
+        fn = self._function(names)
+        got = self._call(f"fmi3Get{fn}", lambda: getattr(self._slave, f"get{fn}")(vrs, size))
+        return [got[i] for i in at]
+
+    def get_real(self, names: Sequence[str]) -> np.ndarray:
+        return np.asarray(self.get(names), dtype=float)
+
+    def set(self, values: dict):
+        """Set the named elements; an array named in part keeps its other elements' values
+        (the ones given since instantiate or reset, else its start values)."""
+        by_kind: Dict[str, List[str]] = {}
+        for name, value in values.items():
+            v = self.fmu.variable(name)
+            if v.type in ("Integer", "Enumeration") and isinstance(value, str):
+                raise TypeError(f"{name} is an {v.type}: give its number ({v.description})")
+            by_kind.setdefault(v.type, []).append(name)
+        for names in by_kind.values():
+            full = list(dict.fromkeys(e.name for n in names
+                                      for e in elements(self.fmu.variable(n).variable)))
+            given = {**self._given, **{n: values[n] for n in names}}
+            vals = [given[n] if n in given else self._start_value(n) for n in full]
+            vrs, at, size = self.layout(full)
+            ordered = [None] * size
+            for i, value in zip(at, vals):
+                ordered[i] = value
+            fn = self._function(full)
+            self._call(f"fmi3Set{fn}",
+                       lambda: getattr(self._slave, f"set{fn}")(vrs, ordered))
+            self._given.update({n: values[n] for n in names})
+
+    def _start_value(self, name: str):
+        e = self.fmu.variable(name)
+        if e.start is None:
+            raise ValueError(f"{self.name}: {name} has no start value to keep when the "
+                             "other elements of its array are set")
+        kind = self._FUNCTIONS[e.variable.type]
+        return {"Float64": float, "Int32": int, "Int64": int,
+                "Boolean": lambda s: s in ("true", "1"), "String": str}[kind](e.start)
+
+    def set_real(self, names: Sequence[str], values: Iterable[float]):
+        self.set(dict(zip(names, values)))
+
+    def port(self, names: Sequence[str], write: bool = False) -> "Float64Port":
+        return Float64Port(self, names, write)
+
+    # --- FMU state ---------------------------------------------------------------------------
+
+    def get_state(self):
+        return self._call("fmi3GetFMUState", self._slave.getFMUState)
+
+    def set_state(self, state):
+        self._call("fmi3SetFMUState", lambda: self._slave.setFMUState(state))
+
+    def free_state(self, state):
+        self._call("fmi3FreeFMUState", lambda: self._slave.freeFMUState(state))
+
+    def serialize_state(self, state) -> bytes:
+        return bytes(self._call("fmi3SerializeFMUState",
+                                lambda: self._slave.serializeFMUState(state)))
+
+    def deserialize_state(self, data: bytes):
+        return self._call("fmi3DeserializeFMUState",
+                          lambda: self._slave.deserializeFMUState(bytes(data)))
+
+
+def open_instance(fmu: LoadedFmu | str | Path, name: str = "instance",
+                  logging_on: bool = False, echo=None) -> Instance:
+    """An Instance of the FMU, FMI 2.0 or 3.0 as its model description says."""
+    loaded = fmu if isinstance(fmu, LoadedFmu) else load(fmu)
+    return (Instance3 if loaded.fmi3 else Instance)(loaded, name, logging_on, echo)
+
+
 class InstancePool:
     """Instances kept for reuse across runs in one process (keyed by FMU hash and instance
     name): a run takes one, fmi2Reset makes it as good as new, and it goes back afterwards.
@@ -391,7 +670,7 @@ class InstancePool:
             inst.messages.clear()
             inst._echo = echo
             return inst
-        return Instance(loaded, name, logging_on=logging_on, echo=echo)
+        return open_instance(loaded, name, logging_on=logging_on, echo=echo)
 
     def release(self, inst: "Instance"):
         if inst._alive:
@@ -465,6 +744,8 @@ class RealPort:
         if source.n != self.n:
             raise ValueError(f"transfer of {source.n} values to {self.n}: {source.names} -> "
                              f"{self.names}")
+        if not isinstance(source, RealPort):  # an FMI 3.0 instance's (Float64Port)
+            return lambda _clock=None: self.set(source.get_list())
         if not (hasattr(source, "_c") and hasattr(self, "_c")):
             return lambda _clock=None: self._ctypes_transfer(source)
         transfer, target = _fmi_calls.transfer, self  # both ports held (see _c_calls)
@@ -503,3 +784,50 @@ class RealPort:
         status = self._set(self._component, self._vr, self._n, source._buf)
         if status > 1:
             self.instance._fail("fmi2SetReal", status)
+
+
+class Float64Port:
+    """RealPort's interface over an FMI 3.0 instance (Instance3): the named elements in one
+    fmi3GetFloat64 / fmi3SetFloat64 call through FMU3Slave on the whole arrays that hold
+    them, gathered from and scattered into their places (the Python loop's reference; the C
+    loop makes the same calls). A port that writes (``write``) names whole arrays."""
+
+    def __init__(self, instance: Instance3, names: Sequence[str], write: bool = False):
+        kind, _ = instance.resolve(list(names))
+        if kind != "Real":
+            raise TypeError(f"{names} are {kind}, not Float64")
+        if write:
+            instance.whole(names)
+        self.instance, self.names, self.n = instance, list(names), len(names)
+        self._vrs, self._at, self._size = instance.layout(names)
+        self.values = np.zeros(self.n)
+        slave, call = instance._slave, instance._call
+        vrs, at, size = self._vrs, self._at, self._size
+
+        def get_list() -> list:
+            got = call("fmi3GetFloat64", lambda: slave.getFloat64(vrs, size))
+            return [got[i] for i in at]
+
+        def set_(values=None):
+            values = self.values if values is None else values
+            ordered = [0.0] * size
+            for i, value in zip(at, values):
+                ordered[i] = float(value)
+            call("fmi3SetFloat64", lambda: slave.setFloat64(vrs, ordered))
+
+        self.get_list, self.set = get_list, set_
+
+    def get(self) -> np.ndarray:
+        self.values[:] = self.get_list()
+        return self.values
+
+    def transferer(self, source):
+        """A function that gets ``source``'s values and sets them here (see RealPort's)."""
+        if source.n != self.n:
+            raise ValueError(f"transfer of {source.n} values to {self.n}: {source.names} -> "
+                             f"{self.names}")
+        get, set_ = source.get_list, self.set
+        return lambda _clock=None: set_(get())
+
+    def transfer_from(self, source) -> None:
+        self.transferer(source)()

@@ -37,7 +37,7 @@ import numpy as np
 
 from . import fmu as _fmu
 from .clock import Clock
-from .fmu import FmuError, Instance, InstancePool, load
+from .fmu import FmuError, Instance, InstancePool, open_instance
 
 try:  # LoopSolver's iterations in C (harness/engine/_fmi_calls.c); Python when not built
     from ._fmi_calls import broyden as _broyden
@@ -269,7 +269,7 @@ class Master:
         self.instances: Dict[str, Instance] = {}
         for c in components:
             self.instances[c.name] = (pool.acquire(c.fmu, c.name, logging_on, echo) if pool
-                                      else Instance(load(c.fmu), c.name, logging_on, echo))
+                                      else open_instance(c.fmu, c.name, logging_on, echo))
         self._check_connections()
         self.residual_evaluations = 0
         self._solver = LoopSolver(coupling.tolerance, coupling.max_iterations)
@@ -413,12 +413,12 @@ class Master:
 
     # --- port helpers ------------------------------------------------------------------------
 
-    def _ports_by_instance(self, names: Sequence[str]):
+    def _ports_by_instance(self, names: Sequence[str], write: bool = False):
         groups: Dict[str, List[str]] = {}
         for n in names:
             inst, var = _split(n)
             groups.setdefault(inst, []).append(var)
-        return [(self.instances[i].port(vs), [names.index(f"{i}.{v}") for v in vs])
+        return [(self.instances[i].port(vs, write), [names.index(f"{i}.{v}") for v in vs])
                 for i, vs in groups.items()]
 
     def _list_reader(self, names: Sequence[str]):
@@ -448,7 +448,7 @@ class Master:
         names = list(names)
         if not names:
             return lambda values: None
-        groups = self._ports_by_instance(names)
+        groups = self._ports_by_instance(names, write=True)
         if len(groups) == 1 and groups[0][1] == list(range(len(names))):
             return groups[0][0].set
 
@@ -464,7 +464,7 @@ class Master:
         if not conns:
             return lambda clock=None: None
         sources = self._ports_by_instance([c.source for c in conns])
-        targets = self._ports_by_instance([c.target for c in conns])
+        targets = self._ports_by_instance([c.target for c in conns], write=True)
         if len(sources) == 1 and len(targets) == 1:  # one FMU to one: buffer to buffer
             return targets[0][0].transferer(sources[0][0])
         read = self._list_reader([c.source for c in conns])
@@ -694,18 +694,21 @@ class Master:
 
     def _c_ports(self, names: Sequence[str]) -> List[tuple]:
         """(instance number, value references, positions in names) per instance, in the
-        order the Python readers and writers group them (_ports_by_instance)."""
+        order the Python readers and writers group them (_ports_by_instance); an FMI 3.0
+        instance's with the places of the names among its arrays' values and their count
+        (Instance3.c_port)."""
         index = {name: i for i, name in enumerate(self.instances)}
-        groups: Dict[str, Tuple[List[int], List[int]]] = {}
+        groups: Dict[str, Tuple[List[str], List[int]]] = {}
         for pos, name in enumerate(names):
             inst, var = _split(name)
-            kind, (vr,) = self.instances[inst].resolve([var])
-            if kind != "Real":
-                raise TypeError(f"{name} is {kind}, not Real")
-            vrs, where = groups.setdefault(inst, ([], []))
-            vrs.append(vr)
+            vars_, where = groups.setdefault(inst, ([], []))
+            vars_.append(var)
             where.append(pos)
-        return [(index[inst], vrs, where) for inst, (vrs, where) in groups.items()]
+        ports = []
+        for inst, (vars_, where) in groups.items():
+            vrs, *places = self.instances[inst].c_port(vars_)
+            ports.append((index[inst], vrs, where, *places))
+        return ports
 
     def _c_plan(self, h_s: float, n: int, record: Sequence[str], record_every: int,
                 monitor) -> Tuple[Optional[dict], str]:
@@ -749,7 +752,7 @@ class Master:
             tears = (add(sets=[c.target for c in self.tears]),
                      add([c.source for c in self.tears]), add([c.target for c in self.tears]))
         plan = {
-            "instances": [self._c_functions(inst) for inst in self.instances.values()],
+            "instances": [inst.c_functions() for inst in self.instances.values()],
             "transfers": transfers, "sources": sources, "passes": passes,
             "coupling": 2 if strong else int(self.coupling.jacobi),
             "jacobi": connections(self._jacobi_connections) if self.coupling.jacobi else -1,
@@ -765,14 +768,6 @@ class Master:
             "guard": guard,
         }
         return plan, ""
-
-    @staticmethod
-    def _c_functions(inst: Instance) -> tuple:
-        """An instance for cloop.c: its fmi2Component and its fmi2DoStep, fmi2GetReal and
-        fmi2SetReal (the addresses of the functions of the binary fmpy loaded)."""
-        lib = inst.native()
-        return (inst._slave.component, _fmu._address(lib.fmi2DoStep),
-                _fmu._address(lib.fmi2GetReal), _fmu._address(lib.fmi2SetReal))
 
     def _run_c(self, plan: dict, h_s, n, record, record_every, monitor, progress):
         """The stepping loop in C, in chunks of C_CHUNK points with the monitor and progress

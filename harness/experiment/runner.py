@@ -24,12 +24,11 @@ from plant.params import PHI0_RAD, ArmParameters
 
 from fmus import disturbance_fmu, trajectory_fmu
 from fmus.build import BUILD_DIR, CONTROLLER_FMU, PLANT_FMU
-from fmus.standalone import (STANDALONE_DISTURBANCE_FMU, STANDALONE_SUBDIR,
-                             STANDALONE_TRAJECTORY_FMU)
+from fmus.standalone import STANDALONE_DISTURBANCE_FMU, STANDALONE_TRAJECTORY_FMU
 
 from ..engine.fmu import load
 from ..engine.master import Component, Connection, Coupling, Master, RunResult
-from .flavours import DEFAULT_FLAVOUR, flavour_dir, fmu_paths
+from .flavours import DEFAULT_FLAVOUR, SOURCE_FLAVOUR, flavour_dir, fmu_paths
 from .scenario import DEFAULT_SETTLE_S, Scenario
 from .sources import (LOAD_INPUTS, REFERENCE_INPUTS, DisturbanceSource, ReferenceSource,
                       SensorNoise)
@@ -76,7 +75,7 @@ class RunSummary:
     # baseline diverged, or no baseline was given (baseline_diverged says which)
     disturbance_error_mm: Optional[float] = None
     baseline_diverged: Optional[bool] = None
-    fmus: str = DEFAULT_FLAVOUR   # which FMUs ran it (python | standalone)
+    fmus: str = DEFAULT_FLAVOUR   # which FMUs ran it (python | standalone | fmi3)
     loop: str = ""                # which stepping loop ran it (c | python: Master.run)
 
     def to_dict(self) -> dict:
@@ -325,10 +324,10 @@ def build_master(scenario: Scenario, fmu_dir: Path = FMU_DIR, pool=None,
 def source_components(scenario: Scenario, fmu_dir: Path = FMU_DIR) -> List[Component]:
     """The reference and the disturbance of the scenario as the standalone source FMUs
     (``reference``: Trajectory.fmu, ``disturbance``: Disturbance.fmu, from
-    ``fmu_dir/standalone``), with the parameters that make them the Python sources: the
-    trajectory's and the disturbance's, the plant's link lengths and the controller's phi0
-    for the reach check."""
-    folder = Path(fmu_dir) / STANDALONE_SUBDIR
+    ``fmu_dir/standalone``, or ``fmu_dir/fmi3`` for the fmi3 flavour), with the parameters
+    that make them the Python sources: the trajectory's and the disturbance's, the plant's
+    link lengths and the controller's phi0 for the reach check."""
+    folder = flavour_dir(SOURCE_FLAVOUR[scenario.fmus], fmu_dir)
     traj = trajectory_fmu.fmu_parameters(scenario.trajectory, dict(scenario.trajectory_params))
     traj.update({f"l[{i + 1}]": v for i, v in enumerate(_plant_arm(scenario).lengths_m)})
     if "phi0" in scenario.controller_parameters:

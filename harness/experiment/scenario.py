@@ -19,7 +19,7 @@ from fmus import disturbance_fmu, trajectory_fmu
 
 from ..engine.errors import BadInput
 from . import disturbances
-from .flavours import DEFAULT_FLAVOUR, FLAVOURS
+from .flavours import DEFAULT_FLAVOUR, RUN_FLAVOURS
 
 PAPER_CAMPAIGN = Path(__file__).resolve().parent / "scenarios" / "paper.toml"
 START_CONDITIONS = ("rest", "on_path")
@@ -54,20 +54,20 @@ class Scenario:
     sources: str = "python"                    # python | fmu (the reference and disturbance)
     controller_name: str = ""                  # the controller entry's name in a campaign
     disturbance_name: str = ""                 # the disturbance entry's name in a campaign
-    fmus: str = DEFAULT_FLAVOUR                # which FMUs run it: python | standalone
+    fmus: str = DEFAULT_FLAVOUR                # which FMUs run it: python | standalone | fmi3
 
     def __post_init__(self):
         try:
             Mode.from_label(self.mode)
         except ValueError as e:
             raise ScenarioError(str(e)) from None
-        if self.fmus not in FLAVOURS:
+        if self.fmus not in RUN_FLAVOURS:
             raise ScenarioError(f"fmus = {self.fmus!r} must be one of "
-                                f"{', '.join(repr(f) for f in FLAVOURS)} (which FMUs run it)")
+                                f"{', '.join(map(repr, RUN_FLAVOURS))} (which FMUs run it)")
         solver = self.plant_parameters.get("solver", "rk4")
-        if self.fmus == "standalone" and solver not in ("rk4", 1):  # (1: rk4's number)
+        if self.fmus != DEFAULT_FLAVOUR and solver not in ("rk4", 1):  # (1: rk4's number)
             raise ScenarioError(f"plant_parameters.solver = {solver!r} needs fmus = 'python': "
-                                "the standalone plant FMU integrates with rk4 only")
+                                f"the {self.fmus} plant FMU integrates with rk4 only")
         if self.coupling not in ("strong", "loose"):
             raise ScenarioError(f"coupling must be 'strong' or 'loose', got {self.coupling!r}")
         if self.trajectory not in TRAJECTORIES:

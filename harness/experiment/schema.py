@@ -34,7 +34,7 @@ from controller.trajectory import TRAJECTORIES
 
 from . import disturbances
 from ..engine.variables import check_value
-from .flavours import FLAVOURS
+from .flavours import RUN_FLAVOURS
 from .scenario import SOURCES, START_CONDITIONS, Scenario, ScenarioError
 
 Finite = Annotated[float, Strict(), Field(allow_inf_nan=False)]
@@ -159,7 +159,7 @@ class ScenarioFields(_Table):
     sources: Optional[Literal[SOURCES]] = Field(
         None, description="the reference and disturbance: the master's (python) or the "
         "source FMUs (fmu)")
-    fmus: Optional[Literal[FLAVOURS]] = Field(None, description="which FMUs run it")
+    fmus: Optional[Literal[RUN_FLAVOURS]] = Field(None, description="which FMUs run it")
     controller_name: Optional[StrictStr] = Field(None, description="the controller column")
     disturbance_name: Optional[StrictStr] = Field(None, description="the scenario column")
 
