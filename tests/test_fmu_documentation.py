@@ -209,7 +209,7 @@ def test_the_readme_table_is_the_built_fmus():
         "README.md's FMU table is not what the built FMUs give: "
         "python -m fmus.documentation --readme")
     rows = table.splitlines()[2:]
-    assert len(rows) == len(BUILT)
+    assert len(rows) == len(FMUS) + len(SPECS)  # the FMI 2.0 ones (python, standalone)
     assert all("linux64: " in r for r in rows)
     assert sum("win64: under wine" in r for r in rows) == len(SPECS)
     assert len(text.splitlines()) <= 120  # the README stays short (the site has the rest)
