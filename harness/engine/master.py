@@ -1,4 +1,5 @@
-"""A co-simulation master for FMI 2.0 Co-Simulation FMUs (fmpy underneath).
+"""A co-simulation master for FMI 2.0 and 3.0 Co-Simulation FMUs (fmpy underneath; an FMI
+3.0 array's elements named as FMI 2.0 names them, ``q[2]``: harness/engine/fmu.py).
 
 Declarative: components (FMU, instance name, parameters), connections
 ("instance.output" -> "instance.input") and sources (small objects that compute inputs from
@@ -19,10 +20,10 @@ coupling pass, so a loop is solved (strong) or initialised with the t = 0 measur
 
 Two stepping loops run the communication points after initialization, with the same doubles:
 the C loop (harness/engine/cloop.c, the default: the plan below as value references, the
-FMUs' own fmi2* functions, the sources that have a native form evaluated in C, the monitor
-between chunks of points) and the Python loop (the reference; the fallback when a source or
-the monitor has no native form, the extension is not built, or the timing hook is asked
-for). RunResult.loop says which ran.
+FMUs' own fmi2* or fmi3* functions, the sources that have a native form evaluated in C, the
+monitor between chunks of points) and the Python loop (the reference; the fallback when a
+source or the monitor has no native form, the extension is not built, or the timing hook is
+asked for). RunResult.loop says which ran.
 """
 from __future__ import annotations
 
