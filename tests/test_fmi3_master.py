@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from harness import cli
-from harness.engine.fmu import Instance3, InstancePool, elements, load, open_instance
+from harness.engine.fmu import (Instance, Instance3, InstancePool, elements, load,
+                                open_instance)
 from harness.engine.master import Component, Connection, Coupling, Master
 from harness.experiment.flavours import FMU_FILES, RUN_FLAVOURS, flavour_dir
 from harness.engine.ssp import SspError, read_ssp
@@ -192,6 +193,17 @@ def test_gets_and_sets_of_elements_are_the_arrays_values(fmi3_build):
         port = plant.port(["q[3]", "x", "q[1]"])  # q starts at q0
         assert port.get_list() == [start[2], plant.get("x")[0], -0.5]
         assert port.get().tolist() == port.get_list()
+
+
+def test_each_instance_class_takes_its_fmi_version(fmi3_build):
+    with pytest.raises(ValueError, match=r"ThreeLinkArm\.fmu is an FMI 3\.0 FMU: open it with "
+                       "open_instance"):
+        Instance(FMI3 / "ThreeLinkArm.fmu")
+    with pytest.raises(ValueError, match=r"ThreeLinkArm\.fmu is an FMI 2\.0 FMU, not an FMI "
+                       r"3\.0 one"):
+        Instance3(STANDALONE / "ThreeLinkArm.fmu")
+    with open_instance(STANDALONE / "ThreeLinkArm.fmu") as fmi2:
+        assert type(fmi2) is Instance
 
 
 def test_a_port_that_writes_part_of_an_array_is_refused(fmi3_build):

@@ -241,6 +241,9 @@ class Instance:
     def __init__(self, fmu: LoadedFmu | str | Path, name: str = "instance",
                  logging_on: bool = False, echo=None):
         self.fmu = fmu if isinstance(fmu, LoadedFmu) else load(fmu)
+        if self.fmu.fmi3:
+            raise ValueError(f"{self.fmu.path} is an FMI 3.0 FMU: open it with open_instance "
+                             "(an Instance3)")
         self.name = name
         self.messages: List[LogMessage] = []
         self._echo = echo
