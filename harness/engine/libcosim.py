@@ -79,12 +79,12 @@ def available() -> bool:
     return importlib.util.find_spec("libcosimpy") is not None
 
 
-def _run(job: dict, timeout: float) -> dict:
+def _run(job: dict, timeout: float, wrapper: Sequence[str] = ()) -> dict:
     if not available():
         raise LibcosimError("libcosimpy is not installed (the test extra: pip install "
                             "'.[test]')")
-    p = subprocess.run([sys.executable, "-c", DRIVER, json.dumps(job)], capture_output=True,
-                       text=True, timeout=timeout)
+    p = subprocess.run([*wrapper, sys.executable, "-c", DRIVER, json.dumps(job)],
+                       capture_output=True, text=True, timeout=timeout)
     lines = [line for line in p.stdout.splitlines() if line.startswith("RESULT ")]
     if p.returncode != 0 or not lines:
         raise LibcosimError(f"libcosim exited {p.returncode}: "
@@ -106,16 +106,18 @@ def _job(step_s: float, steps: int, record: Sequence[str], every: int, warmup: i
 def pair(plant_fmu: str, controller_fmu: str, step_s: float, steps: int,
          start: Optional[Mapping[str, object]] = None,
          record: Sequence[str] = ("plant.x", "plant.y"), every: int = 0, warmup: int = 0,
-         integers: Sequence[str] = (), timeout: float = 300) -> Dict:
+         integers: Sequence[str] = (), timeout: float = 300,
+         wrapper: Sequence[str] = ()) -> Dict:
     """The plant and the controller coupled by libcosim's fixed-step algorithm: ``warmup``
     steps (initialization included, not timed), then ``steps`` timed ones. ``start``: the
     controller's start values (an int sets an Integer). Answers ok, wall_s, cpu_s, steps,
     rows (every ``every`` steps: [step, *record]), final (record's last values), integers
-    (the last values of ``integers``) and log (what libcosim printed)."""
+    (the last values of ``integers``) and log (what libcosim printed). ``wrapper``: a
+    command the driver's process runs under (the benchmark's valgrind)."""
     job = _job(step_s, steps, record, every, warmup, integers)
     job.update(kind="pair", plant=str(plant_fmu), controller=str(controller_fmu),
                sensors=list(PAIR_SENSORS), start=dict(start or {}))
-    return _run(job, timeout)
+    return _run(job, timeout, wrapper)
 
 
 def ssp(archive: str, step_s: float, steps: int, record: Sequence[str], every: int = 0,

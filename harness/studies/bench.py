@@ -552,39 +552,100 @@ def run_case(case: str, steps: int, fmu_dir: Path = FMU_DIR) -> int:
     return _through_fmus(coupling, flavour, t_end_s, fmu_dir)()[0]
 
 
+def _callgrind_command(trace: Path, toggle: Optional[str] = None) -> List[str]:
+    """valgrind's callgrind writing ``trace``, counting inside ``toggle`` only if given."""
+    import shutil
+    if shutil.which("valgrind") is None:
+        raise RuntimeError("bench --instructions needs valgrind (apt-get install valgrind)")
+    collect = ["--collect-atstart=no", f"--toggle-collect={toggle}"] if toggle else []
+    return ["valgrind", "--tool=callgrind", f"--callgrind-out-file={trace}", *collect]
+
+
+def _callgrind_counts(trace: Path) -> Dict[str, int]:
+    """A callgrind trace's instructions (``total``) and, of them, those inside the FMUs' own
+    fmi2* entry points (``in_fmus``: their inclusive counts, in the binaries the FMUs
+    unpack)."""
+    import re
+    import subprocess
+    total = int(re.search(r"^(?:summary|totals): (\d+)", trace.read_text(), re.M).group(1))
+    table = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100",
+                            str(trace)], capture_output=True, text=True, check=True).stdout
+    # the layer's entry points never call each other: their inclusive counts add up without
+    # counting anything twice
+    in_fmus = sum(int(m.group(1).replace(",", "")) for m in re.finditer(
+        r"^\s*([\d,]+) \([^)]*\)\s+\S*:fmi2[A-Z]\w* \[[^\]]*/binaries/[^\]]*\]", table,
+        re.M))
+    return {"total": total, "in_fmus": in_fmus}
+
+
+def _callgrind(argv: List[str], toggle: Optional[str] = None) -> Dict[str, int]:
+    """``argv`` run under callgrind: ``_callgrind_counts`` of its trace."""
+    import subprocess
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix="afcafl_callgrind_") as tmp:
+        trace = Path(tmp) / "callgrind.out"
+        r = subprocess.run([*_callgrind_command(trace, toggle), *argv], capture_output=True,
+                           text=True)
+        if r.returncode != 0 or not trace.exists():
+            tail = (r.stderr.strip().splitlines() or [""])[-1]
+            raise RuntimeError(f"callgrind on {argv[-1][:60]!r} failed: {tail}")
+        return _callgrind_counts(trace)
+
+
+def _per_step(counts: List[Dict[str, int]], steps) -> Dict[str, float]:
+    """Instructions per step from the counts of two step counts (what comes before the first
+    step cancels)."""
+    return {k: (counts[1][k] - counts[0][k]) / (steps[1] - steps[0]) for k in counts[0]}
+
+
 def instructions(cases=INSTRUCTION_CASES, steps=(200, 1200), fmu_dir: Path = FMU_DIR) -> Dict:
     """Instructions per communication step of each case, counted by valgrind's callgrind
     (repeatable on a loaded machine, where times are not): the case run for two step counts
     in a process of its own, the difference of the counts over the difference of the steps
     (what a run costs before its first step cancels). The FMU cases count inside the C loop
     (``afcafl_loop_run``) only; c_direct the whole process (its loop is all that grows)."""
-    import re
-    import shutil
-    import subprocess
     import sys
-    import tempfile
-    if shutil.which("valgrind") is None:
-        raise RuntimeError("bench --instructions needs valgrind (apt-get install valgrind)")
     out = {}
     for case in cases:
-        counts = []
-        for n in steps:
-            with tempfile.TemporaryDirectory(prefix="afcafl_callgrind_") as tmp:
-                trace = Path(tmp) / "callgrind.out"
-                toggle = [] if case == "c_direct" else ["--collect-atstart=no",
-                                                        "--toggle-collect=afcafl_loop_run"]
-                code = (f"from pathlib import Path; from harness.studies.bench import run_case; "
-                        f"assert run_case({case!r}, {n}, Path({str(fmu_dir)!r})) == {n}")
-                r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={trace}",
-                                    *toggle, sys.executable, "-c", code],
-                                   capture_output=True, text=True)
-                if r.returncode != 0 or not trace.exists():
-                    tail = (r.stderr.strip().splitlines() or [""])[-1]
-                    raise RuntimeError(f"callgrind on {case} ({n} steps) failed: {tail}")
-                m = re.search(r"^(?:summary|totals): (\d+)", trace.read_text(), re.M)
-                counts.append(int(m.group(1)))
-        out[case] = (counts[1] - counts[0]) / (steps[1] - steps[0])
+        code = ("from pathlib import Path; from harness.studies.bench import run_case; "
+                "assert run_case({!r}, {}, Path({!r})) == {}")
+        counts = [_callgrind([sys.executable, "-c", code.format(case, n, str(fmu_dir), n)],
+                             None if case == "c_direct" else "afcafl_loop_run")
+                  for n in steps]
+        out[case] = _per_step(counts, steps)["total"]
     return out
+
+
+def pair_instructions(steps=(200, 1200), fmu_dir: Path = FMU_DIR) -> Dict[str, float]:
+    """The pair benchmark's two masters by instructions per step (callgrind, as
+    ``instructions``): ours inside its C loop, libcosim's whole driver process (its worker
+    threads included; the step counts' difference leaves its stepping alone), each with the
+    part spent inside the FMUs' fmi2* calls: what a master without any overhead of its own
+    would still cost (the floor of the ratio master / libcosim)."""
+    import sys
+    import tempfile
+
+    from ..engine import libcosim
+    plant, controller = fmu_paths("standalone", fmu_dir)
+    code = ("from pathlib import Path; from harness.studies.bench import master_pair_run; "
+            "assert master_pair_run({}, Path({!r}))['steps'] == {}")
+    ours = [_callgrind([sys.executable, "-c", code.format(n, str(fmu_dir), n)],
+                       "afcafl_loop_run") for n in steps]
+    theirs = []
+    for n in steps:
+        with tempfile.TemporaryDirectory(prefix="afcafl_callgrind_") as tmp:
+            trace = Path(tmp) / "callgrind.out"
+            r = libcosim.pair(str(plant), str(controller), PAIR_STEP_S, n, pair_start(),
+                              warmup=1, timeout=3600, wrapper=_callgrind_command(trace))
+            if not r["ok"] or not trace.exists():
+                raise RuntimeError(f"libcosim's pair under callgrind ({n} steps) failed")
+            theirs.append(_callgrind_counts(trace))
+    m, lc = _per_step(ours, steps), _per_step(theirs, steps)
+    return {"master": m["total"], "master_in_fmus": m["in_fmus"],
+            "master_own": m["total"] - m["in_fmus"], "libcosim": lc["total"],
+            "libcosim_in_fmus": lc["in_fmus"], "libcosim_own": lc["total"] - lc["in_fmus"],
+            "master_over_libcosim": m["total"] / lc["total"],
+            "floor_over_libcosim": m["in_fmus"] / lc["total"]}
 
 
 def loop_sections(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR,
@@ -862,9 +923,20 @@ def _report_instructions(args) -> dict:
     base = r["c_direct"]
     for case in ("pair", "standalone_loose", "standalone_strong"):
         print(f"  {case} / c_direct: {r[case] / base:.2f}")
+    p = pair_instructions(fmu_dir=args.fmu_dir)
+    print(f"the pair benchmark by instructions per step: our master {p['master']:,.0f} (in the "
+          f"FMUs' fmi2 calls {p['master_in_fmus']:,.0f}, its own {p['master_own']:,.0f}), "
+          f"libcosim {p['libcosim']:,.0f} (in the FMUs {p['libcosim_in_fmus']:,.0f}, its own "
+          f"{p['libcosim_own']:,.0f})")
+    print(_target("master pair / libcosim pair, instructions", p["master_over_libcosim"],
+                  p["master_over_libcosim"] <= 0.05, "<= 0.05")
+          + f"; a master of no cost of its own: {p['floor_over_libcosim']:.2f}")
     return {"instructions_per_step": r,
             **{f"ratio_instructions_{k}_c_direct": r[k] / base
-               for k in ("pair", "standalone_loose", "standalone_strong")}}
+               for k in ("pair", "standalone_loose", "standalone_strong")},
+            "pair_instructions_per_step": p,
+            "ratio_instructions_master_pair_libcosim_pair": p["master_over_libcosim"],
+            "ratio_instructions_pair_floor_libcosim_pair": p["floor_over_libcosim"]}
 
 
 def _report_study(args) -> dict:
