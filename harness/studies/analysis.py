@@ -15,7 +15,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Callable, Dict, List, Optional, Sequence
 
-import control as ct
 import numpy as np
 
 from controller.afc import Sym3
@@ -32,6 +31,10 @@ from ..experiment.runner import DIVERGENCE_BOUND_M
 
 def pd_closed_loop(gain: float, kp: float, kd: float, h_s: float):
     """The sampled PD loop of e'' = gain * u, u = -(kp e + kd e') held over each step."""
+    # imported where it is used: python-control pulls in scipy.signal, scipy.stats and
+    # scipy.optimize (1.5 s of CPU), which the campaign then pays in the one worker that runs
+    # the loop analysis, beside the runs, instead of before its first run
+    import control as ct
     plant = ct.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0], [gain]], np.eye(2), np.zeros((2, 1)))
     discrete = ct.c2d(plant, h_s, method="zoh")
     law = ct.ss([], [], [], [[kp, kd]], dt=h_s)
