@@ -187,6 +187,14 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
     return path
 
 
+def _title(ax, text: str) -> None:
+    """A panel's title where matplotlib's automatic placement puts it in these figures (on
+    the axes' top: their ticks are below and no offset text reaches a title), without that
+    placement's cost: it measured every y tick label of the panel once more in each draw,
+    for each title, about a third of a figure's drawing."""
+    ax.set_title(text, y=1.0)
+
+
 def _label_panels(scenario: str, runs: List[dict], drawn: int, ax_xy, ax_err, ax_leg, ax_dist,
                   ax_in) -> None:
     """Titles, units, the paper's IN ranges, the settle time and the legends of a
@@ -195,12 +203,12 @@ def _label_panels(scenario: str, runs: List[dict], drawn: int, ax_xy, ax_err, ax
         lo, hi = paper.IN_RANGES[scenario][i] if scenario in paper.IN_RANGES else (None, None)
         if lo is not None:
             ax.axhspan(lo, hi, color="0.85", label="paper, Table 3")
-        ax.set_title(f"({'def'[i]}) IN{i + 1}")
+        _title(ax, f"({'def'[i]}) IN{i + 1}")
         ax.set_xlabel("time (s)")
         ax.set_ylabel("kg m$^2$")
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, -3), useOffset=False)
         ax.legend(fontsize=7)
-    ax_xy.set_title("(a) actual and desired trajectory")
+    _title(ax_xy, "(a) actual and desired trajectory")
     ax_xy.set_xlabel("x (m)")
     ax_xy.set_ylabel("y (m)")
     ax_xy.set_aspect("equal", adjustable="datalim")
@@ -209,9 +217,9 @@ def _label_panels(scenario: str, runs: List[dict], drawn: int, ax_xy, ax_err, ax
         for ax in (ax_err, ax_dist):
             ax.axvline(settle, color="0.4", lw=0.8, ls=":",
                        label=f"settle time {settle:g} s (settled error: t >= it)")
-    ax_err.set_title("(b) track error |tip - reference| (mm, log scale)")
+    _title(ax_err, "(b) track error |tip - reference| (mm, log scale)")
     ax_err.set_ylabel("mm")
-    ax_dist.set_title("(c) disturbance error |tip - tip with no disturbance| (mm, log scale)")
+    _title(ax_dist, "(c) disturbance error |tip - tip with no disturbance| (mm, log scale)")
     ax_dist.set_xlabel("time (s)")
     ax_dist.set_ylabel("mm")
     if not drawn:
@@ -233,7 +241,7 @@ def plot_spectral_radius(out_dir: Path, rho_along_path: Dict[str, np.ndarray]) -
     ax.axhline(1.0, color="k", lw=0.8, ls="--", label="stability limit")
     ax.set_xlabel("time along the circle (s)")
     ax.set_ylabel("rho(I - H$^{-1}$ IN)")
-    ax.set_title("Per-step factor of the sampled AFC loop along the path")
+    _title(ax, "Per-step factor of the sampled AFC loop along the path")
     ax.legend()
     fig.subplots_adjust(left=0.1, right=0.97, bottom=0.13, top=0.9)  # as for plot_scenario
     path = out_dir / "fig_spectral_radius.png"
