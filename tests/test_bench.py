@@ -75,3 +75,22 @@ def test_instructions_per_step_are_counted_inside_the_loop(standalone_build):
     # a step of the pair evaluates the full fuzzy IN once (tens of thousands of instructions);
     # the initialization outside the loop is not counted, and cancels between the two runs
     assert 10_000 < r["pair"] < 200_000, r
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+def test_the_pair_s_instructions_inside_the_fmus_are_counted_apart(standalone_build):
+    counts = bench.master_pair_counts(5, standalone_build)
+    # nearly all of a step is the FMUs' doStep, get and set (the full fuzzy IN evaluated);
+    # a parse that missed them (0) or counted them twice (> total) fails
+    assert 0.5 * counts["total"] < counts["in_fmus"] < counts["total"], counts
+
+
+@pytest.mark.parametrize("walls, workers, path", [
+    ([1.0, 2.0, 3.0], 1, 6.0),
+    ([3.0, 1.0, 1.0, 1.0], 2, 3.0),  # the short runs go to the worker left free
+    ([2.0, 2.0, 2.0], 2, 4.0),
+    ([1.0, 1.0, 4.0], 2, 5.0),  # started in their order: the long one last waits for a worker
+])
+def test_the_runs_critical_path_is_their_schedule_on_the_workers(walls, workers, path):
+    assert bench.critical_path_s(walls, workers) == path

@@ -10,7 +10,11 @@ Keys are added, never renamed. Among them (F: the flavour of the FMUs, python or
 paper-conditions study on both loops); ``instructions_per_step`` (a table by case) and
 ``ratio_instructions_CASE_c_direct`` (``--instructions``, callgrind); ``campaign_cpu_s_F``
 (CPU seconds of the campaign by part) and ``campaign_cpu_fixed_fraction_F`` (``--campaign``:
-everything but the runs, as a fraction of the CPU seconds).
+everything but the runs, as a fraction of the CPU seconds); ``campaign_runs_critical_path_s_F``
+and ``campaign_wall_fixed_fraction_critical_path_F`` (the wall time the runs alone need on the
+campaign's workers, and the rest as a fraction of the campaign's wall time);
+``pair_instructions_per_step`` and ``ratio_instructions_master_pair_libcosim_pair``
+(``--instructions``: the pair benchmark's masters by callgrind).
 """
 from __future__ import annotations
 
@@ -308,6 +312,17 @@ def cpu_split(imports_cpu: float, campaign_cpu: Dict[str, Optional[float]]) -> D
     return {"parts": parts, "total": total, "fixed_fraction": 1 - parts["runs"] / total}
 
 
+def critical_path_s(walls: List[float], workers: int) -> float:
+    """The wall time of runs taking ``walls`` seconds each on ``workers`` workers, started in
+    their order as workers free up (as the campaign's pool starts them), with nothing else
+    to run: the part of a campaign's wall time its runs alone need."""
+    import heapq
+    free = [0.0] * max(1, workers)
+    for wall in walls:
+        heapq.heappush(free, heapq.heappop(free) + wall)
+    return max(free)
+
+
 def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
     """(e) The full paper campaign on all cores on the FMUs of flavour ``fmus``, written to
     a scratch folder, and where its time goes: the interpreter and imports (measured in a
@@ -324,7 +339,9 @@ def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
         total = time.perf_counter() - t0 + start
     runs_s = summary["wall_s"] - summary["startup_s"]
     fixed = start + summary["startup_s"] + summary["report_s"]
+    path = critical_path_s([r["wall_s"] for r in summary["runs"]], summary["workers"])
     return {"campaign_wall_s": total, "campaign_runs_wall_s": summary["wall_s"],
+            "runs_critical_path_s": path, "fixed_fraction_critical_path": 1 - path / total,
             "split_s": {"interpreter and imports": start, "cluster start": summary["startup_s"],
                         "runs (the report's figures beside them)": runs_s,
                         **{f"after the last run: {k}": v
@@ -616,31 +633,38 @@ def instructions(cases=INSTRUCTION_CASES, steps=(200, 1200), fmu_dir: Path = FMU
     return out
 
 
+def master_pair_counts(steps: int, fmu_dir: Path = FMU_DIR) -> Dict[str, int]:
+    """``_callgrind_counts`` of the pair on our master for ``steps`` steps, inside its C loop."""
+    import sys
+    code = ("from pathlib import Path; from harness.studies.bench import master_pair_run; "
+            f"assert master_pair_run({steps}, Path({str(fmu_dir)!r}))['steps'] == {steps}")
+    return _callgrind([sys.executable, "-c", code], "afcafl_loop_run")
+
+
+def libcosim_pair_counts(steps: int, fmu_dir: Path = FMU_DIR) -> Dict[str, int]:
+    """``_callgrind_counts`` of the pair on libcosim for ``steps`` steps after its first: the
+    whole driver process, its worker threads included."""
+    import tempfile
+
+    from ..engine import libcosim
+    plant, controller = fmu_paths("standalone", fmu_dir)
+    with tempfile.TemporaryDirectory(prefix="afcafl_callgrind_") as tmp:
+        trace = Path(tmp) / "callgrind.out"
+        r = libcosim.pair(str(plant), str(controller), PAIR_STEP_S, steps, pair_start(),
+                          warmup=1, timeout=3600, wrapper=_callgrind_command(trace))
+        if not r["ok"] or not trace.exists():
+            raise RuntimeError(f"libcosim's pair under callgrind ({steps} steps) failed")
+        return _callgrind_counts(trace)
+
+
 def pair_instructions(steps=(200, 1200), fmu_dir: Path = FMU_DIR) -> Dict[str, float]:
     """The pair benchmark's two masters by instructions per step (callgrind, as
     ``instructions``): ours inside its C loop, libcosim's whole driver process (its worker
     threads included; the step counts' difference leaves its stepping alone), each with the
     part spent inside the FMUs' fmi2* calls: what a master without any overhead of its own
     would still cost (the floor of the ratio master / libcosim)."""
-    import sys
-    import tempfile
-
-    from ..engine import libcosim
-    plant, controller = fmu_paths("standalone", fmu_dir)
-    code = ("from pathlib import Path; from harness.studies.bench import master_pair_run; "
-            "assert master_pair_run({}, Path({!r}))['steps'] == {}")
-    ours = [_callgrind([sys.executable, "-c", code.format(n, str(fmu_dir), n)],
-                       "afcafl_loop_run") for n in steps]
-    theirs = []
-    for n in steps:
-        with tempfile.TemporaryDirectory(prefix="afcafl_callgrind_") as tmp:
-            trace = Path(tmp) / "callgrind.out"
-            r = libcosim.pair(str(plant), str(controller), PAIR_STEP_S, n, pair_start(),
-                              warmup=1, timeout=3600, wrapper=_callgrind_command(trace))
-            if not r["ok"] or not trace.exists():
-                raise RuntimeError(f"libcosim's pair under callgrind ({n} steps) failed")
-            theirs.append(_callgrind_counts(trace))
-    m, lc = _per_step(ours, steps), _per_step(theirs, steps)
+    m = _per_step([master_pair_counts(n, fmu_dir) for n in steps], steps)
+    lc = _per_step([libcosim_pair_counts(n, fmu_dir) for n in steps], steps)
     return {"master": m["total"], "master_in_fmus": m["in_fmus"],
             "master_own": m["total"] - m["in_fmus"], "libcosim": lc["total"],
             "libcosim_in_fmus": lc["in_fmus"], "libcosim_own": lc["total"] - lc["in_fmus"],
@@ -752,7 +776,9 @@ def command(args) -> int:
                   f"loop): {c['runs']} runs ({c['diverged']} diverged) in "
                   f"{c['campaign_wall_s']:.1f} s wall on {c['workers']} workers: "
                   + ", ".join(f"{k} {v:.1f} s" for k, v in c["split_s"].items())
-                  + f"; fixed costs {100 * c['fixed_fraction']:.0f} %")
+                  + f"; fixed costs {100 * c['fixed_fraction']:.0f} %; the runs' critical "
+                  f"path {c['runs_critical_path_s']:.1f} s, the rest "
+                  f"{100 * c['fixed_fraction_critical_path']:.0f} % of the wall time")
             u = c["cpu_s"]
             print(f"    its CPU seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in
                                                       u["parts"].items())
@@ -760,6 +786,9 @@ def command(args) -> int:
             figures[f"campaign_split_s_{flavour}"] = c["split_s"]
             figures[f"campaign_cpu_s_{flavour}"] = u["parts"]
             figures[f"campaign_cpu_fixed_fraction_{flavour}"] = u["fixed_fraction"]
+            figures[f"campaign_runs_critical_path_s_{flavour}"] = c["runs_critical_path_s"]
+            figures[f"campaign_wall_fixed_fraction_critical_path_{flavour}"] = \
+                c["fixed_fraction_critical_path"]
         ratio = walls["python"] / walls["standalone"]
         print(_target("campaign python / standalone", ratio, ratio >= 4, ">= 4"))
         print(_target("standalone campaign's fixed costs (fraction)", fixed["standalone"],
