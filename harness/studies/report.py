@@ -9,8 +9,9 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelInertia  # noqa: E402
 from controller.modes import BY_LABEL, Mode  # noqa: E402
@@ -131,6 +132,23 @@ SCENARIO_MARGINS = dict(left=0.07, right=0.985, bottom=0.05, top=0.93, wspace=0.
                         hspace=0.36)
 
 
+FIGURE_DPI = 110
+_FIGURES: Dict[Tuple[float, float], Figure] = {}  # this process's, one per size
+
+
+def _figure(size: Tuple[float, float]) -> Figure:
+    """An empty figure of ``size`` inches, the same one each time in this process: its canvas
+    keeps its renderer from one figure to the next, and with the renderer matplotlib's caches
+    of text extents and parsed mathtext (keyed by renderer: a new figure measured and parsed
+    every tick label again, a sixth of its cost)."""
+    fig = _FIGURES.get(size)
+    if fig is None:
+        fig = _FIGURES[size] = Figure(figsize=size)
+        FigureCanvasAgg(fig)
+    fig.clear()
+    return fig
+
+
 def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Path]:
     """The paper's Figures 12-15 for one disturbance: (a) the path, (b) the track error
     with the settle time marked, (c) the disturbance error (against the same controller's
@@ -141,7 +159,7 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
     main = by.get(main_key) or next(iter(by.values()), None)
     if main is None:
         return None
-    fig = plt.figure(figsize=(12, 11))
+    fig = _figure((12, 11))
     grid = fig.add_gridspec(3, 3)
     ax_xy = fig.add_subplot(grid[0, 0])
     ax_err = fig.add_subplot(grid[0, 1:])
@@ -182,8 +200,7 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
     # figure in an extra draw, a third of the figure's cost
     fig.subplots_adjust(**SCENARIO_MARGINS)
     path = out_dir / f"fig_{scenario}.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.savefig(path, dpi=FIGURE_DPI)
     return path
 
 
@@ -234,7 +251,8 @@ def _label_panels(scenario: str, runs: List[dict], drawn: int, ax_xy, ax_err, ax
 
 def plot_spectral_radius(out_dir: Path, rho_along_path: Dict[str, np.ndarray]) -> Path:
     """rho along the path, as the loop analysis computed it (LoopAnalysis.rho_along_path)."""
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig = _figure((8, 4))
+    ax = fig.add_subplot()
     for name, rho in rho_along_path.items():
         t = np.linspace(0, math.pi, len(rho))
         ax.semilogy(t, np.maximum(rho, 1e-16), label=f"IN {name}")
@@ -245,8 +263,7 @@ def plot_spectral_radius(out_dir: Path, rho_along_path: Dict[str, np.ndarray]) -
     ax.legend()
     fig.subplots_adjust(left=0.1, right=0.97, bottom=0.13, top=0.9)  # as for plot_scenario
     path = out_dir / "fig_spectral_radius.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig.savefig(path, dpi=FIGURE_DPI)
     return path
 
 
