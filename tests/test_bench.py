@@ -94,3 +94,12 @@ def test_the_pair_s_instructions_inside_the_fmus_are_counted_apart(standalone_bu
 ])
 def test_the_runs_critical_path_is_their_schedule_on_the_workers(walls, workers, path):
     assert bench.critical_path_s(walls, workers) == path
+
+
+def test_the_ratios_measured_are_printed_beside_the_previous_ones(tmp_path):
+    path = tmp_path / "bench.json"
+    assert bench.beside_previous({"ratio_a": 2.0}, path) == []  # nothing measured before
+    path.write_text('{"ratio_a": 3.0, "us_per_step_x": 9.0, "machine": {"measured_at": "then"}}')
+    lines = bench.beside_previous({"ratio_a": 2.0, "us_per_step_x": 1.0, "ratio_new": 1.0},
+                                  path)
+    assert lines == [f"beside {path} (measured then):", "  ratio_a: 2 (was 3)"]

@@ -740,6 +740,20 @@ def write_json(figures: Dict[str, object], path: Path = BENCH_JSON) -> Path:
 
 # --- the report of `afcafl bench` ------------------------------------------------------------
 
+def beside_previous(figures: Dict[str, object], path: Path = BENCH_JSON) -> List[str]:
+    """Each ratio and fraction measured now beside its value in ``path`` (the figures of an
+    earlier `afcafl bench`, with when they were measured), before they are merged in."""
+    previous = json.loads(path.read_text()) if path.exists() else {}
+    keys = [k for k, v in figures.items() if isinstance(v, (int, float))
+            and not isinstance(v, bool) and ("ratio" in k or "fraction" in k)
+            and isinstance(previous.get(k), (int, float))]
+    if not keys:
+        return []
+    when = previous.get("machine", {}).get("measured_at", "an earlier run")
+    return [f"beside {path} (measured {when}):"] + [
+        f"  {k}: {figures[k]:.3g} (was {previous[k]:.3g})" for k in keys]
+
+
 def _target(name: str, value: float, met: bool, target: str) -> str:
     return f"  {name}: {value:.2f} (target {target}: {'met' if met else 'NOT MET'})"
 
@@ -756,6 +770,7 @@ def command(args) -> int:
     figures = {}
     if args.instructions:
         figures = _report_instructions(args)
+        print("\n".join(beside_previous(figures)))
         print(f"written to {write_json(figures)}")
         return 0
     everything = not (args.plant or args.fuzzy or args.loop or args.campaign or args.sweep
@@ -804,6 +819,7 @@ def command(args) -> int:
               f"runs/s, speed-up {w['sweep_speedup_2_over_1']:.2f}x")
         figures.update({k: w[k] for k in ("sweep_runs_per_s_1", "sweep_runs_per_s_2",
                                           "sweep_speedup_2_over_1")})
+    print("\n".join(beside_previous(figures)))
     print(f"written to {write_json(figures)}")
     return 0
 
