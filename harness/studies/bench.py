@@ -10,7 +10,11 @@ Keys are added, never renamed. Among them (F: the flavour of the FMUs, python or
 paper-conditions study on both loops); ``instructions_per_step`` (a table by case) and
 ``ratio_instructions_CASE_c_direct`` (``--instructions``, callgrind); ``campaign_cpu_s_F``
 (CPU seconds of the campaign by part) and ``campaign_cpu_fixed_fraction_F`` (``--campaign``:
-everything but the runs, as a fraction of the CPU seconds).
+everything but the runs, as a fraction of the CPU seconds); ``campaign_runs_critical_path_s_F``
+and ``campaign_wall_fixed_fraction_critical_path_F`` (the wall time the runs alone need on the
+campaign's workers, and the rest as a fraction of the campaign's wall time);
+``pair_instructions_per_step`` and ``ratio_instructions_master_pair_libcosim_pair``
+(``--instructions``: the pair benchmark's masters by callgrind).
 """
 from __future__ import annotations
 
@@ -308,6 +312,17 @@ def cpu_split(imports_cpu: float, campaign_cpu: Dict[str, Optional[float]]) -> D
     return {"parts": parts, "total": total, "fixed_fraction": 1 - parts["runs"] / total}
 
 
+def critical_path_s(walls: List[float], workers: int) -> float:
+    """The wall time of runs taking ``walls`` seconds each on ``workers`` workers, started in
+    their order as workers free up (as the campaign's pool starts them), with nothing else
+    to run: the part of a campaign's wall time its runs alone need."""
+    import heapq
+    free = [0.0] * max(1, workers)
+    for wall in walls:
+        heapq.heappush(free, heapq.heappop(free) + wall)
+    return max(free)
+
+
 def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
     """(e) The full paper campaign on all cores on the FMUs of flavour ``fmus``, written to
     a scratch folder, and where its time goes: the interpreter and imports (measured in a
@@ -324,7 +339,9 @@ def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
         total = time.perf_counter() - t0 + start
     runs_s = summary["wall_s"] - summary["startup_s"]
     fixed = start + summary["startup_s"] + summary["report_s"]
+    path = critical_path_s([r["wall_s"] for r in summary["runs"]], summary["workers"])
     return {"campaign_wall_s": total, "campaign_runs_wall_s": summary["wall_s"],
+            "runs_critical_path_s": path, "fixed_fraction_critical_path": 1 - path / total,
             "split_s": {"interpreter and imports": start, "cluster start": summary["startup_s"],
                         "runs (the report's figures beside them)": runs_s,
                         **{f"after the last run: {k}": v
@@ -552,39 +569,107 @@ def run_case(case: str, steps: int, fmu_dir: Path = FMU_DIR) -> int:
     return _through_fmus(coupling, flavour, t_end_s, fmu_dir)()[0]
 
 
+def _callgrind_command(trace: Path, toggle: Optional[str] = None) -> List[str]:
+    """valgrind's callgrind writing ``trace``, counting inside ``toggle`` only if given."""
+    import shutil
+    if shutil.which("valgrind") is None:
+        raise RuntimeError("bench --instructions needs valgrind (apt-get install valgrind)")
+    collect = ["--collect-atstart=no", f"--toggle-collect={toggle}"] if toggle else []
+    return ["valgrind", "--tool=callgrind", f"--callgrind-out-file={trace}", *collect]
+
+
+def _callgrind_counts(trace: Path) -> Dict[str, int]:
+    """A callgrind trace's instructions (``total``) and, of them, those inside the FMUs' own
+    fmi2* entry points (``in_fmus``: their inclusive counts, in the binaries the FMUs
+    unpack)."""
+    import re
+    import subprocess
+    total = int(re.search(r"^(?:summary|totals): (\d+)", trace.read_text(), re.M).group(1))
+    table = subprocess.run(["callgrind_annotate", "--inclusive=yes", "--threshold=100",
+                            str(trace)], capture_output=True, text=True, check=True).stdout
+    # the layer's entry points never call each other: their inclusive counts add up without
+    # counting anything twice
+    in_fmus = sum(int(m.group(1).replace(",", "")) for m in re.finditer(
+        r"^\s*([\d,]+) \([^)]*\)\s+\S*:fmi2[A-Z]\w* \[[^\]]*/binaries/[^\]]*\]", table,
+        re.M))
+    return {"total": total, "in_fmus": in_fmus}
+
+
+def _callgrind(argv: List[str], toggle: Optional[str] = None) -> Dict[str, int]:
+    """``argv`` run under callgrind: ``_callgrind_counts`` of its trace."""
+    import subprocess
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix="afcafl_callgrind_") as tmp:
+        trace = Path(tmp) / "callgrind.out"
+        r = subprocess.run([*_callgrind_command(trace, toggle), *argv], capture_output=True,
+                           text=True)
+        if r.returncode != 0 or not trace.exists():
+            tail = (r.stderr.strip().splitlines() or [""])[-1]
+            raise RuntimeError(f"callgrind on {argv[-1][:60]!r} failed: {tail}")
+        return _callgrind_counts(trace)
+
+
+def _per_step(counts: List[Dict[str, int]], steps) -> Dict[str, float]:
+    """Instructions per step from the counts of two step counts (what comes before the first
+    step cancels)."""
+    return {k: (counts[1][k] - counts[0][k]) / (steps[1] - steps[0]) for k in counts[0]}
+
+
 def instructions(cases=INSTRUCTION_CASES, steps=(200, 1200), fmu_dir: Path = FMU_DIR) -> Dict:
     """Instructions per communication step of each case, counted by valgrind's callgrind
     (repeatable on a loaded machine, where times are not): the case run for two step counts
     in a process of its own, the difference of the counts over the difference of the steps
     (what a run costs before its first step cancels). The FMU cases count inside the C loop
     (``afcafl_loop_run``) only; c_direct the whole process (its loop is all that grows)."""
-    import re
-    import shutil
-    import subprocess
     import sys
-    import tempfile
-    if shutil.which("valgrind") is None:
-        raise RuntimeError("bench --instructions needs valgrind (apt-get install valgrind)")
     out = {}
     for case in cases:
-        counts = []
-        for n in steps:
-            with tempfile.TemporaryDirectory(prefix="afcafl_callgrind_") as tmp:
-                trace = Path(tmp) / "callgrind.out"
-                toggle = [] if case == "c_direct" else ["--collect-atstart=no",
-                                                        "--toggle-collect=afcafl_loop_run"]
-                code = (f"from pathlib import Path; from harness.studies.bench import run_case; "
-                        f"assert run_case({case!r}, {n}, Path({str(fmu_dir)!r})) == {n}")
-                r = subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={trace}",
-                                    *toggle, sys.executable, "-c", code],
-                                   capture_output=True, text=True)
-                if r.returncode != 0 or not trace.exists():
-                    tail = (r.stderr.strip().splitlines() or [""])[-1]
-                    raise RuntimeError(f"callgrind on {case} ({n} steps) failed: {tail}")
-                m = re.search(r"^(?:summary|totals): (\d+)", trace.read_text(), re.M)
-                counts.append(int(m.group(1)))
-        out[case] = (counts[1] - counts[0]) / (steps[1] - steps[0])
+        code = ("from pathlib import Path; from harness.studies.bench import run_case; "
+                "assert run_case({!r}, {}, Path({!r})) == {}")
+        counts = [_callgrind([sys.executable, "-c", code.format(case, n, str(fmu_dir), n)],
+                             None if case == "c_direct" else "afcafl_loop_run")
+                  for n in steps]
+        out[case] = _per_step(counts, steps)["total"]
     return out
+
+
+def master_pair_counts(steps: int, fmu_dir: Path = FMU_DIR) -> Dict[str, int]:
+    """``_callgrind_counts`` of the pair on our master for ``steps`` steps, inside its C loop."""
+    import sys
+    code = ("from pathlib import Path; from harness.studies.bench import master_pair_run; "
+            f"assert master_pair_run({steps}, Path({str(fmu_dir)!r}))['steps'] == {steps}")
+    return _callgrind([sys.executable, "-c", code], "afcafl_loop_run")
+
+
+def libcosim_pair_counts(steps: int, fmu_dir: Path = FMU_DIR) -> Dict[str, int]:
+    """``_callgrind_counts`` of the pair on libcosim for ``steps`` steps after its first: the
+    whole driver process, its worker threads included."""
+    import tempfile
+
+    from ..engine import libcosim
+    plant, controller = fmu_paths("standalone", fmu_dir)
+    with tempfile.TemporaryDirectory(prefix="afcafl_callgrind_") as tmp:
+        trace = Path(tmp) / "callgrind.out"
+        r = libcosim.pair(str(plant), str(controller), PAIR_STEP_S, steps, pair_start(),
+                          warmup=1, timeout=3600, wrapper=_callgrind_command(trace))
+        if not r["ok"] or not trace.exists():
+            raise RuntimeError(f"libcosim's pair under callgrind ({steps} steps) failed")
+        return _callgrind_counts(trace)
+
+
+def pair_instructions(steps=(200, 1200), fmu_dir: Path = FMU_DIR) -> Dict[str, float]:
+    """The pair benchmark's two masters by instructions per step (callgrind, as
+    ``instructions``): ours inside its C loop, libcosim's whole driver process (its worker
+    threads included; the step counts' difference leaves its stepping alone), each with the
+    part spent inside the FMUs' fmi2* calls: what a master without any overhead of its own
+    would still cost (the floor of the ratio master / libcosim)."""
+    m = _per_step([master_pair_counts(n, fmu_dir) for n in steps], steps)
+    lc = _per_step([libcosim_pair_counts(n, fmu_dir) for n in steps], steps)
+    return {"master": m["total"], "master_in_fmus": m["in_fmus"],
+            "master_own": m["total"] - m["in_fmus"], "libcosim": lc["total"],
+            "libcosim_in_fmus": lc["in_fmus"], "libcosim_own": lc["total"] - lc["in_fmus"],
+            "master_over_libcosim": m["total"] / lc["total"],
+            "floor_over_libcosim": m["in_fmus"] / lc["total"]}
 
 
 def loop_sections(t_end_s: float = 0.3, repeats: int = 5, fmu_dir: Path = FMU_DIR,
@@ -655,6 +740,20 @@ def write_json(figures: Dict[str, object], path: Path = BENCH_JSON) -> Path:
 
 # --- the report of `afcafl bench` ------------------------------------------------------------
 
+def beside_previous(figures: Dict[str, object], path: Path = BENCH_JSON) -> List[str]:
+    """Each ratio and fraction measured now beside its value in ``path`` (the figures of an
+    earlier `afcafl bench`, with when they were measured), before they are merged in."""
+    previous = json.loads(path.read_text()) if path.exists() else {}
+    keys = [k for k, v in figures.items() if isinstance(v, (int, float))
+            and not isinstance(v, bool) and ("ratio" in k or "fraction" in k)
+            and isinstance(previous.get(k), (int, float))]
+    if not keys:
+        return []
+    when = previous.get("machine", {}).get("measured_at", "an earlier run")
+    return [f"beside {path} (measured {when}):"] + [
+        f"  {k}: {figures[k]:.3g} (was {previous[k]:.3g})" for k in keys]
+
+
 def _target(name: str, value: float, met: bool, target: str) -> str:
     return f"  {name}: {value:.2f} (target {target}: {'met' if met else 'NOT MET'})"
 
@@ -671,6 +770,7 @@ def command(args) -> int:
     figures = {}
     if args.instructions:
         figures = _report_instructions(args)
+        print("\n".join(beside_previous(figures)))
         print(f"written to {write_json(figures)}")
         return 0
     everything = not (args.plant or args.fuzzy or args.loop or args.campaign or args.sweep
@@ -691,7 +791,9 @@ def command(args) -> int:
                   f"loop): {c['runs']} runs ({c['diverged']} diverged) in "
                   f"{c['campaign_wall_s']:.1f} s wall on {c['workers']} workers: "
                   + ", ".join(f"{k} {v:.1f} s" for k, v in c["split_s"].items())
-                  + f"; fixed costs {100 * c['fixed_fraction']:.0f} %")
+                  + f"; fixed costs {100 * c['fixed_fraction']:.0f} %; the runs' critical "
+                  f"path {c['runs_critical_path_s']:.1f} s, the rest "
+                  f"{100 * c['fixed_fraction_critical_path']:.0f} % of the wall time")
             u = c["cpu_s"]
             print(f"    its CPU seconds: " + ", ".join(f"{k} {v:.1f}" for k, v in
                                                       u["parts"].items())
@@ -699,6 +801,9 @@ def command(args) -> int:
             figures[f"campaign_split_s_{flavour}"] = c["split_s"]
             figures[f"campaign_cpu_s_{flavour}"] = u["parts"]
             figures[f"campaign_cpu_fixed_fraction_{flavour}"] = u["fixed_fraction"]
+            figures[f"campaign_runs_critical_path_s_{flavour}"] = c["runs_critical_path_s"]
+            figures[f"campaign_wall_fixed_fraction_critical_path_{flavour}"] = \
+                c["fixed_fraction_critical_path"]
         ratio = walls["python"] / walls["standalone"]
         print(_target("campaign python / standalone", ratio, ratio >= 4, ">= 4"))
         print(_target("standalone campaign's fixed costs (fraction)", fixed["standalone"],
@@ -714,6 +819,7 @@ def command(args) -> int:
               f"runs/s, speed-up {w['sweep_speedup_2_over_1']:.2f}x")
         figures.update({k: w[k] for k in ("sweep_runs_per_s_1", "sweep_runs_per_s_2",
                                           "sweep_speedup_2_over_1")})
+    print("\n".join(beside_previous(figures)))
     print(f"written to {write_json(figures)}")
     return 0
 
@@ -862,9 +968,20 @@ def _report_instructions(args) -> dict:
     base = r["c_direct"]
     for case in ("pair", "standalone_loose", "standalone_strong"):
         print(f"  {case} / c_direct: {r[case] / base:.2f}")
+    p = pair_instructions(fmu_dir=args.fmu_dir)
+    print(f"the pair benchmark by instructions per step: our master {p['master']:,.0f} (in the "
+          f"FMUs' fmi2 calls {p['master_in_fmus']:,.0f}, its own {p['master_own']:,.0f}), "
+          f"libcosim {p['libcosim']:,.0f} (in the FMUs {p['libcosim_in_fmus']:,.0f}, its own "
+          f"{p['libcosim_own']:,.0f})")
+    print(_target("master pair / libcosim pair, instructions", p["master_over_libcosim"],
+                  p["master_over_libcosim"] <= 0.05, "<= 0.05")
+          + f"; a master of no cost of its own: {p['floor_over_libcosim']:.2f}")
     return {"instructions_per_step": r,
             **{f"ratio_instructions_{k}_c_direct": r[k] / base
-               for k in ("pair", "standalone_loose", "standalone_strong")}}
+               for k in ("pair", "standalone_loose", "standalone_strong")},
+            "pair_instructions_per_step": p,
+            "ratio_instructions_master_pair_libcosim_pair": p["master_over_libcosim"],
+            "ratio_instructions_pair_floor_libcosim_pair": p["floor_over_libcosim"]}
 
 
 def _report_study(args) -> dict:
