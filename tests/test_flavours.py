@@ -143,7 +143,8 @@ def test_the_campaign_agrees_between_the_flavours(standalone_build, tmp_path):
     docs = {}
     for flavour in FLAVOURS:
         runs = [s.with_(fmus=flavour) for s in scenarios]
-        run_campaign(runs, tmp_path / flavour, standalone_build, workers=2, progress=False)
+        run_campaign(runs, tmp_path / flavour, standalone_build, workers=2, progress=False,
+                     figures=False)  # the numbers are compared, not the figures
         docs[flavour] = json.loads((tmp_path / flavour / "summary.json").read_text())
     py, sa = docs["python"], docs["standalone"]
     assert py["fmus"] == ["python"] and sa["fmus"] == ["standalone"]

@@ -216,7 +216,8 @@ def test_campaign_reports_the_new_metrics(tmp_path, plant_fmu):
     runs = [Scenario(disturbance=d, disturbance_params=p, mode="afcafl", coupling=c,
                      t_end_s=0.05, settle_s=0.03, record_every=1, controller_name="afcafl", disturbance_name=d)
             for d, p in (("none", {}), ("pulse", EARLY_PULSE)) for c in ("strong", "loose")]
-    summary = run_campaign(runs, tmp_path, plant_fmu.parent, workers=2, progress=False)
+    summary = run_campaign(runs, tmp_path, plant_fmu.parent, workers=2, progress=False,
+                           figures=False)  # test_campaign.py's end-to-end test draws them
     doc = json.loads((tmp_path / "summary.json").read_text())
     assert all(NEW_KEYS <= set(r) for r in doc["runs"])
     by = {(r["scenario"], r["coupling"]): r for r in doc["runs"]}
@@ -237,3 +238,4 @@ def test_campaign_reports_the_new_metrics(tmp_path, plant_fmu):
            "| disturbance |" in report
     assert f"{pulse['disturbance_error_mm']:.3g}" in report
     assert summary["runs"][0]["start"] == "rest"
+    assert not list(tmp_path.glob("*.png")) and summary["cpu_s"]["figures"] == 0  # none drawn

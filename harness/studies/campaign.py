@@ -171,8 +171,10 @@ def _baseline_jobs(scenarios: Sequence[Scenario]) -> List[Scenario]:
 def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
                  fmu_dir: Path = FMU_DIR, workers: Optional[int] = None,
                  meta: Optional[dict] = None, progress: bool = True,
-                 scheduler: Optional[str] = None, client=None) -> dict:
-    """Run the scenarios (in parallel), analyse, report; returns the summary dict."""
+                 scheduler: Optional[str] = None, client=None, figures: bool = True) -> dict:
+    """Run the scenarios (in parallel), analyse, report; returns the summary dict.
+    ``figures=False``: no figure is drawn (the scenarios' nor the spectral radius'), for a
+    caller that reads the numbers alone; summary.json and report.md are the same."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     flavours = sorted({s.fmus for s in scenarios})  # which FMUs the runs use
@@ -191,7 +193,7 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
     # runs and the undisturbed ones are saved
     needs = {name: {i for i, s in enumerate(scenarios) if s.scenario in (name, "none")}
              for name in {s.scenario for s in scenarios}}
-    figures: Dict[str, object] = {}
+    drawing: Dict[str, object] = {}  # a scenario's figure task
     done: List[tuple] = []  # (job index, summary dict, track)
     cpu = {"load": 0.0, "runs": 0.0}  # the tasks' own CPU seconds, by part
     main_cpu, children_cpu = time.process_time(), _children_cpu()
@@ -205,8 +207,8 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
         startup_s = time.perf_counter() - t0  # the executor's start (its workers' imports)
         # the report's parts go first when they can (dask runs higher priorities first): a
         # part left for after the last run is what the campaign waits for alone
-        loop_part = client.submit(_cpu_timed, report.loop_part, out_dir,
-                                  *report.gains(scenarios), pure=False,
+        loop_part = client.submit(_cpu_timed, report.loop_part if figures else _loop_analysis,
+                                  out_dir, *report.gains(scenarios), pure=False,
                                   priority=REPORT_PRIORITY)
         futures = {client.submit(_cpu_timed, _run_one, job, pure=False): i
                    for i, job in enumerate(jobs)}
@@ -221,14 +223,14 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
             bar.update()
             finished = {i for i, _, _ in done}
             for name, need in needs.items():
-                if name not in figures and need <= finished:
+                if figures and name not in drawing and need <= finished:
                     runs = [r for i, r, _ in sorted(done, key=lambda d: d[0]) if i in need]
-                    figures[name] = client.submit(_cpu_timed, report.plot_scenario, out_dir,
+                    drawing[name] = client.submit(_cpu_timed, report.plot_scenario, out_dir,
                                                   name, report.figure_runs(runs, name),
                                                   pure=False, priority=REPORT_PRIORITY)
         runs_wall = time.perf_counter() - t0  # the last run is in
         analysis, cpu["loop analysis and its figure"] = loop_part.result()
-        cpu["figures"] = sum(future.result()[1] for future in figures.values())
+        cpu["figures"] = sum(future.result()[1] for future in drawing.values())
         tail = {"figures not drawn yet": time.perf_counter() - t0 - runs_wall}
     tail["the cluster's close"] = time.perf_counter() - t0 - runs_wall - sum(tail.values())
     # a local cluster's workers are this process's children, counted once they have ended
@@ -253,8 +255,9 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
                "executor": "forked processes" if local else "dask",
                "versions": versions(fmu_dir, flavours)}
     report_cpu = time.process_time()
-    summary = report.write_report(summary, scenarios, out_dir, analysis=analysis,
-                                  drawn=list(figures))
+    # without figures every scenario counts as drawn: write_report draws none
+    drawn = list(drawing) if figures else sorted({s.scenario for s in scenarios})
+    summary = report.write_report(summary, scenarios, out_dir, analysis=analysis, drawn=drawn)
     report_cpu = time.process_time() - report_cpu
     summary["report_s"] = time.perf_counter() - t0 - runs_wall  # after the last run
     tail["the report (tables, predictions, report.md)"] = summary["report_s"] - sum(tail.values())
@@ -271,6 +274,12 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
         max(0.0, workers_cpu - tasks) if local else None}
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
     return summary
+
+
+def _loop_analysis(out_dir: Path, kp: float, kd: float):
+    """report.loop_part without its figure (a campaign run with ``figures=False``)."""
+    from .report import analyse, estimators
+    return analyse(estimators(), kp, kd)
 
 
 def _children_cpu() -> float:
