@@ -2,14 +2,10 @@
 as the FMI 2.0 FMUs (``q[2]`` inside the array ``q``), whole arrays got and set, both stepping
 loops (the C loop through fmi3GetFloat64 / fmi3SetFloat64 / fmi3DoStep, the Python loop
 through FMPy's FMU3Slave) recording the standalone FMI 2.0 flavour's doubles bit for bit in
-every campaign run (cut short), the source FMUs and both couplings, the bad inputs; and the
-FMI 3.0 SSP (fmus/build/AfcaflArm-fmi3.ssp) on our master against the FMI 2.0 one."""
+every campaign run (cut short), the source FMUs and both couplings, and the bad inputs."""
 import json
 import shutil
-import tempfile
-import zipfile
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,12 +15,10 @@ from harness.engine.fmu import (Instance, Instance3, InstancePool, elements, loa
                                 open_instance)
 from harness.engine.master import Component, Connection, Coupling, Master
 from harness.experiment.flavours import FMU_FILES, RUN_FLAVOURS, flavour_dir
-from harness.engine.ssp import SspError, read_ssp
 from harness.experiment.runner import (FMU_DIR, ORDER, RECORD, arm_components,
-                                       arm_connections, build_master, run_ssp, run_tracked)
+                                       arm_connections, build_master, run_tracked)
 from harness.experiment.sources import DisturbanceSource, ReferenceSource
 from harness.experiment.scenario import Scenario
-from harness.studies import ssp as ssp_build
 from harness.studies.campaign import paper_scenarios
 
 FMI3 = flavour_dir("fmi3")
@@ -270,85 +264,3 @@ def test_fmi3_fmus_not_built_is_one_line_and_exit_2(tmp_path, capsys):
     assert rc == 2 and len(err.splitlines()) == 1
     assert "fmi3/ThreeLinkArm.fmu is missing (the fmi3 FMUs): run `make fmus`" in err
 
-
-# --- the FMI 3.0 SSP (fmus/build/AfcaflArm-fmi3.ssp): our master runs it --------------------
-
-SSP2, SSP3 = ssp_build.SSP_FILE, ssp_build.SSP_FILE_FMI3
-
-
-def test_the_fmi3_ssp_validates_and_connects_whole_arrays(fmi3_build):
-    from lxml import etree
-    import fmpy
-    schemas = Path(fmpy.__file__).parent / "ssp" / "schema"
-    ssd = etree.XMLSchema(file=str(schemas / "SystemStructureDescription.xsd"))
-    ssv = etree.XMLSchema(file=str(schemas / "SystemStructureParameterValues.xsd"))
-    with zipfile.ZipFile(SSP3) as z:
-        doc = etree.fromstring(z.read("SystemStructure.ssd"))
-        assert ssd.validate(doc), list(ssd.error_log)
-        for n in z.namelist():
-            if n.endswith(".ssv"):
-                assert ssv.validate(etree.fromstring(z.read(n))), (n, list(ssv.error_log))
-        sources = sorted(c.get("source") for c in doc.iter("{*}Component"))
-        for source in sources:  # the FMI 3.0 FMUs
-            assert b'fmiVersion="3.0"' in zipfile.ZipFile(z.open(source)).read(
-                "modelDescription.xml")
-    pairs = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
-              c.get("endConnector")) for c in doc.iter("{*}Connection")}
-    assert ("plant", "q", "controller", "q") in pairs and ("controller", "I", "plant", "I") in pairs
-    # what the master connects: the FMI 2.0 archive's element connections, the same ones
-    with tempfile.TemporaryDirectory() as a, tempfile.TemporaryDirectory() as b:
-        s3, s2 = read_ssp(SSP3, a), read_ssp(SSP2, b)
-        assert sorted(s3.connections, key=str) == sorted(s2.connections, key=str)
-        assert [c.parameters for c in s3.components] == [c.parameters for c in s2.components]
-
-
-@pytest.mark.parametrize("parameter_set", ["none-afcafl_full", "pulse-afcafl", "spring-pd",
-                                           "torque-afc_model"])
-def test_our_master_runs_the_fmi3_ssp_as_the_fmi2_one(parameter_set, fmi3_build):
-    """libcosim 0.11 refuses an FMI 3.0 FMU and FMPy's simulate_ssp hosts FMI 2.0 only:
-    our master is the importer that runs it, with the FMI 2.0 archive's doubles."""
-    t_end = STEPS * 1e-4
-    r3, s3, _ = run_ssp(SSP3, parameter_set, t_end_s=t_end)
-    r2, s2, _ = run_ssp(SSP2, parameter_set, t_end_s=t_end)
-    assert r3.loop == r2.loop == "c"
-    assert len(r3.data) > 1 and r3.data.tobytes() == r2.data.tobytes()
-    assert (r3.diverged, r3.reason) == (r2.diverged, r2.reason)
-
-
-def test_neither_libcosim_nor_fmpy_runs_the_fmi3_ssp(fmi3_build):
-    """Why our master is the FMI 3.0 SSP's importer: libcosim (0.11, through libcosimpy)
-    loads FMI 1.0 and 2.0 FMUs only, and FMPy's simulate_ssp instantiates every FMU as an
-    FMI 2.0 one (FMU2Slave, binaries/linux64/). When one of them takes FMI 3.0, this
-    fails: then test the archive on it too."""
-    import subprocess
-    import sys
-    code = ("from libcosimpy.CosimExecution import CosimExecution\n"
-            "from libcosimpy import _internal\n"
-            "try:\n"
-            f"    CosimExecution.from_ssp_file({str(SSP3)!r}, step_size=100000)\n"
-            "    print('ran')\n"
-            "except AssertionError:\n"
-            "    print(_internal.get_last_error_message())\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120).stdout
-    assert "Unsupported FMI version for FMU" in out, out
-    from fmpy.ssp.simulation import simulate_ssp
-    with pytest.raises(Exception, match=r"Cannot find shared library .*binaries/linux64/"):
-        simulate_ssp(str(SSP3), stop_time=1e-3, step_size=1e-4)
-
-
-def test_a_connection_of_arrays_of_two_shapes_is_refused(fmi3_build, tmp_path):
-    with zipfile.ZipFile(SSP3) as z:
-        members = {n: z.read(n) for n in z.namelist()}
-    text = members["SystemStructure.ssd"].decode()
-    text = text.replace('startElement="plant" startConnector="q" endElement="controller" '
-                        'endConnector="q"', 'startElement="plant" startConnector="x" '
-                        'endElement="controller" endConnector="q"', 1)
-    members["SystemStructure.ssd"] = text.encode()
-    bad = tmp_path / "bad.ssp"
-    with zipfile.ZipFile(bad, "w") as z:
-        for n, data in members.items():
-            z.writestr(n, data)
-    with pytest.raises(SspError, match=r"connection plant\.x -> controller\.q: an array of "
-                       r"one into one of \(3,\)"):
-        read_ssp(bad, tmp_path / "x")

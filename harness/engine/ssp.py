@@ -35,7 +35,7 @@ from typing import Dict, List, Optional, Tuple
 from xml.etree import ElementTree as ET
 
 from .errors import BadInput
-from .fmu import FMI2_TYPE_OF, elements as array_elements, load
+from .fmu import load
 from .variables import check_value
 from .master import Component, Connection, Source
 
@@ -231,7 +231,7 @@ def _connector_units(where: str, e: _Element, ssd_units: Dict[str, Unit]) -> Non
             raise SspError(f"{at}: {e.fmu.name} has no variable {name!r}")
         if kind in ("input", "output") and v.causality != kind:
             raise SspError(f"{at}: declared {kind}, the FMU's {name} is a {v.causality}")
-        if typ and typ != _type(v):
+        if typ and typ != v.type:
             raise SspError(f"{at}: declared ssc:{typ}, the FMU's {name} is a {v.type}")
         if unit is None:
             continue
@@ -248,38 +248,9 @@ def _connector_units(where: str, e: _Element, ssd_units: Dict[str, Unit]) -> Non
                            "same dimension, no conversion")
 
 
-def _type(v) -> str:
-    """A variable's type by SSP 1.0's (FMI 2.0's) name: an FMI 3.0 Float64 is an ssc:Real."""
-    return FMI2_TYPE_OF.get(v.type, v.type)
-
-
-def _variables(fmu) -> Dict[str, object]:
-    """What a connector or parameter may name: the FMU's variables, for FMI 3.0 each array
-    whole (a connector: SSP 1.0 has no array type, an array's connector carries its
-    elements) and each element (``q0[2]``, as FMI 3.0's structured names name it)."""
-    if not fmu.fmi3:
-        return fmu.variables
-    return {**fmu.variables, **{v.name: v for v in fmu.model_description.modelVariables}}
-
-
-def _elements(a: str, x: str, va, b: str, y: str, vb, at: str) -> List[Connection]:
-    """The connection of two connectors as the master's, element by element for arrays
-    (the same shape at both ends)."""
-    shape_a, shape_b = tuple(getattr(va, "shape", None) or ()), \
-        tuple(getattr(vb, "shape", None) or ())
-    if shape_a != shape_b:
-        raise SspError(f"{at}: an array of {shape_a or 'one'} into one of {shape_b or 'one'}")
-    if not shape_a:
-        return [Connection(f"{a}.{x}", f"{b}.{y}")]
-    return [Connection(f"{a}.{e.name}", f"{b}.{f.name}")
-            for e, f in zip(array_elements(va), array_elements(vb))]
-
-
 def _connection(where: str, c, elements: Dict[str, _Element], ssd_units: Dict[str, Unit],
-                driven: Dict[str, str]) -> Tuple[List[Connection],
-                                                 Optional[Tuple[float, float]]]:
-    """The connection (an FMI 3.0 array's: one per element), and its (gain, offset) when
-    its units differ in value (else None)."""
+                driven: Dict[str, str]) -> Tuple[Connection, Optional[Tuple[float, float]]]:
+    """The connection, and its (gain, offset) when its units differ in value (else None)."""
     a, x, b, y = (c.get(k) for k in ("startElement", "startConnector", "endElement",
                                       "endConnector"))
     at = f"{where}: connection {a}.{x} -> {b}.{y}"
@@ -306,9 +277,8 @@ def _connection(where: str, c, elements: Dict[str, _Element], ssd_units: Dict[st
         # the value is in the FMU's unit; a declared connector's converts both ways
         ends.append((v, _unit_of(v) or declared, {**ssd_units, **e.units}))
     (va, ua, units_a), (vb, ub, units_b) = ends
-    if _type(va) != _type(vb):
+    if va.type != vb.type:
         raise SspError(f"{at}: a {va.type} into a{'n' * (vb.type[0] in 'AEIOU')} {vb.type}")
-    connections = _elements(a, x, va, b, y, vb, at)
     target = f"{b}.{y}"
     if target in driven:
         raise SspError(f"{at}: {target} is already driven by {driven[target]}")
@@ -321,8 +291,8 @@ def _connection(where: str, c, elements: Dict[str, _Element], ssd_units: Dict[st
                            f"{_describe_unit(ub, units_b)}: not the same dimension, no "
                            "conversion")
         if not _same_value(conv):
-            return connections, conv
-    return connections, None
+            return Connection(f"{a}.{x}", target), conv
+    return Connection(f"{a}.{x}", target), None
 
 
 #: where a vendor annotation of the System gives a fixed-step master's step (SSP 1.0 has no
@@ -438,7 +408,7 @@ def read_ssp(path, folder, parameter_set: Optional[str] = None) -> SspSystem:
                 typed = [t.tag.rpartition("}")[2] for t in k]
                 unit = next((t.get("unit") for t in k if t.get("unit")), None)
                 connectors[k.get("name")] = (k.get("kind"), typed[0] if typed else None, unit)
-            elements[name] = _Element(name, dest, _variables(fmu),
+            elements[name] = _Element(name, dest, fmu.variables,
                                       _fmu_units(fmu.model_description), connectors)
             _connector_units(f"{path}", elements[name], ssd_units)
             sources[name] = str(dest)
@@ -490,11 +460,11 @@ def read_ssp(path, folder, parameter_set: Optional[str] = None) -> SspSystem:
     components = [Component(n, s, values[n]) for n, s in sources.items()]
     connections, conversions, driven = [], [], {}
     for c in system.findall("ssd:Connections/ssd:Connection", NS):
-        made, conv = _connection(f"{path}", c, elements, ssd_units, driven)
+        connection, conv = _connection(f"{path}", c, elements, ssd_units, driven)
         if conv is None:
-            connections += made
+            connections.append(connection)
         else:
-            conversions += [(connection, *conv) for connection in made]
+            conversions.append((connection, *conv))
     exp = root.find("ssd:DefaultExperiment", NS)
     start = _float(exp.get("startTime", 0.0), "startTime", f"{path}: DefaultExperiment") \
         if exp is not None else 0.0

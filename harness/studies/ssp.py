@@ -15,15 +15,8 @@ file of ``DEFAULT_SET`` (component bindings: libcosim reads no system bindings a
 the full fuzzy IN with no disturbance: stable with loose coupling at 0.1 ms (docs/paper.md, the
 algebraic loop), unlike the FMUs' own default mode (afcafl, the diagonal IN).
 
-``fmus/build/AfcaflArm-fmi3.ssp`` is the same system of the FMI 3.0 FMUs (fmus/build/fmi3/):
-SSP 1.0 has no array type, so an FMI 3.0 array's connector (``q``, an ``ssc:Real``) stands
-for its elements and one connection joins two arrays element by element, and a parameter
-names an element as FMI 3.0's structured names do (``q0[2]``), an enumeration by its
-number. It is the form our master's reader (harness/engine/ssp.py) takes; libcosim 0.11
-and FMPy's simulate_ssp load no FMI 3.0 FMU.
-
 The XML is written with xml.etree. ``python -m harness.studies.ssp [--out FILE]`` (run by
-`make fmus`) writes both archives.
+`make fmus`).
 """
 from __future__ import annotations
 
@@ -40,19 +33,15 @@ from fmpy import read_model_description
 
 from controller.modes import MODES
 from fmus.build import BUILD_DIR
+from fmus.standalone import STANDALONE_SUBDIR
 
-from ..engine import fmu as _fmu
 from ..engine.ssp import NS, SSD
-from ..experiment.flavours import flavour_dir
 from ..experiment.runner import (arm_components, arm_connections, source_components,
                                  source_connections)
 from ..experiment.scenario import PAPER_CAMPAIGN
 from .campaign import load_campaign
 
 SSP_FILE = BUILD_DIR / "AfcaflArm.ssp"
-SSP_FILE_FMI3 = BUILD_DIR / "AfcaflArm-fmi3.ssp"  # the same of the FMI 3.0 FMUs
-#: each archive's flavour of the FMUs
-SSP_FLAVOURS = {SSP_FILE: "standalone", SSP_FILE_FMI3: "fmi3"}
 SYSTEM = "AfcaflArm"
 DEFAULT_SET = "none-afcafl_full"
 STEP_S = 1e-4                # the campaign's step: the communication step the SSD carries
@@ -128,7 +117,7 @@ def _ssv(name: str, values: dict, types: Dict[str, str], description: str) -> by
         kind = types[full]
         if kind == "Real":
             ET.SubElement(p, _q("ssv", "Real"), {"value": repr(float(v))})
-        elif kind in ("Integer", "Enumeration"):  # an enumeration by its number
+        elif kind == "Integer":
             ET.SubElement(p, _q("ssv", "Integer"), {"value": str(int(v))})
         else:
             ET.SubElement(p, _q("ssv", "String"), {"value": str(v)})
@@ -145,7 +134,6 @@ def ssd(components: Sequence[Tuple[str, Path]], stop_s: float,
         default: str = DEFAULT_SET, step_s: float = STEP_S) -> Tuple[bytes, Dict[str, str]]:
     """The SystemStructure.ssd and each hierarchical name's type."""
     descriptions = {name: read_model_description(str(fmu)) for name, fmu in components}
-    loaded = {name: _fmu.load(fmu) for name, fmu in components}
     root = ET.Element(_q("ssd", "SystemStructureDescription"), {
         "version": "1.0", "name": SYSTEM,
         "description": "Active force control with a fuzzy-logic inertia estimator for a "
@@ -166,16 +154,15 @@ def ssd(components: Sequence[Tuple[str, Path]], stop_s: float,
             "name": name, "type": "application/x-fmu-sharedlibrary",
             "source": f"resources/{fmu.name}"})
         connectors = ET.SubElement(comp, _q("ssd", "Connectors"))
-        types.update({f"{name}.{n}": v.type for n, v in loaded[name].variables.items()})
         for v in md.modelVariables:
+            types[f"{name}.{v.name}"] = v.type
             if v.causality not in ("input", "output"):
                 continue
             c = ET.SubElement(connectors, _q("ssd", "Connector"),
                               {"name": v.name, "kind": v.causality})
             attrs = {"unit": v.unit or (v.declaredType.unit if v.declaredType else None)}
-            kind = _fmu.FMI2_TYPE_OF.get(v.type, v.type)  # SSP 1.0's types are FMI 2.0's
-            ET.SubElement(c, _q("ssc", kind), {k: a for k, a in attrs.items() if a}
-                          if kind == "Real" else {})
+            ET.SubElement(c, _q("ssc", v.type), {k: a for k, a in attrs.items() if a}
+                          if v.type == "Real" else {})
         # the default set's file of this component (libcosim reads component bindings
         # alone, and no prefix: the names in it are the FMU's)
         bindings = ET.SubElement(comp, _q("ssd", "ParameterBindings"))
@@ -183,7 +170,8 @@ def ssd(components: Sequence[Tuple[str, Path]], stop_s: float,
             "type": "application/x-ssp-parameter-set",
             "source": set_file(default, name)})
     connections = ET.SubElement(system, _q("ssd", "Connections"))
-    for a, x, b, y in _connectors(arm_connections() + source_connections(), loaded):
+    for c in arm_connections() + source_connections():
+        (a, _, x), (b, _, y) = c.source.partition("."), c.target.partition(".")
         ET.SubElement(connections, _q("ssd", "Connection"), {
             "startElement": a, "startConnector": x, "endElement": b, "endConnector": y})
     step_annotations(system, step_s)
@@ -201,33 +189,11 @@ def ssd(components: Sequence[Tuple[str, Path]], stop_s: float,
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True), types
 
 
-def _connectors(conns, loaded) -> List[Tuple[str, str, str, str]]:
-    """The master's connections as (start element, connector, end element, connector):
-    FMI 2.0's one per element; an FMI 3.0 array's elements, all connected in order to
-    another array's, as one connection of the two arrays (ValueError if they are not)."""
-    out: Dict[Tuple[str, str, str, str], List[Tuple[int, int]]] = {}
-    for c in conns:
-        (a, _, x), (b, _, y) = c.source.partition("."), c.target.partition(".")
-        ends = []
-        for inst, name in ((a, x), (b, y)):
-            v = loaded[inst].variable(name)
-            ends.append((v.variable.name, v.index) if loaded[inst].fmi3 else (name, 0))
-        (x, i), (y, j) = ends
-        out.setdefault((a, x, b, y), []).append((i, j))
-    for (a, x, b, y), pairs in out.items():
-        size = loaded[a].variable(f"{x}[1]").size if pairs != [(0, 0)] else 1
-        if pairs != [(k, k) for k in range(size)]:
-            raise ValueError(f"{a}.{x} -> {b}.{y}: not every element of the arrays connected "
-                             "in order (SSP 1.0 has no array type: a connection joins whole "
-                             "arrays)")
-    return list(out)
-
-
-def build(out: Path = SSP_FILE, fmu_dir: Path = BUILD_DIR, default: str = DEFAULT_SET,
-          flavour: str = "standalone") -> Path:
-    """The archive of the ``flavour`` FMUs (standalone, fmi3); ``default`` names the set the
-    components bind (the one libcosim and any SSP 1.0 tool applies)."""
-    comps = _components(flavour_dir(flavour, fmu_dir))
+def build(out: Path = SSP_FILE, fmu_dir: Path = BUILD_DIR, default: str = DEFAULT_SET) -> Path:
+    """The archive; ``default`` names the set the components bind (the one libcosim and
+    any SSP 1.0 tool applies)."""
+    standalone = Path(fmu_dir) / STANDALONE_SUBDIR
+    comps = _components(standalone)
     missing = [str(f) for _, f in comps if not f.exists()]
     if missing:
         raise FileNotFoundError(f"missing FMUs {missing}: run `make fmus`")
@@ -257,24 +223,12 @@ def build(out: Path = SSP_FILE, fmu_dir: Path = BUILD_DIR, default: str = DEFAUL
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out", type=Path, default=None,
-                        help=f"the .ssp to write (default {SSP_FILE.name}, "
-                        f"{SSP_FILE_FMI3.name})")
+    parser.add_argument("--out", type=Path, default=SSP_FILE, help="the .ssp to write")
     parser.add_argument("--default", default=DEFAULT_SET,
                         help=f"the parameter set the components bind (default {DEFAULT_SET})")
-    parser.add_argument("--fmus", choices=("standalone", "fmi3", "both"), default="both",
-                        help="which FMUs: the standalone FMI 2.0 ones (AfcaflArm.ssp), the "
-                        "FMI 3.0 ones (AfcaflArm-fmi3.ssp) or both (default; --out is for "
-                        "one)")
     args = parser.parse_args(argv)
-    archives = [(f, fl) for f, fl in SSP_FLAVOURS.items() if args.fmus in (fl, "both")]
-    if args.out is not None and len(archives) > 1:
-        print("error: --out names one archive: give --fmus standalone or fmi3",
-              file=sys.stderr)
-        return 1
     try:
-        for out, flavour in archives:
-            print(f"built {build(args.out or out, default=args.default, flavour=flavour)}")
+        print(f"built {build(args.out, default=args.default)}")
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
