@@ -264,3 +264,38 @@ def test_fmi3_fmus_not_built_is_one_line_and_exit_2(tmp_path, capsys):
     assert rc == 2 and len(err.splitlines()) == 1
     assert "fmi3/ThreeLinkArm.fmu is missing (the fmi3 FMUs): run `make fmus`" in err
 
+
+
+def test_neither_libcosim_nor_fmpy_runs_an_ssp_of_fmi3_fmus(fmi3_build, tmp_path):
+    """Why no FMI 3.0 SSP is shipped: no importer here runs one. The FMI 2.0 archive with
+    its FMUs swapped for the FMI 3.0 ones: libcosim (0.11, through libcosimpy) loads FMI 1.0
+    and 2.0 FMUs only, and FMPy's simulate_ssp instantiates every FMU as an FMI 2.0 one. A
+    tool that starts to run it fails this test: then the archive is worth shipping."""
+    import subprocess
+    import sys
+    import zipfile
+
+    from harness.studies.ssp import SSP_FILE
+    if not SSP_FILE.exists():
+        pytest.fail(f"{SSP_FILE} is missing: run `make fmus`")
+    swapped = tmp_path / "AfcaflArm-fmi3.ssp"
+    fmi3 = flavour_dir("fmi3", FMU_DIR)
+    with zipfile.ZipFile(SSP_FILE) as old, zipfile.ZipFile(swapped, "w") as new:
+        for name in old.namelist():
+            if name.startswith("resources/") and name.endswith(".fmu"):
+                new.write(fmi3 / name.removeprefix("resources/"), name)
+            else:
+                new.writestr(name, old.read(name))
+    code = ("from libcosimpy.CosimExecution import CosimExecution\n"
+            "from libcosimpy import _internal\n"
+            "try:\n"
+            f"    CosimExecution.from_ssp_file({str(swapped)!r}, step_size=100000)\n"
+            "    print('ran')\n"
+            "except AssertionError:\n"
+            "    print(_internal.get_last_error_message())\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120).stdout
+    assert "Unsupported FMI version for FMU" in out, out
+    from fmpy.ssp.simulation import simulate_ssp
+    with pytest.raises(Exception, match=r"Cannot find shared library .*binaries/linux64/"):
+        simulate_ssp(str(swapped), stop_time=1e-3, step_size=1e-4)
