@@ -300,10 +300,16 @@ SUMMARIES = {
     "AfcaflArm": "the closed loop in one FMU, the algebraic loop solved inside",
 }
 #: what the test suite runs each platform's binaries in (tests/test_platforms.py for win64
-#: and darwin64; the rest of the suite on linux64)
+#: and darwin64, tests/test_fmi3_platforms.py for the FMI 3.0 ones but x86_64-linux; the
+#: rest of the suite on linux64 and x86_64-linux)
 TESTED = {"linux64": "the project's C host, FMPy{libcosim}",
           "win64": "under wine through the C host built for win64, against linux64",
-          "darwin64": "format, CPU and exports only (no macOS here)"}
+          "darwin64": "format, CPU and exports only (no macOS here)",
+          "x86_64-linux": "the project's FMI 3.0 C host, FMPy, our master",
+          "x86_64-windows": "under wine through the FMI 3.0 C host, against x86_64-linux",
+          "aarch64-linux": "under qemu-user through the FMI 3.0 C host, against x86_64-linux",
+          "x86_64-darwin": "format, CPU and exports only",
+          "aarch64-darwin": "format, CPU and exports only"}
 #: the FMUs libcosim runs in the tests (the pair: tests/test_flavours.py; the standalone
 #: loop's SSP archive: tests/test_ssp.py)
 IN_LIBCOSIM = {"ThreeLinkArm", "AfcaflController", "Trajectory", "Disturbance"}
@@ -320,11 +326,12 @@ def _summary_of(fmu: Path) -> Tuple[str, List[str], List[str]]:
 
 
 def readme_table(build_dir: Path) -> str:
-    """The README's table: each FMU of ``build_dir`` (the Python flavour) and its
-    standalone/ subfolder, its interfaces, platforms and what the tests run them in."""
+    """The README's table: each FMU of ``build_dir`` (the Python flavour), its standalone/
+    and fmi3/ subfolders, its interfaces, platforms and what the tests run them in."""
     rows = ["| FMU | what it is | flavour | interfaces | platforms: tested with |",
             "| --- | --- | --- | --- | --- |"]
-    for flavour, folder in (("Python", build_dir), ("standalone C", build_dir / "standalone")):
+    for flavour, folder in (("Python", build_dir), ("standalone C", build_dir / "standalone"),
+                            ("standalone C", build_dir / "fmi3")):
         for fmu in sorted(folder.glob("*.fmu"), key=lambda p: _ORDER.get(p.stem, 99)):
             _, ifaces, plats = _summary_of(fmu)
             tested = "; ".join(
@@ -333,7 +340,7 @@ def readme_table(build_dir: Path) -> str:
                 for p in sorted(plats, key=lambda p: list(TESTED).index(p) if p in TESTED
                                 else len(TESTED)))
             rows.append(f"| `{fmu.stem}` | {SUMMARIES.get(fmu.stem, '')} | {flavour} | "
-                        f"{', '.join(i.replace('FMI 2.0 ', '') for i in ifaces) or '-'} "
+                        f"{', '.join(i.split(' ', 2)[2] for i in ifaces) or '-'} "
                         f"({_fmi_versions(ifaces)}) | {tested} |")
     return "\n".join(rows)
 

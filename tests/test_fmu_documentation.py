@@ -209,7 +209,9 @@ def test_the_readme_table_is_the_built_fmus():
         "README.md's FMU table is not what the built FMUs give: "
         "python -m fmus.documentation --readme")
     rows = table.splitlines()[2:]
-    assert len(rows) == len(FMUS) + len(SPECS)  # the FMI 2.0 ones (python, standalone)
-    assert all("linux64: " in r for r in rows)
+    # the FMI 2.0 ones (python, standalone) and the FMI 3.0 ones (standalone)
+    assert len(rows) == len(FMUS) + 2 * len(SPECS)
+    assert all("linux64: " in r or "x86_64-linux: " in r for r in rows)
     assert sum("win64: under wine" in r for r in rows) == len(SPECS)
+    assert sum("aarch64-linux: under qemu-user" in r for r in rows) == len(SPECS)
     assert len(text.splitlines()) <= 120  # the README stays short (the site has the rest)
