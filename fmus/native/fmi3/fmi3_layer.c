@@ -396,22 +396,66 @@ static int elements(Front *f, const char *fn, const char *what, Fmi3Type want, i
         if ((e) != (stack)) free(e);                                                          \
     } while (0)
 
+/* One fmi3Get/Set function of a type these FMUs have: its name, the layer's function it
+ * calls through (relay's renaming), the type it reads or writes and whether it sets. */
+typedef struct {
+    const char *fn3, *fn2, *what;
+    Fmi3Type type;
+    int setting;
+} Access;
+
+enum { GET_FLOAT64, SET_FLOAT64, GET_INT32, SET_INT32, GET_INT64, SET_INT64, GET_STRING,
+       SET_STRING };
+
+static const Access ACCESS[] = {
+    [GET_FLOAT64] = {"fmi3GetFloat64", "fmi2GetReal", "Float64", FMI3_FLOAT64, 0},
+    [SET_FLOAT64] = {"fmi3SetFloat64", "fmi2SetReal", "Float64", FMI3_FLOAT64, 1},
+    [GET_INT32] = {"fmi3GetInt32", "fmi2GetInteger", "Int32", FMI3_INT32, 0},
+    [SET_INT32] = {"fmi3SetInt32", "fmi2SetInteger", "Int32", FMI3_INT32, 1},
+    /* Enumerations are read and written as Int64 (FMI 3.0); the layer holds them as
+     * Integers */
+    [GET_INT64] = {"fmi3GetInt64", "fmi2GetInteger", "Int64 (an Enumeration)",
+                   FMI3_ENUMERATION, 0},
+    [SET_INT64] = {"fmi3SetInt64", "fmi2SetInteger", "Int64 (an Enumeration)",
+                   FMI3_ENUMERATION, 1},
+    [GET_STRING] = {"fmi3GetString", "fmi2GetString", "String", FMI3_STRING, 0},
+    [SET_STRING] = {"fmi3SetString", "fmi2SetString", "String", FMI3_STRING, 1},
+};
+
+/* A get's or set's checks (values, then elements()): its FMI 2.0 elements into *e */
+static int begin(Front *f, const Access *a, const fmi3ValueReference vr[], size_t nvr,
+                 const void *values, size_t nValues, fmi2ValueReference stack[],
+                 fmi2ValueReference **e, size_t *n, size_t *nTime)
+{
+    if (!values && nValues) {
+        ERROR(f, "%s: values is NULL", a->fn3);
+        return 0;
+    }
+    return elements(f, a->fn3, a->what, a->type, a->setting, vr, nvr, "nValues", nValues,
+                    stack, e, n, nTime);
+}
+
+#define ACCESS_PROLOGUE(which)                                                                    const Access *a = &ACCESS[which];                                                             ENTER(instance, a->fn2, a->fn3);                                                              fmi2ValueReference stack[STACK_ELEMENTS], *e;                                                 size_t n, nTime;                                                                              if (!begin(f, a, vr, nvr, values, nValues, stack, &e, &n, &nTime)) return fmi3Error
+
+/* The accesses whose values are the layer's as they are: the call through, nothing else */
+#define THROUGH(Name, which, Values, layer_call, LayerValues)                                     fmi3Status fmi3##Name(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,                            Values values[], size_t nValues)                                        {                                                                                                 ACCESS_PROLOGUE(which);                                                                       fmi2Status s = layer_call(f->c, e, n, (LayerValues)values);                                   RELEASE(e, stack);                                                                            return status3(s);                                                                        }
+
+THROUGH(SetFloat64, SET_FLOAT64, const fmi3Float64, fmi2SetReal, const fmi2Real *)
+THROUGH(GetInt32, GET_INT32, fmi3Int32, fmi2GetInteger, fmi2Integer *)
+THROUGH(SetInt32, SET_INT32, const fmi3Int32, fmi2SetInteger, const fmi2Integer *)
+THROUGH(GetString, GET_STRING, fmi3String, fmi2GetString, fmi2String *)
+THROUGH(SetString, SET_STRING, const fmi3String, fmi2SetString, const fmi2String *)
+
+/* time among the Float64s: the layer's values into their places after */
 fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                           fmi3Float64 values[], size_t nValues)
 {
-    ENTER(instance, "fmi2GetReal", "fmi3GetFloat64");
-    fmi2ValueReference stack[STACK_ELEMENTS], *e;
-    size_t n, nTime;
-    if (!values && nValues) { ERROR(f, "fmi3GetFloat64: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3GetFloat64", "Float64", FMI3_FLOAT64, 0, vr, nvr, "nValues", nValues, stack,
-                  &e, &n, &nTime))
-        return fmi3Error;
+    ACCESS_PROLOGUE(GET_FLOAT64);
     if (!nTime) {
         fmi2Status s = fmi2GetReal(f->c, e, n, values);
         RELEASE(e, stack);
         return status3(s);
     }
-    /* time among them: the others into their places after */
     double *got = malloc((n ? n : 1) * sizeof *got);
     fmi2Status s = got ? fmi2GetReal(f->c, e, n, got) : fmi2Error;
     RELEASE(e, stack);
@@ -429,62 +473,11 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     return status3(s);
 }
 
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                          const fmi3Float64 values[], size_t nValues)
-{
-    ENTER(instance, "fmi2SetReal", "fmi3SetFloat64");
-    fmi2ValueReference stack[STACK_ELEMENTS], *e;
-    size_t n, nTime;
-    if (!values && nValues) { ERROR(f, "fmi3SetFloat64: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3SetFloat64", "Float64", FMI3_FLOAT64, 1, vr, nvr, "nValues", nValues, stack,
-                  &e, &n, &nTime))
-        return fmi3Error;
-    fmi2Status s = fmi2SetReal(f->c, e, n, values);
-    RELEASE(e, stack);
-    return status3(s);
-}
-
-fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                        fmi3Int32 values[], size_t nValues)
-{
-    ENTER(instance, "fmi2GetInteger", "fmi3GetInt32");
-    fmi2ValueReference stack[STACK_ELEMENTS], *e;
-    size_t n, nTime;
-    if (!values && nValues) { ERROR(f, "fmi3GetInt32: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3GetInt32", "Int32", FMI3_INT32, 0, vr, nvr, "nValues", nValues, stack, &e, &n,
-                  &nTime))
-        return fmi3Error;
-    fmi2Status s = fmi2GetInteger(f->c, e, n, (fmi2Integer *)values);
-    RELEASE(e, stack);
-    return status3(s);
-}
-
-fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                        const fmi3Int32 values[], size_t nValues)
-{
-    ENTER(instance, "fmi2SetInteger", "fmi3SetInt32");
-    fmi2ValueReference stack[STACK_ELEMENTS], *e;
-    size_t n, nTime;
-    if (!values && nValues) { ERROR(f, "fmi3SetInt32: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3SetInt32", "Int32", FMI3_INT32, 1, vr, nvr, "nValues", nValues, stack, &e, &n,
-                  &nTime))
-        return fmi3Error;
-    fmi2Status s = fmi2SetInteger(f->c, e, n, (const fmi2Integer *)values);
-    RELEASE(e, stack);
-    return status3(s);
-}
-
-/* Enumerations are read and written as Int64 (FMI 3.0); the layer holds them as Integers */
+/* an Enumeration's Int64s as the layer's Integers */
 fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         fmi3Int64 values[], size_t nValues)
 {
-    ENTER(instance, "fmi2GetInteger", "fmi3GetInt64");
-    fmi2ValueReference stack[STACK_ELEMENTS], *e;
-    size_t n, nTime;
-    if (!values && nValues) { ERROR(f, "fmi3GetInt64: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3GetInt64", "Int64 (an Enumeration)", FMI3_ENUMERATION, 0, vr, nvr,
-                  "nValues", nValues, stack, &e, &n, &nTime))
-        return fmi3Error;
+    ACCESS_PROLOGUE(GET_INT64);
     fmi2Integer *got = malloc((n ? n : 1) * sizeof *got);
     fmi2Status s = got ? fmi2GetInteger(f->c, e, n, got) : fmi2Error;
     if (!got) ERROR(f, "fmi3GetInt64: out of memory");
@@ -498,13 +491,7 @@ fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference vr[], si
 fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                         const fmi3Int64 values[], size_t nValues)
 {
-    ENTER(instance, "fmi2SetInteger", "fmi3SetInt64");
-    fmi2ValueReference stack[STACK_ELEMENTS], *e;
-    size_t n, nTime;
-    if (!values && nValues) { ERROR(f, "fmi3SetInt64: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3SetInt64", "Int64 (an Enumeration)", FMI3_ENUMERATION, 1, vr, nvr,
-                  "nValues", nValues, stack, &e, &n, &nTime))
-        return fmi3Error;
+    ACCESS_PROLOGUE(SET_INT64);
     fmi2Integer *narrow = malloc((n ? n : 1) * sizeof *narrow);
     fmi2Status s = fmi2Error;
     if (!narrow) ERROR(f, "fmi3SetInt64: out of memory");
@@ -524,36 +511,6 @@ fmi3Status fmi3SetInt64(fmi3Instance instance, const fmi3ValueReference vr[], si
     }
     if (narrow) s = fmi2SetInteger(f->c, e, n, narrow);
     free(narrow);
-    RELEASE(e, stack);
-    return status3(s);
-}
-
-fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                         fmi3String values[], size_t nValues)
-{
-    ENTER(instance, "fmi2GetString", "fmi3GetString");
-    fmi2ValueReference stack[STACK_ELEMENTS], *e;
-    size_t n, nTime;
-    if (!values && nValues) { ERROR(f, "fmi3GetString: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3GetString", "String", FMI3_STRING, 0, vr, nvr, "nValues", nValues, stack, &e,
-                  &n, &nTime))
-        return fmi3Error;
-    fmi2Status s = fmi2GetString(f->c, e, n, values);
-    RELEASE(e, stack);
-    return status3(s);
-}
-
-fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                         const fmi3String values[], size_t nValues)
-{
-    ENTER(instance, "fmi2SetString", "fmi3SetString");
-    fmi2ValueReference stack[STACK_ELEMENTS], *e;
-    size_t n, nTime;
-    if (!values && nValues) { ERROR(f, "fmi3SetString: values is NULL"); return fmi3Error; }
-    if (!elements(f, "fmi3SetString", "String", FMI3_STRING, 1, vr, nvr, "nValues", nValues, stack, &e,
-                  &n, &nTime))
-        return fmi3Error;
-    fmi2Status s = fmi2SetString(f->c, e, n, values);
     RELEASE(e, stack);
     return status3(s);
 }
