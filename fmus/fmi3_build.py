@@ -1,4 +1,4 @@
-"""The FMI 3.0 Co-Simulation versions of the standalone C FMUs: ``fmus/build/fmi3/<Model>.fmu``.
+"""The FMI 3.0 versions of the standalone C FMUs: ``fmus/build/fmi3/<Model>.fmu``.
 
 The same model files and parts as the FMI 2.0 standalone FMUs (fmus/standalone.py stages
 them: sources/ at their repository paths, the generated ``<Model>_variables.h``,

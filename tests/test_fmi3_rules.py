@@ -359,3 +359,16 @@ def test_variable_dependencies_refusals(plant):
     assert lib.fmi3GetVariableDependencies(inst, qdd, None, None, None, None, n - 1) == 3
     assert plant.messages[-1] == (3, f"fmi3GetVariableDependencies: nDependencies is {n - 1}, "
                                      f"but qdd has {n} (fmi3GetNumberOfVariableDependencies)")
+
+
+def test_scheduled_execution_is_refused_in_one_line(plant):
+    from ctypes import c_void_p
+    messages = heard([])
+    cb = fmi3LogMessageCallback(lambda e, s, c, m: messages.append(m.decode()))
+    from fmpy.fmi3 import (fmi3ClockUpdateCallback, fmi3LockPreemptionCallback,
+                           fmi3UnlockPreemptionCallback)
+    assert not plant.fmu.fmi3InstantiateScheduledExecution(
+        b"se", plant.md.guid.encode(), b"/tmp/", False, False, c_void_p(), cb,
+        fmi3ClockUpdateCallback(), fmi3LockPreemptionCallback(), fmi3UnlockPreemptionCallback())
+    assert messages == ["fmi3InstantiateScheduledExecution: this FMU has no Scheduled "
+                        "Execution"]

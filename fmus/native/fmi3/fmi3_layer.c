@@ -266,7 +266,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(
     (void)instanceName, (void)instantiationToken, (void)resourcePath, (void)visible;
     (void)loggingOn, (void)clockUpdate, (void)lockPreemption, (void)unlockPreemption;
     say(instanceEnvironment, logMessage,
-        "fmi3InstantiateScheduledExecution: this FMU supports Co-Simulation only");
+        "fmi3InstantiateScheduledExecution: this FMU has no Scheduled Execution");
     return NULL;
 }
 
