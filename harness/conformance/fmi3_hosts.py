@@ -53,7 +53,10 @@ def build_host(platform: str, out_dir: Path) -> Path:
     """fmu3_host.c for ``platform`` (one of RUNNABLE)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     exe = out_dir / (f"fmu3_host-{platform}" + (".exe" if "windows" in platform else ""))
-    flags = ["-O1", "-Wall", f"-I{HEADERS}", f'-DFMI3_PLATFORM="{platform}"',
+    # no contraction into FMA (as the FMUs' binaries): the Model Exchange run's Euler steps
+    # are the host's arithmetic
+    flags = ["-O1", "-ffp-contract=off", "-Wall", f"-I{HEADERS}",
+             f'-DFMI3_PLATFORM="{platform}"',
              str(HOST3_SOURCE), "-o", str(exe)]
     if platform == "x86_64-linux":
         cmd = ["cc", *flags, "-ldl"]
