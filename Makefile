@@ -38,14 +38,18 @@ bench: $(FMUS)
 
 venv: $(STAMP)
 
+# the venv: uv (pinned in constraints.txt) installs the same versions as pip with a quarter of
+# its CPU time; pip itself where uv cannot be had
 $(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics_core.h controller/fuzzy/_kernel.c \
           controller/native/fuzzy_eval.c controller/native/fuzzy_eval.h \
           harness/engine/_fmi_calls.c harness/engine/cloop.c harness/engine/broyden.h \
           harness/experiment/native/sources.c harness/experiment/native/sources.h \
           controller/native/trajectory.c controller/native/trajectory.h
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -c constraints.txt -e '.[test,docs]'
+	( $(BIN)/python -m pip install -q -c constraints.txt uv && \
+	  $(BIN)/uv pip install -q --python $(BIN)/python -c constraints.txt -e '.[test,docs]' ) || \
+	( $(BIN)/python -m pip install -q --upgrade pip && \
+	  $(BIN)/python -m pip install -q -c constraints.txt -e '.[test,docs]' )
 	touch $(STAMP)
 
 $(FMUS) &: $(STAMP) $(FMU_SOURCES)
