@@ -14,18 +14,24 @@ and nothing else, and imports from the platform's C runtime alone.
 """
 from __future__ import annotations
 
+import atexit
 import dataclasses
+import hashlib
+import re
 import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import FrozenSet, List, Sequence, Tuple
+from typing import Dict, FrozenSet, List, Optional, Sequence, Tuple
 
-#: flags of every platform's build (the physics bit for bit with Python needs no FMA)
+#: flags of every platform's build (the physics bit for bit with Python needs no FMA); each
+#: .c file is compiled with them (but -shared, the link's) into an object, the objects linked
 COMMON_FLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fvisibility=hidden", "-Wall",
                 "-Wextra", "-Werror=implicit-function-declaration")
+LINK_ONLY = ("-shared",)
 
 
 class PlatformError(RuntimeError):
@@ -92,28 +98,104 @@ def platform(name: str) -> Platform:
 def compile_library(p: Platform, model: str, sources: Path, c_files: Sequence[str],
                     includes: Sequence[Path], out: Path) -> None:
     """Compile the .c files under ``sources`` into ``out``, the shared library of ``model``
-    for platform ``p``; PlatformError with the compiler's words when it cannot."""
+    for platform ``p``; PlatformError with the compiler's words when it cannot. Each .c file
+    becomes an object, reused from an earlier library of this process when that compiled the
+    same file with the same command and headers (the layer, the parts and the controller's
+    kernels are the same in every model), then the objects are linked."""
     out.parent.mkdir(parents=True, exist_ok=True)
     # into a scratch folder: the Windows linker writes an import library and debug symbols
     # beside the DLL, which do not belong in the FMU
     scratch = Path(tempfile.mkdtemp(prefix=f"afcafl_{p.name}_"))
     built = scratch / out.name
-    cmd = [*p.compiler(), *COMMON_FLAGS, *p.flags, *(f"-I{i}" for i in includes),
-           *(str(sources / f) for f in c_files), "-o", str(built),
-           *(a.format(model=model) for a in p.link)]
+    try:
+        objects = [_object(p, model, sources, f, includes) for f in c_files]
+        _run(p, model, out.name, [*p.compiler(), *COMMON_FLAGS, *p.flags, *map(str, objects),
+                                  "-o", str(built), *(a.format(model=model) for a in p.link)])
+        shutil.move(str(built), out)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _run(p: Platform, model: str, what: str, cmd: List[str]) -> None:
     try:
         subprocess.run(cmd, check=True, capture_output=True, text=True)
-        shutil.move(str(built), out)
     except FileNotFoundError:
         raise PlatformError(f"{p.name}: no C compiler {cmd[0]!r}: the {p.name} binary of "
                             f"{model} cannot be built") from None
     except subprocess.CalledProcessError as e:
         hint = (" (is the ziglang package installed? make venv installs it)"
                 if p.zig_target and "No module named ziglang" in e.stderr else "")
-        raise PlatformError(f"{p.name}: compiling {out.name} failed{hint}:\n"
+        raise PlatformError(f"{p.name}: compiling {what} failed{hint}:\n"
                             f"{' '.join(cmd)}\n{e.stderr}") from None
-    finally:
-        shutil.rmtree(scratch, ignore_errors=True)
+
+
+@dataclass(frozen=True)
+class _Object:
+    """A compiled object and what it was made of: every file the compiler read (the source
+    and its headers, from its depfile), each with the SHA-256 of its bytes; a path under the
+    library's sources folder is kept relative to it (each library stages its own)."""
+
+    path: Path
+    inputs: Tuple[Tuple[str, str], ...]
+
+    def matches(self, sources: Path) -> bool:
+        return all(_digest(sources / name) == digest for name, digest in self.inputs)
+
+
+_OBJECTS: Dict[tuple, List[_Object]] = {}  # this process's objects, by command and source
+_LOCK = threading.Lock()                  # the platforms compile on two threads
+_OBJECT_DIR: List[Path] = []
+
+
+def _digest(path: Path) -> Optional[str]:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def _object_dir() -> Path:
+    with _LOCK:
+        if not _OBJECT_DIR:
+            _OBJECT_DIR.append(Path(tempfile.mkdtemp(prefix="afcafl_objects_")))
+            atexit.register(shutil.rmtree, _OBJECT_DIR[0], True)
+        return _OBJECT_DIR[0]
+
+
+def _object(p: Platform, model: str, sources: Path, c_file: str,
+            includes: Sequence[Path]) -> Path:
+    """The object of ``sources / c_file`` for ``p``: an earlier one of the same command,
+    source and headers, else compiled (with its depfile, which lists the headers)."""
+    flags = [f for f in COMMON_FLAGS if f not in LINK_ONLY] + list(p.flags)
+    include_flags = [f"-I{i}" for i in includes]
+    # the command with this library's sources folder taken out: the same in every library
+    key = (tuple(p.compiler()), tuple(flags), tuple(f.replace(str(sources), "<sources>")
+                                                    for f in include_flags),
+           c_file, _digest(sources / c_file))
+    with _LOCK:
+        for obj in _OBJECTS.get(key, ()):
+            if obj.matches(sources):
+                return obj.path
+    name = hashlib.sha256(repr(key).encode()).hexdigest()[:16]
+    folder = Path(tempfile.mkdtemp(prefix=f"{p.name}-{name}-", dir=_object_dir()))
+    obj, deps = folder / (Path(c_file).stem + ".o"), folder / "deps.d"
+    _run(p, model, c_file, [*p.compiler(), *flags, *include_flags, "-c",
+                            str(sources / c_file), "-o", str(obj), "-MD", "-MF", str(deps)])
+    inputs = []
+    for path in _depfile_inputs(deps.read_text()):
+        path = Path(path)
+        name = path.relative_to(sources).as_posix() if path.is_relative_to(sources) else str(path)
+        inputs.append((name, _digest(sources / name)))
+    with _LOCK:
+        _OBJECTS.setdefault(key, []).append(_Object(obj, tuple(inputs)))
+    return obj
+
+
+def _depfile_inputs(text: str) -> List[str]:
+    """The prerequisites of a compiler's make-style depfile (``obj: src hdr ...``, lines
+    continued by a backslash, a space in a path escaped by one)."""
+    body = text.replace("\\\n", " ").partition(": ")[2]
+    return [re.sub(r"\\(.)", r"\1", w) for w in re.findall(r"(?:\\.|[^\s\\])+", body)]
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,60 @@
+"""fmus/platforms.py compiles each .c file once per command and links the objects into every
+library that has it: an object is reused only where its source and every header it read are
+the same bytes, and a library is what a compile of all its files at once would give."""
+import ctypes
+import shutil
+from pathlib import Path
+
+import pytest
+
+from fmus import platforms
+
+pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler cc")
+
+SHARED = ('#include "scale.h"\n'
+          '__attribute__((visibility("default"))) double scaled(double x) { return SCALE * x; }\n')
+OWN = '__attribute__((visibility("default"))) int model(void) { return %d; }\n'
+
+
+def _library(folder: Path, scale: str, model: int) -> Path:
+    """A library of two files under ``folder``: shared.c (with its header scale.h) and
+    own.c; returns the built library."""
+    src = folder / "sources"
+    (src / "inc").mkdir(parents=True)
+    (src / "shared.c").write_text(SHARED)
+    (src / "inc" / "scale.h").write_text(f"#define SCALE {scale}\n")
+    (src / "own.c").write_text(OWN % model)
+    out = folder / "lib.so"
+    platforms.compile_library(platforms.LINUX64, "M", src, ["shared.c", "own.c"],
+                              [src / "inc"], out)
+    return out
+
+
+def _objects(c_file: str) -> int:
+    return sum(len(objs) for key, objs in platforms._OBJECTS.items() if key[3] == c_file)
+
+
+def test_an_object_is_reused_only_where_its_source_and_headers_are_the_same(tmp_path):
+    shared, own = _objects("shared.c"), _objects("own.c")
+    a = ctypes.CDLL(str(_library(tmp_path / "a", "2.0", 1)))
+    b = ctypes.CDLL(str(_library(tmp_path / "b", "2.0", 2)))   # shared.c the same: reused
+    c = ctypes.CDLL(str(_library(tmp_path / "c", "3.0", 3)))   # its header changed: compiled
+    for lib in (a, b, c):
+        lib.scaled.restype, lib.scaled.argtypes = ctypes.c_double, [ctypes.c_double]
+    assert (a.scaled(1.5), b.scaled(1.5), c.scaled(1.5)) == (3.0, 3.0, 4.5)
+    assert (a.model(), b.model(), c.model()) == (1, 2, 3)
+    assert _objects("shared.c") - shared == 2 and _objects("own.c") - own == 3
+
+
+def test_a_failed_compile_names_the_platform_and_the_file(tmp_path):
+    src = tmp_path / "sources"
+    src.mkdir()
+    (src / "broken.c").write_text("int f(void) { return undeclared(); }\n")
+    with pytest.raises(platforms.PlatformError, match=r"linux64: compiling broken.c failed"):
+        platforms.compile_library(platforms.LINUX64, "M", src, ["broken.c"], [], tmp_path / "x.so")
+
+
+def test_depfile_prerequisites():
+    text = "/o/x.o: /s/a.c /s/my\\ dir/b.h \\\n  /usr/include/stdio.h\n"
+    assert platforms._depfile_inputs(text) == ["/s/a.c", "/s/my dir/b.h",
+                                               "/usr/include/stdio.h"]
