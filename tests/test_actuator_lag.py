@@ -112,6 +112,7 @@ def run_outputs(fmu, parameters, steps=200, h=1e-3):
     return np.array(rows)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", SOLVERS)
 def test_tau_a_zero_is_todays_plant_bit_for_bit(plant_fmu, solver):
     """tau_a = 0 set explicitly is the default, and is the library's ideal-current-source
@@ -391,6 +392,7 @@ def test_bad_tau_a_in_a_campaign_file_stops_the_cli_before_any_run(tmp_path):
 
 # --- the closed loop ----------------------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("coupling", ["strong", "loose"])
 def test_closed_loop_runs_with_a_lag(coupling):
     """A short AFCAFL run with tau_a = 1 ms: the master's loop solver copes with the loop

@@ -36,6 +36,7 @@ def test_batched_radii_and_gains_are_the_per_point_ones(estimators, name):
     assert loop_gains(est, QS).tobytes() == np.array(gains).tobytes()
 
 
+@pytest.mark.slow
 def test_analysis_keeps_the_path_radii_it_summarises(estimators):
     a = analyse(estimators)
     path = path_configurations()

@@ -131,6 +131,7 @@ KINDS = ("nominal", "summed", "fine", "varying")
 PLANT_OUT = [f"{v}[{i}]" for v in ("q", "qd") for i in (1, 2, 3)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_the_plant_takes_any_step(tmp_path, flavour):
     path = FLAVOURS[flavour] / "ThreeLinkArm.fmu"
@@ -168,6 +169,7 @@ def controller_inputs(t, last):
     return values
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_the_controller_takes_any_step_and_samples_in_at_its_own_rate(tmp_path, flavour):
     """With IN sampled every 2 ms (inside the controller: at the first point at or after each
@@ -188,6 +190,7 @@ def test_the_controller_takes_any_step_and_samples_in_at_its_own_rate(tmp_path, 
     assert len(changes) > 100 and np.all(np.diff(changes) > 2e-3 - 1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_the_controller_with_its_filter_takes_any_step(tmp_path, flavour):
     path = FLAVOURS[flavour] / "AfcaflController.fmu"
@@ -244,6 +247,7 @@ def test_the_disturbance_is_evaluated_at_the_given_time(tmp_path, kind):
     assert np.allclose(rows[:, 0], np.sin(2 * np.pi * 7.0 * times), rtol=0, atol=1e-11)
 
 
+@pytest.mark.slow
 def test_the_disturbance_at_summed_steps_is_the_fine_run(tmp_path):
     """Under OMSimulator's summed time the points are those of the fine run (k 0.1 ms, to
     4e-14 s): the same values there, bit for bit, for each kind (the pulse's edges on the
@@ -282,6 +286,7 @@ def test_a_pulse_between_two_points_is_a_warning(tmp_path):
 ARM_OUT = ["error", "I[1]", "I[2]", "I[3]", "q[1]", "q[2]", "q[3]"]
 
 
+@pytest.mark.slow
 def test_afcaflarm_takes_any_step(tmp_path):
     path = STANDALONE_DIR / "AfcaflArm.fmu"
     runs = {k: run(path, tmp_path, k, ARM_OUT) for k in KINDS}

@@ -364,6 +364,7 @@ def test_units_convert_by_ssp_1_0s_factor(tmp_path):
     assert min(abs(sent)) > 1 and list(got) == pytest.approx(list(sent * 1e-3), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_a_unit_conversion_with_strong_coupling_is_refused(tmp_path, capsys):
     f = _archive(tmp_path, _controller_in_milliampere)
     _refused(capsys, ["run", "--ssp", str(f), "--coupling", "strong", "--quiet"],
@@ -409,6 +410,7 @@ def _real_parameters(fmu: Path):
             if v.causality == "parameter" and v.type == "Real" and v.variability != "constant"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("flavour", FLAVOURS)
 def test_every_real_parameter_nan_or_inf_in_a_campaign_file_is_refused(tmp_path, capsys, flavour):
     plant, controller = fmu_paths(flavour, cli.FMU_DIR)

@@ -45,6 +45,7 @@ def test_sampled_full_fuzzy_in_tracks_within_a_millimetre(estimators, scenario):
     assert not r.diverged and r.max_error_mm <= 1.0
 
 
+@pytest.mark.slow
 def test_solved_loop_is_independent_of_in(estimators):
     """With the loop solved the diagonal IN tracks like the model IN (SPEC: 0.232 mm)."""
     diag = run(Mode.AFCAFL, estimators, "pulse", coupling="strong")

@@ -178,6 +178,7 @@ def test_missing_module_message_names_the_build_python(plant_fmu, tmp_path):
     assert str(bare) in text and f"built with Python {sys.version.split()[0]}" in text
 
 
+@pytest.mark.slow
 def test_builds_do_not_share_modules_and_extractions_of_one_build_do(plant_fmu, tmp_path):
     """Two extraction folders of one build: one set of modules; its modules never named
     like the host's packages."""

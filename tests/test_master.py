@@ -67,6 +67,7 @@ def test_unsolvable_loop_ends_the_run_with_time_and_residual(monkeypatch):
         master.run(s.step_s, s.t_end_s, ["plant.x"])  # at t = 0 it is a configuration error
 
 
+@pytest.mark.slow
 def test_pulse_edges_fall_on_communication_points():
     s = Scenario(disturbance="pulse", mode="afc_model", coupling="loose", step_s=1e-4,
                  t_end_s=0.92, record_every=1)

@@ -51,6 +51,7 @@ def without_scipy(plant_fmu, controller_fmu):
     return json.loads(out.stdout)
 
 
+@pytest.mark.slow
 def test_rk4_and_the_built_in_estimators_run_without_scipy(without_scipy):
     r = without_scipy
     assert all(abs(x) < 10 for x in r["rk4_q"])
@@ -58,6 +59,7 @@ def test_rk4_and_the_built_in_estimators_run_without_scipy(without_scipy):
         assert all(abs(x) < 1e3 for x in r[f"mode{mode}_I"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("solver", ["dop853", "lsoda"])
 def test_an_adaptive_solver_without_scipy_is_an_fmi2Error_at_initialization(without_scipy,
                                                                            solver):
@@ -70,6 +72,7 @@ def test_an_adaptive_solver_without_scipy_is_an_fmi2Error_at_initialization(with
                                 f"import"), errors[0]
 
 
+@pytest.mark.slow
 def test_the_fmus_import_nothing_beyond_numpy_and_the_standard_library(without_scipy):
     """Every module the two FMUs loaded (in the host that had fmpy and numpy already) is
     the FMUs' own isolated code, numpy's or the standard library's."""

@@ -38,6 +38,7 @@ def test_the_subsets_cover_every_level_of_every_axis():
 
 @pytest.mark.parametrize("flavour", [pytest.param("python", marks=pytest.mark.slow),
                                      "standalone"])
+@pytest.mark.slow
 def test_the_study_rows_are_the_same_through_both_loops(flavour, standalone_build):
     study, specs = bench.study_subset(STRIDE, flavour, T_END_S)
     for spec in specs:
