@@ -352,6 +352,17 @@ def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
             "diverged": sum(bool(r["diverged"]) for r in summary["runs"])}
 
 
+def campaign_wall_fresh(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
+    """``campaign_wall`` in a new interpreter of its own, as `afcafl campaign` runs: a campaign
+    run after another in the same process found the report's imports (matplotlib,
+    python-control) done, and its fixed costs looked smaller than they are."""
+    import concurrent.futures
+    import multiprocessing
+    with concurrent.futures.ProcessPoolExecutor(
+            1, mp_context=multiprocessing.get_context("spawn")) as fresh:
+        return fresh.submit(campaign_wall, fmu_dir, fmus).result()
+
+
 #: The pair alone: AFCAFL with the full fuzzy IN regulating the arm at the circle's start
 #: point, the reference set as the controller's start values (no sources), loose, 0.1 ms
 PAIR_MODE = "afcafl_full"
@@ -785,7 +796,7 @@ def command(args) -> int:
     if args.campaign or everything:
         walls, fixed = {}, {}
         for flavour in FLAVOURS:  # both, one after the other, in this invocation
-            c = campaign_wall(args.fmu_dir, flavour)
+            c = campaign_wall_fresh(args.fmu_dir, flavour)
             walls[flavour], fixed[flavour] = c["campaign_wall_s"], c["fixed_fraction"]
             print(f"(e) the full paper campaign on the {flavour} FMUs ({'/'.join(c['loops'])} "
                   f"loop): {c['runs']} runs ({c['diverged']} diverged) in "
