@@ -2,6 +2,7 @@
 12-15, the spectral-radius figure, and report.md with Tables 2 and 3 beside ours."""
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
@@ -114,11 +115,22 @@ def read_drawn_columns(path: Path) -> np.ndarray:
     return np.ascontiguousarray(values).view([(c, np.float64) for c in DRAWN_COLUMNS]).reshape(-1)
 
 
+@functools.lru_cache(maxsize=16)
+def _drawn_columns_of(path: str, mtime_ns: int, size: int) -> np.ndarray:
+    """read_drawn_columns of a file as it is (its time and size in the key), kept for this
+    process's next figure: every scenario's figure draws the undisturbed runs too (its panel
+    (c)), and parsing is a tenth of a figure's instructions. Read-only: it is shared."""
+    d = read_drawn_columns(Path(path))
+    d.flags.writeable = False
+    return d
+
+
 def _series(out_dir: Path, run: dict):
     path = out_dir / "runs" / run["run_id"] / "result.csv"
     if not path.exists():
         return None
-    d = read_drawn_columns(path)
+    stat = path.stat()
+    d = _drawn_columns_of(str(path), stat.st_mtime_ns, stat.st_size)
     err = np.hypot(d["plant.x"] - d["controller.x_ref"], d["plant.y"] - d["controller.y_ref"])
     return d, err * 1e3
 
