@@ -305,7 +305,7 @@ SUMMARIES = {
 TESTED = {"linux64": "the project's C host, FMPy{libcosim}",
           "win64": "under wine through the C host built for win64, against linux64",
           "darwin64": "format, CPU and exports only (no macOS here)",
-          "x86_64-linux": "the project's FMI 3.0 C host, FMPy, our master",
+          "x86_64-linux": "the project's FMI 3.0 C host, FMPy",
           "x86_64-windows": "under wine through the FMI 3.0 C host, against x86_64-linux",
           "aarch64-linux": "under qemu-user through the FMI 3.0 C host, against x86_64-linux",
           "x86_64-darwin": "format, CPU and exports only",
