@@ -29,7 +29,6 @@ from collections import defaultdict
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description, simulate_fmu
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Model
 from fmpy.fmi3 import FMU3Model, FMU3Slave, fmi3LogMessageCallback
 
@@ -37,7 +36,7 @@ from fmus.fmi3_build import FMI3_DIR
 from fmus.standalone import ARM_STATES, STANDALONE_DIR
 from harness.experiment.model_exchange import disturbance_signal, start_values
 from harness.studies.campaign import load_campaign
-from test_fmi3_rules import heard, no_message_in_fmi2_words  # noqa: F401 (autouse fixture)
+from test_fmi3_rules import Logged, heard, no_message_in_fmi2_words  # noqa: F401 (autouse fixture)
 
 ME_MODELS = ("ThreeLinkArm", "AfcaflArm")
 DERIVATIVES = [f"der({s})" for s in ARM_STATES]
@@ -209,7 +208,7 @@ def test_afcafl_arm_in_cvode_with_the_tip_pulse_is_the_fmi2_fmus_bit_for_bit(con
 
 # --- the rules, in FMI 3.0's words ----------------------------------------------------------
 
-class Me:
+class Me(Logged):
     """One FMI 3.0 Model Exchange (or Co-Simulation: ``cs``) instance through FMPy, its
     messages kept."""
 
@@ -222,9 +221,6 @@ class Me:
                        instanceName=name)
         self.fmu.instantiate(logMessage=self._log)
         self.n = 9
-
-    def _log(self, env, status, category, message):
-        self.messages.append((status, message.decode("utf-8")))
 
     def start(self, values=None):
         for name, v in (values or {}).items():
@@ -247,16 +243,6 @@ class Me:
 
     def update(self):
         return self.fmu.updateDiscreteStates()
-
-    def refused(self, call, *args) -> str:
-        """The one message of a call that must be fmi3Error."""
-        before = len(self.messages)
-        with pytest.raises(FMICallException) as e:
-            call(*args)
-        assert e.value.status == 3, e.value
-        said = self.messages[before:]
-        assert len(said) == 1 and said[0][0] == 3, said
-        return said[0][1]
 
     def raw_refused(self, function, *args) -> str:
         """The one message of a function FMPy's class for this interface does not bind

@@ -58,16 +58,8 @@ def unzipped(tmp_path_factory):
     return out
 
 
-class Host:
-    """One FMI 3.0 instance through FMPy, with the messages it logged."""
-
-    def __init__(self, unzipped, model, token=None, **instantiate):
-        self.md, folder = unzipped[model]
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.messages = heard([])
-        self.fmu = FMU3Slave(guid=token or self.md.guid, unzipDirectory=folder,
-                             modelIdentifier=model, instanceName="rules")
-        self.fmu.instantiate(logMessage=self._log, **instantiate)
+class Logged:
+    """What an FMI 3.0 instance through FMPy logged (``messages``), and its refusals."""
 
     def _log(self, env, status, category, message):
         self.messages.append((status, message.decode("utf-8")))
@@ -81,6 +73,18 @@ class Host:
         said = self.messages[before:]
         assert len(said) == 1 and said[0][0] == 3, said
         return said[0][1]
+
+
+class Host(Logged):
+    """One FMI 3.0 Co-Simulation instance through FMPy, with the messages it logged."""
+
+    def __init__(self, unzipped, model, token=None, **instantiate):
+        self.md, folder = unzipped[model]
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.messages = heard([])
+        self.fmu = FMU3Slave(guid=token or self.md.guid, unzipDirectory=folder,
+                             modelIdentifier=model, instanceName="rules")
+        self.fmu.instantiate(logMessage=self._log, **instantiate)
 
     def start(self):
         self.fmu.enterInitializationMode(startTime=0.0)
