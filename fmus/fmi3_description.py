@@ -24,6 +24,7 @@ element value references of the same variable (fmus/variables.py's ``layout``).
 from __future__ import annotations
 
 import datetime
+import re
 from dataclasses import dataclass
 from typing import Dict, List, Sequence, Tuple
 from xml.etree.ElementTree import Element, SubElement
@@ -56,6 +57,12 @@ class Fmi3Variable:
                 "Boolean": "Boolean"}[self.var.type]
 
 
+def fmi3_words(text: str) -> str:
+    """A description written for FMI 2.0 (the shared Var records) with FMI 3.0's names of
+    the statuses and functions it mentions: fmi2Warning -> fmi3Warning."""
+    return re.sub(r"\bfmi2(?=[A-Z])", "fmi3", text) if text else text
+
+
 def variables(cls) -> List[Fmi3Variable]:
     """The model's variables with their FMI 3.0 value references (time aside)."""
     return [Fmi3Variable(vr, s.var, s.first)
@@ -77,7 +84,8 @@ def model_description(cls, generation_tool: str) -> Element:
     now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     root = Element("fmiModelDescription", {
         "fmiVersion": "3.0", "modelName": cls.MODEL_NAME,
-        "instantiationToken": cls.guid_text(FLAVOUR), "description": cls.DESCRIPTION,
+        "instantiationToken": cls.guid_text(FLAVOUR),
+        "description": fmi3_words(cls.DESCRIPTION),
         "author": cls.AUTHOR, "version": cls.VERSION, "license": cls.LICENSE,
         "generationTool": generation_tool, "generationDateAndTime": now.replace("+00:00", "Z"),
         "variableNamingConvention": "structured"})
@@ -99,7 +107,8 @@ def model_description(cls, generation_tool: str) -> Element:
     _units_and_types(root, cls)
     cats = SubElement(root, "LogCategories")
     for name, desc in cls.log_categories.items():
-        SubElement(cats, "Category", {"name": name, "description": desc})
+        SubElement(cats, "Category", {"name": name,
+                                      "description": fmi3_words(desc)})
     start, stop, step = cls.DEFAULT_EXPERIMENT
     SubElement(root, "DefaultExperiment",
                {"startTime": _fmt(float(start)), "stopTime": _fmt(float(stop)),
@@ -138,10 +147,11 @@ def _units_and_types(root: Element, cls) -> None:
     for name, ch in sorted(enums.items()):
         attrs = {"name": name}
         if ch.description:
-            attrs["description"] = ch.description
+            attrs["description"] = fmi3_words(ch.description)
         et = SubElement(types, "EnumerationType", attrs)
         for value, (item, text) in enumerate(ch.items, start=1):
-            SubElement(et, "Item", {"name": item, "value": str(value), "description": text})
+            SubElement(et, "Item", {"name": item, "value": str(value),
+                                    "description": fmi3_words(text)})
 
 
 def _model_variables(root: Element, vars_: Sequence[Fmi3Variable],
@@ -152,7 +162,8 @@ def _model_variables(root: Element, vars_: Sequence[Fmi3Variable],
                                "variability": "continuous", "declaredType": TIME_TYPE})
     for f in vars_:
         v = f.var
-        attrs = {"name": v.name, "valueReference": str(f.vr), "description": v.description,
+        attrs = {"name": v.name, "valueReference": str(f.vr),
+                 "description": fmi3_words(v.description),
                  "causality": v.causality, "variability": v.resolved_variability}
         if v.choices is not None:
             attrs["declaredType"] = v.choices.name

@@ -376,3 +376,16 @@ def test_scheduled_execution_is_refused_in_one_line(plant):
         fmi3ClockUpdateCallback(), fmi3LockPreemptionCallback(), fmi3UnlockPreemptionCallback())
     assert messages == ["fmi3InstantiateScheduledExecution: this FMU has no Scheduled "
                         "Execution"]
+
+
+def test_no_description_of_the_model_descriptions_is_in_fmi2_words():
+    """What a tool shows of the FMU (the log categories' descriptions above all) names FMI
+    3.0's statuses, not FMI 2.0's."""
+    import zipfile
+    import xml.etree.ElementTree as ET
+    for model in MODELS:
+        with zipfile.ZipFile(FMI3_DIR / f"{model}.fmu") as z:
+            root = ET.fromstring(z.read("modelDescription.xml"))
+        said = [e.get("description") for e in root.iter() if e.get("description")]
+        assert len(said) > 10, model
+        assert not [d for d in said if FMI2_WORDS.search(d)], model
