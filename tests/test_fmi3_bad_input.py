@@ -255,3 +255,55 @@ def test_an_unknown_log_category_is_refused_naming_the_known_ones(unzipped):  # 
 def test_every_fmi3_fmu_is_tried():
     assert sorted(p.stem for p in FMI3_DIR.glob("*.fmu")) == sorted(MODELS)
 
+
+
+# --- a model's checks at initialization ----------------------------------------------------
+
+SHIPPED_DATA = ROOT / "controller" / "data"
+#: parameters in their declared ranges that the model refuses at initialization
+AT_INITIALIZATION = [
+    ("ThreeLinkArm", {"solver": 2}), ("ThreeLinkArm", {"solver": 3}),
+    ("AfcaflController", {"mode": 2, "fuzzy_diagonal": str(SHIPPED_DATA / "in_full.fis")}),
+    ("AfcaflController", {"mode": 3, "fuzzy_full": str(SHIPPED_DATA / "in_diagonal.fis")}),
+    ("AfcaflController", {"mode": 2, "fuzzy_diagonal": "/nonexistent/in.fis"}),
+    ("AfcaflController", {"mode": 2,
+                          "fuzzy_diagonal": str(SHIPPED_DATA / "in_diagonal.fuzzy.json")}),
+    ("AfcaflArm", {"mode": 2, "fuzzy_diagonal": "/nonexistent/in.fis"}),
+]
+
+
+def _fmi3_init_error(unzipped, model, params) -> str:  # noqa: F811
+    h = Host(unzipped, model)
+    types = {v.name: v.type for v in h.md.modelVariables}
+    for name, value in params.items():
+        set_ = {"Enumeration": h.fmu.setInt64, "Int32": h.fmu.setInt32,
+                "String": h.fmu.setString, "Float64": h.fmu.setFloat64}[types[name]]
+        set_([h.vr[name]], [value])
+    said = h.refused(h.fmu.enterInitializationMode, None, 0.0)
+    h.fmu.freeInstance()
+    return said
+
+
+@pytest.mark.parametrize("model, params", AT_INITIALIZATION,
+                         ids=[f"{m}-{'-'.join(map(str, p.values()))[-40:]}"
+                              for m, p in AT_INITIALIZATION])
+def test_a_models_refusal_at_initialization_is_the_fmi2_fmus_line(model, params,
+                                                                    unzipped):  # noqa: F811
+    from test_standalone_fmus import _init_errors
+
+    from fmus.standalone import STANDALONE_DIR
+    status, (fmi2,) = _init_errors(STANDALONE_DIR / f"{model}.fmu", params)
+    assert status == 3
+    assert _fmi3_init_error(unzipped, model, params) == fmi2
+
+
+def test_a_bad_estimator_file_names_file_line_and_field(unzipped, tmp_path):  # noqa: F811
+    fis = (SHIPPED_DATA / "in_diagonal.fis").read_text().splitlines()
+    k = next(i for i, line in enumerate(fis) if line.startswith("Range="))
+    fis[k] = "Range=[0 one]"
+    bad = tmp_path / "bad range.fis"
+    bad.write_text("\n".join(fis) + "\n")
+    for model in ("AfcaflController", "AfcaflArm"):
+        said = _fmi3_init_error(unzipped, model, {"mode": 2, "fuzzy_diagonal": str(bad)})
+        assert said.startswith(f"enter_initialization: {bad}: line {k + 1}: Range must be "
+                               "numbers"), said
