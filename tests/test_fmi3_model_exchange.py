@@ -186,6 +186,7 @@ def _scenario(controller):
     return s
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["afcafl", "pd"])
 def test_afcafl_arm_in_cvode_with_the_tip_pulse_is_the_fmi2_fmus_bit_for_bit(controller):
     s = _scenario(controller)
