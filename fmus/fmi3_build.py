@@ -19,14 +19,13 @@ import shutil
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import List, Sequence, Tuple
 
 from fmus import documentation
 from fmus import fmi3_description as d3
 from fmus import standalone
-from fmus.platforms import FMI3_PLATFORMS, Platform, PlatformError, compile_library
+from fmus.platforms import FMI3_PLATFORMS, Platform
 
 ROOT = Path(__file__).resolve().parent.parent
 BUILD_DIR = ROOT / "fmus" / "build"
@@ -79,17 +78,9 @@ def fmi3_platform(p: Platform) -> Platform:
 
 def compile_binaries(sources: Path, model: str, c_files: Sequence[str], folder: Path,
                      platforms: Sequence[Platform] = FMI3_PLATFORMS) -> None:
-    def one(p: Platform) -> None:
-        compile_library(fmi3_platform(p), model, sources, c_files, (sources, sources / INCLUDE),
-                        folder / p.library(model))
-
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        futures = [pool.submit(one, p) for p in platforms]
-        try:
-            for f in futures:
-                f.result()
-        except PlatformError as e:
-            raise BuildError(str(e)) from None
+    """standalone.compile_binaries with the FMI 3.0 headers and the layer's prefix."""
+    standalone.compile_binaries(sources, model, c_files, folder,
+                                [fmi3_platform(p) for p in platforms], sources / INCLUDE)
 
 
 def build_fmu(spec: standalone.StandaloneSpec, out_dir: Path = FMI3_DIR) -> Path:

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from typing import Dict, List, Sequence, Tuple
 from xml.etree.ElementTree import Element, SubElement
 
+from fmus.model_description import _fmt
 from fmus.variables import REAL_TYPES, UNITS, Var
 
 TIME_VR = 0
@@ -67,14 +68,6 @@ def variables(cls) -> List[Fmi3Variable]:
     """The model's variables with their FMI 3.0 value references (time aside)."""
     return [Fmi3Variable(vr, s.var, s.first)
             for vr, s in enumerate(cls.slots().values(), start=TIME_VR + 1)]
-
-
-def _fmt(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v)
-    return str(v)
 
 
 def model_description(cls, generation_tool: str) -> Element:

@@ -420,12 +420,13 @@ def fmi_headers() -> Path:
 
 
 def compile_binaries(sources: Path, model: str, c_files: Sequence[str], folder: Path,
-                     platforms: Sequence[Platform] = PLATFORMS) -> None:
+                     platforms: Sequence[Platform] = PLATFORMS,
+                     headers: Optional[Path] = None) -> None:
     """The FMU's shared library for every platform, under ``folder``/binaries/; one that
     cannot be built fails the build (BuildError naming the platform). The platforms compile
     two at a time (the cross compiles are the slow part of ``make fmus``)."""
     def one(p: Platform) -> None:
-        compile_library(p, model, sources, c_files, (sources, fmi_headers()),
+        compile_library(p, model, sources, c_files, (sources, headers or fmi_headers()),
                         folder / p.library(model))
 
     with ThreadPoolExecutor(max_workers=2) as pool:
