@@ -1,9 +1,9 @@
-"""Loop analysis that predicts what each run does, with python-control.
+"""Loop analysis that predicts what each run does, in closed form with numpy.
 
 - The RMAC-PD loop sampled with step h: per eigen-direction of the loop gain
   L = H^-1 IN the task error is a double integrator with gain lambda (an eigenvalue of L),
   driven by a PD law held over each step (zero-order hold). ``pd_step_limit`` finds the
-  largest stable step by bisection on the poles of the discretised closed loop. lambda = 1
+  largest stable step by bisection on the stability of the discretised closed loop. lambda = 1
   is RMAC with exact linearisation (AFC working): the limit is about 2/Kd.
 - The AFC loop sampled with a one-step delay multiplies the torque error by I - H^-1 IN per
   step: it converges iff the spectral radius is below 1 (``afc_spectral_radius``). Solving
@@ -11,6 +11,7 @@
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Callable, Dict, List, Optional, Sequence
@@ -29,20 +30,51 @@ from plant.params import PAPER_ARM, ArmParameters
 from ..experiment.runner import DIVERGENCE_BOUND_M
 
 
-def pd_closed_loop(gain: float, kp: float, kd: float, h_s: float):
-    """The sampled PD loop of e'' = gain * u, u = -(kp e + kd e') held over each step."""
-    # imported where it is used: python-control pulls in scipy.signal, scipy.stats and
-    # scipy.optimize (1.5 s of CPU), which the campaign then pays in the one worker that runs
-    # the loop analysis, beside the runs, instead of before its first run
-    import control as ct
-    plant = ct.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0], [gain]], np.eye(2), np.zeros((2, 1)))
-    discrete = ct.c2d(plant, h_s, method="zoh")
-    law = ct.ss([], [], [], [[kp, kd]], dt=h_s)
-    return ct.feedback(discrete, law)
+def pd_closed_loop(gain: float, kp: float, kd: float, h_s: float) -> np.ndarray:
+    """The sampled PD loop of e'' = gain * u, u = -(kp e + kd e') held over each step: the
+    state (e, e') advances by Phi - Gamma [kp, kd] per step, with the zero-order hold of the
+    double integrator in closed form, Phi = [[1, h], [0, 1]] and Gamma = gain [h^2/2, h]
+    (tests/test_analysis.py holds it to python-control's c2d and feedback)."""
+    phi = np.array([[1.0, h_s], [0.0, 1.0]])
+    gamma = gain * np.array([[0.5 * h_s * h_s], [h_s]])
+    return phi - gamma @ np.array([[kp, kd]])
+
+
+def _characteristic(gain: float, kp: float, kd: float, h_s: float):
+    """(trace, determinant, discriminant trace^2/4 - det) of pd_closed_loop, expanded
+    (z^2 - trace z + det); with a = gain h (kd + kp h/2) / 2 the trace is 2 - 2a and the
+    discriminant a^2 - gain kp h^2: no difference of two numbers near 1 where the poles
+    nearly coincide."""
+    gh = gain * h_s
+    a = 0.5 * gh * (kd + 0.5 * kp * h_s)
+    return 2.0 - 2.0 * a, 1.0 - gh * (kd - 0.5 * kp * h_s), a * a - gh * kp * h_s
+
+
+def pd_poles(gain: float, kp: float, kd: float, h_s: float) -> np.ndarray:
+    """The two poles of the sampled PD loop, roots of its characteristic polynomial (the
+    larger in magnitude first, the other from the product of the roots: no cancellation)."""
+    trace, det, disc = _characteristic(gain, kp, kd, h_s)
+    if disc < 0:
+        root = complex(0.5 * trace, math.sqrt(-disc))
+        return np.array([root, root.conjugate()])
+    big = 0.5 * trace + math.copysign(math.sqrt(disc), trace)
+    return np.array([big, det / big if big else 0.0])
 
 
 def pd_spectral_radius(gain: float, kp: float, kd: float, h_s: float) -> float:
-    return float(np.abs(pd_closed_loop(gain, kp, kd, h_s).poles()).max())
+    """max |pole| of the sampled PD loop: sqrt(det) for a complex pair, else the larger
+    real root's |trace|/2 + sqrt(discriminant)."""
+    trace, det, disc = _characteristic(gain, kp, kd, h_s)
+    return math.sqrt(det) if disc < 0 else 0.5 * abs(trace) + math.sqrt(disc)
+
+
+def pd_stable(gain: float, kp: float, kd: float, h_s: float) -> bool:
+    """Both poles inside the unit circle, by Jury's conditions on z^2 - trace z + det in
+    closed form: 1 - trace + det = gain kp h^2 > 0, 1 + trace + det = 4 - 2 gain kd h > 0
+    and |det| < 1 (no root near |z| = 1 computed, whose rounding moved the limit found)."""
+    gh = gain * h_s
+    return gh * kp * h_s > 0 and 4.0 - 2.0 * gh * kd > 0 \
+        and abs(gh * (kd - 0.5 * kp * h_s) - 1.0) < 1.0
 
 
 @lru_cache(maxsize=256)
@@ -50,11 +82,11 @@ def pd_step_limit(gain: float, kp: float = DEFAULT_GAINS.kp, kd: float = DEFAULT
                   upper_s: float = 0.05) -> float:
     """Largest communication step (s) for which the sampled PD loop is stable."""
     lo, hi = 0.0, upper_s
-    if pd_spectral_radius(gain, kp, kd, hi) < 1:
+    if pd_stable(gain, kp, kd, hi):
         return hi
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if mid > 0 and pd_spectral_radius(gain, kp, kd, mid) < 1:
+        if mid > 0 and pd_stable(gain, kp, kd, mid):
             lo = mid
         else:
             hi = mid

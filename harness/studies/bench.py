@@ -354,8 +354,8 @@ def campaign_wall(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
 
 def campaign_wall_fresh(fmu_dir: Path = FMU_DIR, fmus: str = DEFAULT_FLAVOUR) -> Dict:
     """``campaign_wall`` in a new interpreter of its own, as `afcafl campaign` runs: a campaign
-    run after another in the same process found the report's imports (matplotlib,
-    python-control) done, and its fixed costs looked smaller than they are."""
+    run after another in the same process found the report's imports (matplotlib) done,
+    and its fixed costs looked smaller than they are."""
     import concurrent.futures
     import multiprocessing
     with concurrent.futures.ProcessPoolExecutor(

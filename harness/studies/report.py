@@ -438,7 +438,7 @@ def _analysis_section(a: dict, runs: List[dict]) -> List[str]:
     """The loop analysis' limits and spectral radii, and each run's prediction beside it."""
     lines: List[str] = []
     if a:
-        lines += ["", "## Loop analysis (python-control) and what the runs did", "",
+        lines += ["", "## Loop analysis and what the runs did", "",
                   f"- Sampled RMAC-PD loop, gains Kp = {a['kp']:g}, Kd = {a['kd']:g}: with the "
                   f"diagonal fuzzy IN the loop gain H^-1 IN reaches {a['pd_gain_max']:.3g}, "
                   f"stable for a step below **{a['pd_limit_s'] * 1e3:.3g} ms**; with exact "
