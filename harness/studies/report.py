@@ -13,6 +13,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import LogLocator  # noqa: E402
 
 from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelInertia  # noqa: E402
 from controller.modes import BY_LABEL, Mode  # noqa: E402
@@ -145,6 +146,13 @@ SCENARIO_MARGINS = dict(left=0.07, right=0.985, bottom=0.05, top=0.93, wspace=0.
 
 
 FIGURE_DPI = 110
+#: how a figure is written: zlib level 1, not PIL's 6 (a fifth of a figure's instructions
+#: went to compressing it; the file is about a tenth larger, the pixels the same)
+SAVE_OPTIONS = dict(dpi=FIGURE_DPI, pil_kwargs={"compress_level": 1})
+#: the minor ticks of a log axis: at 2 and 5 of each decade, not at 2 to 9 (an error axis
+#: spans up to ten decades in a few hundred pixels, where eight marks a decade ran into each
+#: other; each tick is a handful of artists, most of a log axis' drawing)
+LOG_MINOR_SUBS = (2.0, 5.0)
 _FIGURES: Dict[Tuple[float, float], Figure] = {}  # this process's, one per size
 
 
@@ -159,6 +167,12 @@ def _figure(size: Tuple[float, float]) -> Figure:
         FigureCanvasAgg(fig)
     fig.clear()
     return fig
+
+
+def _log_minor_ticks(ax) -> None:
+    """A log y axis' minor ticks at LOG_MINOR_SUBS (a linear one's left alone)."""
+    if ax.get_yscale() == "log":
+        ax.yaxis.set_minor_locator(LogLocator(subs=LOG_MINOR_SUBS))
 
 
 def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Path]:
@@ -212,7 +226,7 @@ def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Pa
     # figure in an extra draw, a third of the figure's cost
     fig.subplots_adjust(**SCENARIO_MARGINS)
     path = out_dir / f"fig_{scenario}.png"
-    fig.savefig(path, dpi=FIGURE_DPI)
+    fig.savefig(path, **SAVE_OPTIONS)
     return path
 
 
@@ -246,6 +260,8 @@ def _label_panels(scenario: str, runs: List[dict], drawn: int, ax_xy, ax_err, ax
         for ax in (ax_err, ax_dist):
             ax.axvline(settle, color="0.4", lw=0.8, ls=":",
                        label=f"settle time {settle:g} s (settled error: t >= it)")
+    for ax in (ax_err, ax_dist):
+        _log_minor_ticks(ax)
     _title(ax_err, "(b) track error |tip - reference| (mm, log scale)")
     ax_err.set_ylabel("mm")
     _title(ax_dist, "(c) disturbance error |tip - tip with no disturbance| (mm, log scale)")
@@ -269,13 +285,14 @@ def plot_spectral_radius(out_dir: Path, rho_along_path: Dict[str, np.ndarray]) -
         t = np.linspace(0, math.pi, len(rho))
         ax.semilogy(t, np.maximum(rho, 1e-16), label=f"IN {name}")
     ax.axhline(1.0, color="k", lw=0.8, ls="--", label="stability limit")
+    _log_minor_ticks(ax)
     ax.set_xlabel("time along the circle (s)")
     ax.set_ylabel("rho(I - H$^{-1}$ IN)")
     _title(ax, "Per-step factor of the sampled AFC loop along the path")
     ax.legend()
     fig.subplots_adjust(left=0.1, right=0.97, bottom=0.13, top=0.9)  # as for plot_scenario
     path = out_dir / "fig_spectral_radius.png"
-    fig.savefig(path, dpi=FIGURE_DPI)
+    fig.savefig(path, **SAVE_OPTIONS)
     return path
 
 
