@@ -1,6 +1,8 @@
 """The campaign's figures drawn the cheaper way show what they showed: the same panels, lines,
-scales, labels and legends, minor ticks on the log axes at 2 and 5 of each decade, and PNG
-files whose pixels do not depend on the faster compression."""
+scales, labels and legends, minor ticks on the log axes at 2 and 5 of each decade, no text
+through mathtext, and PNG files whose pixels do not depend on the faster compression."""
+import re
+
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
@@ -55,7 +57,7 @@ def test_the_scenario_figure_shows_its_panels_lines_and_legends(drawn):
     # (a) both controllers and the reference; (b), (c) one line each (and the settle time)
     assert len(ax_xy.lines) == 3 and len(ax_err.lines) == 3 and len(ax_dist.lines) == 3
     assert [ax.get_ylabel() for ax in (ax_xy, ax_err, ax_dist, *ax_in)] == \
-        ["y (m)", "mm", "mm", "kg m$^2$", "kg m$^2$", "kg m$^2$"]
+        ["y (m)", "mm", "mm", "kg m\u00b2", "kg m\u00b2", "kg m\u00b2"]
     legend = [t.get_text() for t in ax_leg.get_legend().get_texts()]
     assert legend == ["AFCAFL diagonal IN, loop solved", "PD baseline",
                       "settle time 0.1 s (settled error: t >= it)"]
@@ -73,6 +75,18 @@ def test_log_axes_have_minor_ticks_at_2_and_5(drawn):
         assert set(mantissa) == {2.0, 5.0}
         decades = np.log10(hi) - np.log10(lo)
         assert len(minor) >= 2 * np.floor(decades)  # every decade has both
+
+
+def test_no_text_goes_through_mathtext(drawn):
+    """The log axes' labels are matplotlib's, in plain text: 10\u207b\u2076, not $10^{-6}$."""
+    _, fig = drawn
+    fig.canvas.draw()
+    texts = [t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text"))]
+    assert texts and not [t for t in texts if "$" in t]
+    decades = [t.get_text() for t in fig.axes[1].yaxis.get_majorticklabels() if t.get_text()]
+    assert decades and all(re.fullmatch("10\u207b?[\u2070\u00b9\u00b2\u00b3\u2074-\u2079]+", t)
+                           for t in decades)
+    assert report.PlainLogFormatter(labelOnlyBase=False)(2e-3) == "2\u00d710\u207b\u00b3"
 
 
 def test_the_faster_compression_keeps_the_pixels(tmp_path):

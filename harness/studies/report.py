@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple
 
@@ -13,7 +14,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.ticker import LogLocator  # noqa: E402
+from matplotlib.ticker import LogFormatterSciNotation, LogLocator  # noqa: E402
 
 from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelInertia  # noqa: E402
 from controller.modes import BY_LABEL, Mode  # noqa: E402
@@ -169,10 +170,32 @@ def _figure(size: Tuple[float, float]) -> Figure:
     return fig
 
 
-def _log_minor_ticks(ax) -> None:
-    """A log y axis' minor ticks at LOG_MINOR_SUBS (a linear one's left alone)."""
+_SUPERSCRIPTS = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076"
+                              "\u2077\u2078\u2079")
+_MATHTEXT_POWER = re.compile(r"\$\\mathdefault\{(?:(.+?)\\times)?10\^\{(-?\d+)\}\}\$")
+
+
+class PlainLogFormatter(LogFormatterSciNotation):
+    """matplotlib's log tick labels (the same ticks labelled) in plain text with Unicode
+    superscripts, 10\u207b\u2076 for $10^{-6}$: no text of the figures goes through mathtext,
+    whose parser a process built for its first figure and which laid out every label again."""
+
+    def __call__(self, x, pos=None):
+        label = super().__call__(x, pos)
+        m = _MATHTEXT_POWER.fullmatch(label)
+        if m is None:
+            return label
+        coefficient, exponent = m.groups()
+        return f"{coefficient + chr(0xd7) if coefficient else ''}10{exponent.translate(_SUPERSCRIPTS)}"
+
+
+def _log_axis(ax) -> None:
+    """A log y axis: minor ticks at LOG_MINOR_SUBS, PlainLogFormatter labels (a linear one
+    left alone)."""
     if ax.get_yscale() == "log":
         ax.yaxis.set_minor_locator(LogLocator(subs=LOG_MINOR_SUBS))
+        ax.yaxis.set_major_formatter(PlainLogFormatter())
+        ax.yaxis.set_minor_formatter(PlainLogFormatter(labelOnlyBase=False))
 
 
 def plot_scenario(out_dir: Path, scenario: str, runs: List[dict]) -> Optional[Path]:
@@ -248,7 +271,7 @@ def _label_panels(scenario: str, runs: List[dict], drawn: int, ax_xy, ax_err, ax
             ax.axhspan(lo, hi, color="0.85", label="paper, Table 3")
         _title(ax, f"({'def'[i]}) IN{i + 1}")
         ax.set_xlabel("time (s)")
-        ax.set_ylabel("kg m$^2$")
+        ax.set_ylabel("kg m\u00b2")
         ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, -3), useOffset=False)
         ax.legend(fontsize=7)
     _title(ax_xy, "(a) actual and desired trajectory")
@@ -261,7 +284,7 @@ def _label_panels(scenario: str, runs: List[dict], drawn: int, ax_xy, ax_err, ax
             ax.axvline(settle, color="0.4", lw=0.8, ls=":",
                        label=f"settle time {settle:g} s (settled error: t >= it)")
     for ax in (ax_err, ax_dist):
-        _log_minor_ticks(ax)
+        _log_axis(ax)
     _title(ax_err, "(b) track error |tip - reference| (mm, log scale)")
     ax_err.set_ylabel("mm")
     _title(ax_dist, "(c) disturbance error |tip - tip with no disturbance| (mm, log scale)")
@@ -285,9 +308,9 @@ def plot_spectral_radius(out_dir: Path, rho_along_path: Dict[str, np.ndarray]) -
         t = np.linspace(0, math.pi, len(rho))
         ax.semilogy(t, np.maximum(rho, 1e-16), label=f"IN {name}")
     ax.axhline(1.0, color="k", lw=0.8, ls="--", label="stability limit")
-    _log_minor_ticks(ax)
+    _log_axis(ax)
     ax.set_xlabel("time along the circle (s)")
-    ax.set_ylabel("rho(I - H$^{-1}$ IN)")
+    ax.set_ylabel("rho(I - H\u207b\u00b9 IN)")
     _title(ax, "Per-step factor of the sampled AFC loop along the path")
     ax.legend()
     fig.subplots_adjust(left=0.1, right=0.97, bottom=0.13, top=0.9)  # as for plot_scenario
