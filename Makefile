@@ -1,6 +1,11 @@
 # The two commands of the README: `make run` (the main job) and `make test` (the suite).
 # Both bootstrap .venv by themselves; `make fmus` builds the FMUs alone.
 PYTHON ?= python3
+# the commands' Python processes keep their bytecode caches (__pycache__, ignored by git) even where
+# the environment says not to write them: the suite starts hundreds of Python processes, and each would
+# compile the project's modules again and pytest rewrite every test module again (make test-quick:
+# 73 CPU s with PYTHONDONTWRITEBYTECODE=1, 56 without)
+unexport PYTHONDONTWRITEBYTECODE
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
@@ -39,7 +44,7 @@ bench: $(FMUS)
 venv: $(STAMP)
 
 # the venv: uv (pinned in constraints.txt) installs the same versions as pip with a quarter of
-# its CPU time; pip itself where uv cannot be had
+# its CPU time, compiled to bytecode as pip does; pip itself where uv cannot be had
 $(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics_core.h controller/fuzzy/_kernel.c \
           controller/native/fuzzy_eval.c controller/native/fuzzy_eval.h \
           harness/engine/_fmi_calls.c harness/engine/cloop.c harness/engine/broyden.h \
@@ -47,7 +52,7 @@ $(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics
           controller/native/trajectory.c controller/native/trajectory.h
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	( $(BIN)/python -m pip install -q -c constraints.txt uv && \
-	  $(BIN)/uv pip install -q --python $(BIN)/python -c constraints.txt -e '.[test,docs]' ) || \
+	  $(BIN)/uv pip install -q --compile-bytecode --python $(BIN)/python -c constraints.txt -e '.[test,docs]' ) || \
 	( $(BIN)/python -m pip install -q --upgrade pip && \
 	  $(BIN)/python -m pip install -q -c constraints.txt -e '.[test,docs]' )
 	touch $(STAMP)
