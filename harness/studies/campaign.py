@@ -201,7 +201,8 @@ def run_campaign(scenarios: Sequence[Scenario], out_dir: Path = RESULTS,
     bar = tqdm(total=len(jobs), desc="campaign", unit="run", disable=not progress)
     # on this machine alone, forked workers (they have this process's imports: matplotlib and
     # the runner are imported above); dask for a scheduler or a client given
-    executor = (local_pool(workers, _forked_worker) if local
+    # a worker that crashes leaves its stack in worker-stacks/ (the folder goes if none did)
+    executor = (local_pool(workers, _forked_worker, out_dir / "worker-stacks") if local
                 else dask_client(scheduler, workers, client))
     with bar, executor as client:
         startup_s = time.perf_counter() - t0  # the executor's start (its workers' imports)

@@ -6,12 +6,17 @@ from __future__ import annotations
 
 import concurrent.futures
 import contextlib
+import faulthandler
 import heapq
 import itertools
 import multiprocessing
 import os
+import signal
 import sys
 import threading
+import time
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 from typing import Iterator, Optional
 
 
@@ -41,18 +46,46 @@ def dask_client(scheduler: Optional[str] = None, workers: Optional[int] = None,
             cluster.close()
 
 
+class WorkerDied(BrokenProcessPool):
+    """A LocalPool's worker ended abruptly: the message says how (its signal or exit code)
+    and where its stack is, if it crashed."""
+
+
+_STACK_FILE = None  # a LocalPool worker's open file for faulthandler (kept open till it ends)
+
+
+def _start_worker(stacks: Optional[str], initializer):
+    """A LocalPool worker's start: a crash (SIGSEGV, SIGABRT, ...) dumps the stack into
+    ``stacks``/worker-PID.txt, then the caller's initializer runs."""
+    global _STACK_FILE
+    if stacks:
+        _STACK_FILE = open(Path(stacks) / f"worker-{os.getpid()}.txt", "w")
+        faulthandler.enable(_STACK_FILE)
+    if initializer is not None:
+        initializer()
+
+
 class LocalPool:
     """Worker processes as a client of the campaign's kind: ``submit(fn, *args, priority=,
     pure=)`` gives a concurrent.futures Future; of the tasks waiting, the highest priority
     (then the first submitted) starts when a worker is free, as on dask. Forked on Linux, so
     a worker has this process's imports from the start; spawned elsewhere. ``initializer``
     runs first in each worker: what a forked one inherited and must not use (this process's
-    FMU instances) is dropped there."""
+    FMU instances) is dropped there. A worker that dies fails its tasks with WorkerDied,
+    naming its signal or exit code and the file in ``stacks`` (a folder) with its stack."""
 
-    def __init__(self, workers: int, initializer=None):
+    def __init__(self, workers: int, initializer=None, stacks: Optional[Path] = None):
         method = "fork" if sys.platform.startswith("linux") else "spawn"
+        self._stacks = Path(stacks) if stacks else None
+        if self._stacks:
+            self._stacks.mkdir(parents=True, exist_ok=True)
         self._pool = concurrent.futures.ProcessPoolExecutor(
-            workers, mp_context=multiprocessing.get_context(method), initializer=initializer)
+            workers, mp_context=multiprocessing.get_context(method), initializer=_start_worker,
+            initargs=(str(self._stacks) if self._stacks else None, initializer))
+        # the executor's worker processes by pid (not public; its one place in CPython 3.8+):
+        # a dead one's exit code says how it ended
+        self._workers = getattr(self._pool, "_processes", {})
+        self._death: Optional[str] = None
         self._slots = workers
         self._waiting: list = []  # (-priority, order, proxy future, fn, args)
         self._order = itertools.count()
@@ -76,7 +109,7 @@ class LocalPool:
             try:
                 inner = self._pool.submit(fn, *args)
             except Exception as e:  # the pool is broken (a worker died)
-                proxy.set_exception(e)
+                proxy.set_exception(self._why(e))
                 with self._lock:
                     self._slots += 1
                 continue
@@ -86,19 +119,62 @@ class LocalPool:
         with self._lock:
             self._slots += 1
         if inner.exception() is not None:
-            proxy.set_exception(inner.exception())
+            proxy.set_exception(self._why(inner.exception()))
         else:
             proxy.set_result(inner.result())
         self._start_waiting()
 
+    def _why(self, error: BaseException) -> BaseException:
+        """A broken pool's error as WorkerDied, saying which worker ended how; else as is."""
+        if not isinstance(error, BrokenProcessPool):
+            return error
+        with self._lock:
+            if self._death is None:
+                self._death = self._dead_workers()
+        return WorkerDied(f"{self._death} ({error})")
+
+    def _dead_workers(self) -> str:
+        """How the dead workers ended, read when the pool finds one dead: before it stops the
+        others (SIGTERM). Its exit may take a moment to be seen after its pipe closed."""
+        deadline = time.monotonic() + 2.0
+        while True:
+            ended = {pid: p.exitcode for pid, p in list(self._workers.items())
+                     if p.exitcode is not None}
+            if ended or time.monotonic() > deadline:
+                break
+            time.sleep(0.01)
+        if not ended:
+            return "a worker process ended (how is unknown)"
+        return "; ".join(self._describe(pid, code) for pid, code in sorted(ended.items()))
+
+    def _describe(self, pid: int, code: int) -> str:
+        if code < 0:
+            try:
+                how = f"was killed by {signal.Signals(-code).name}"
+            except ValueError:
+                how = f"was killed by signal {-code}"
+        else:
+            how = f"exited with code {code}"
+        stack = self._stacks / f"worker-{pid}.txt" if self._stacks else None
+        if stack and stack.exists() and stack.stat().st_size:
+            how += f", its stack in {stack}"
+        return f"worker process {pid} {how}"
+
     def close(self):
         self._pool.shutdown(wait=True, cancel_futures=True)
+        if self._stacks:  # the stacks of workers that did not crash: empty files
+            for f in self._stacks.glob("worker-*.txt"):
+                if not f.stat().st_size:
+                    f.unlink()
+            with contextlib.suppress(OSError):
+                self._stacks.rmdir()  # if empty
 
 
 @contextlib.contextmanager
-def local_pool(workers: Optional[int] = None, initializer=None) -> Iterator[LocalPool]:
+def local_pool(workers: Optional[int] = None, initializer=None,
+               stacks: Optional[Path] = None) -> Iterator[LocalPool]:
     """A LocalPool of ``workers`` processes (default: the cores), shut down afterwards."""
-    pool = LocalPool(workers or os.cpu_count() or 1, initializer)
+    pool = LocalPool(workers or os.cpu_count() or 1, initializer, stacks)
     try:
         yield pool
     finally:
