@@ -1,8 +1,15 @@
 """The campaign's pool of forked workers (harness/studies/executor.py LocalPool): a worker
 that dies says how."""
+import ctypes
 import faulthandler
 import os
+import shutil
+import sys
 
+import _ctypes
+import pytest
+
+from harness.studies import campaign
 from harness.studies.executor import completed, local_pool
 
 
@@ -16,6 +23,10 @@ def _exit_3():
 
 def _double(x):
     return 2 * x
+
+
+def _refuse():
+    raise RuntimeError("this worker cannot start")
 
 
 def _errors(pool, fn):
@@ -53,3 +64,25 @@ def test_a_task_that_raises_is_not_a_dead_worker():
     with local_pool(1) as pool:
         (error,) = [e for _, _, e in completed([pool.submit(_double, None)])]
     assert error.startswith("TypeError")  # a task's own error, as it is
+
+
+def test_an_initializer_that_raises_leaves_its_traceback(tmp_path):
+    with local_pool(1, _refuse, stacks=tmp_path / "s") as pool:
+        (error,) = [e for _, _, e in completed([pool.submit(_double, 1)])]
+    assert "exited with code 0, its stack in " in error, error
+    text = open(error.split("its stack in ")[1].split(" (")[0]).read()
+    assert "RuntimeError: this worker cannot start" in text and "_refuse" in text, text
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="forked workers: Linux")
+def test_campaign_workers_start_beside_a_library_whose_path_is_not_utf8(tmp_path):
+    """A library loaded from a folder whose name is not UTF-8 (test_hostile_host unpacks an
+    FMU so, in the same process under xdist): threadpoolctl, which gives the campaign's
+    workers one BLAS thread, cannot read its path; the workers start all the same."""
+    folder = os.fsencode(tmp_path) + b"/lib\xff"
+    os.mkdir(folder)
+    shutil.copy(_ctypes.__file__, os.fsdecode(folder + b"/copy.so"))
+    ctypes.CDLL(folder + b"/copy.so")  # never unloaded: as the hostile host's FMU
+    with local_pool(2, campaign._forked_worker, stacks=tmp_path / "s") as pool:
+        assert [(r, e) for _, r, e in completed([pool.submit(_double, 2)])] == [(4, None)]
+    assert not (tmp_path / "s").exists()

@@ -117,7 +117,13 @@ def _forked_worker():
     if _POOL is not None:
         _INHERITED.append(_POOL)
     _POOL = None
-    threadpool_limits(1, user_api="blas")
+    try:
+        threadpool_limits(1, user_api="blas")
+    except UnicodeDecodeError:
+        # threadpoolctl reads the path of every library in the process as UTF-8: one loaded
+        # from a folder whose name is not (an FMU unpacked there) stops it, and with it
+        # the worker. The worker goes on with BLAS' own thread count instead.
+        pass
 
 
 def _run_one(args):

@@ -15,6 +15,7 @@ import signal
 import sys
 import threading
 import time
+import traceback
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Iterator, Optional
@@ -56,13 +57,20 @@ _STACK_FILE = None  # a LocalPool worker's open file for faulthandler (kept open
 
 def _start_worker(stacks: Optional[str], initializer):
     """A LocalPool worker's start: a crash (SIGSEGV, SIGABRT, ...) dumps the stack into
-    ``stacks``/worker-PID.txt, then the caller's initializer runs."""
+    ``stacks``/worker-PID.txt, then the caller's initializer runs; if it raises, its
+    traceback goes there too (the executor only logs it, and the worker ends with code 0)."""
     global _STACK_FILE
     if stacks:
         _STACK_FILE = open(Path(stacks) / f"worker-{os.getpid()}.txt", "w")
         faulthandler.enable(_STACK_FILE)
     if initializer is not None:
-        initializer()
+        try:
+            initializer()
+        except BaseException:
+            if _STACK_FILE is not None:
+                traceback.print_exc(file=_STACK_FILE)
+                _STACK_FILE.flush()
+            raise
 
 
 class LocalPool:
