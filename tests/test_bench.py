@@ -70,16 +70,13 @@ def test_the_bench_command_prints_and_writes_its_figures(tmp_path, monkeypatch, 
 
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
-def test_instructions_per_step_are_counted_inside_the_loop(standalone_build):
+def test_instructions_per_step_are_counted_inside_the_loop_and_inside_the_fmus_apart(
+        standalone_build):
+    # one test: its 5-step run under callgrind is counted once for both claims
     r = bench.instructions(cases=("pair",), steps=(5, 15), fmu_dir=standalone_build)
     # a step of the pair evaluates the full fuzzy IN once (tens of thousands of instructions);
     # the initialization outside the loop is not counted, and cancels between the two runs
     assert 10_000 < r["pair"] < 200_000, r
-
-
-@pytest.mark.slow
-@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
-def test_the_pair_s_instructions_inside_the_fmus_are_counted_apart(standalone_build):
     counts = bench.master_pair_counts(5, standalone_build)
     # nearly all of a step is the FMUs' doStep, get and set (the full fuzzy IN evaluated);
     # a parse that missed them (0) or counted them twice (> total) fails

@@ -19,6 +19,7 @@ campaign's workers, and the rest as a fraction of the campaign's wall time);
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import statistics
 import time
@@ -606,17 +607,66 @@ def _callgrind_counts(trace: Path) -> Dict[str, int]:
     return {"total": total, "in_fmus": in_fmus}
 
 
-def _callgrind(argv: List[str], toggle: Optional[str] = None) -> Dict[str, int]:
-    """``argv`` run under callgrind: ``_callgrind_counts`` of its trace."""
+#: The modules the counted children import before callgrind instruments them: importing them
+#: costs the same at any step count (it cancels in ``_per_step``) and, instrumented, it was
+#: most of each child's time (the counts inside the loop are the same either way)
+COUNTED_IMPORTS = ("harness.studies.bench", "harness.engine.master", "harness.experiment.scenario",
+                   "harness.studies.c_direct", "controller.law", "controller.trajectory")
+#: the line a counted child prints once it has imported them, and the environment variable
+#: naming the file whose creation tells it that callgrind now instruments it
+READY_LINE = "afcafl-callgrind: imported"
+FLAG_ENV = "AFCAFL_CALLGRIND_FLAG"
+
+
+def instrumented_from_here() -> None:
+    """In a child started by ``_callgrind``: import ``COUNTED_IMPORTS``, say so, and wait
+    (spinning: a process blocked in a system call would need vgdb to ptrace it) until the
+    parent has turned callgrind's instrumentation on."""
+    import importlib
+    import os
+    for name in COUNTED_IMPORTS:
+        importlib.import_module(name)
+    flag = Path(os.environ[FLAG_ENV])
+    print(READY_LINE, flush=True)
+    while not flag.exists():
+        pass
+
+
+def _callgrind(call: str, toggle: Optional[str] = None, timeout: float = 3600) -> Dict[str, int]:
+    """The Python statement ``call`` run under callgrind in a child interpreter, instrumented
+    only once ``COUNTED_IMPORTS`` are imported (``--instr-atstart=no``, then
+    ``callgrind_control -i on``): ``_callgrind_counts`` of its trace."""
+    import os
     import subprocess
+    import sys
     import tempfile
+    code = ("from harness.studies.bench import instrumented_from_here; "
+            f"instrumented_from_here(); {call}")
     with tempfile.TemporaryDirectory(prefix="afcafl_callgrind_") as tmp:
-        trace = Path(tmp) / "callgrind.out"
-        r = subprocess.run([*_callgrind_command(trace, toggle), *argv], capture_output=True,
-                           text=True)
-        if r.returncode != 0 or not trace.exists():
-            tail = (r.stderr.strip().splitlines() or [""])[-1]
-            raise RuntimeError(f"callgrind on {argv[-1][:60]!r} failed: {tail}")
+        trace, flag, log = (Path(tmp) / name for name in ("callgrind.out", "instrumented", "log"))
+        with open(log, "w") as err:
+            child = subprocess.Popen([*_callgrind_command(trace, toggle), "--instr-atstart=no",
+                                      sys.executable, "-c", code], stdout=subprocess.PIPE,
+                                     stderr=err, text=True, env={**os.environ, FLAG_ENV: str(flag)})
+            try:
+                ready = any(line.strip() == READY_LINE for line in child.stdout)
+                if ready:
+                    on = subprocess.run(["callgrind_control", "--instr=on", str(child.pid)],
+                                        capture_output=True, text=True, timeout=300)
+                    flag.touch()
+                    if on.returncode != 0 or "OK" not in on.stdout:
+                        said = (on.stdout + on.stderr).strip()[-200:]
+                        raise RuntimeError("callgrind_control could not turn callgrind's "
+                                           f"instrumentation on: {said}")
+                child.stdout.read()
+                child.wait(timeout=timeout)
+            finally:
+                if child.poll() is None:
+                    child.kill()
+                    child.wait()
+        if child.returncode != 0 or not trace.exists():
+            tail = (log.read_text().strip().splitlines() or [""])[-1]
+            raise RuntimeError(f"callgrind on {call[:60]!r} failed: {tail}")
         return _callgrind_counts(trace)
 
 
@@ -631,25 +681,33 @@ def instructions(cases=INSTRUCTION_CASES, steps=(200, 1200), fmu_dir: Path = FMU
     (repeatable on a loaded machine, where times are not): the case run for two step counts
     in a process of its own, the difference of the counts over the difference of the steps
     (what a run costs before its first step cancels). The FMU cases count inside the C loop
-    (``afcafl_loop_run``) only; c_direct the whole process (its loop is all that grows)."""
-    import sys
+    (``afcafl_loop_run``) only; c_direct the whole process once imported (its loop is all
+    that grows)."""
     out = {}
     for case in cases:
         code = ("from pathlib import Path; from harness.studies.bench import run_case; "
                 "assert run_case({!r}, {}, Path({!r})) == {}")
-        counts = [_callgrind([sys.executable, "-c", code.format(case, n, str(fmu_dir), n)],
-                             None if case == "c_direct" else "afcafl_loop_run")
-                  for n in steps]
+        if case == "pair":  # the run ``pair_instructions`` counts too: counted once
+            counts = [master_pair_counts(n, fmu_dir) for n in steps]
+        else:
+            counts = [_callgrind(code.format(case, n, str(fmu_dir), n),
+                                 None if case == "c_direct" else "afcafl_loop_run")
+                      for n in steps]
         out[case] = _per_step(counts, steps)["total"]
     return out
 
 
 def master_pair_counts(steps: int, fmu_dir: Path = FMU_DIR) -> Dict[str, int]:
-    """``_callgrind_counts`` of the pair on our master for ``steps`` steps, inside its C loop."""
-    import sys
+    """``_callgrind_counts`` of the pair on our master for ``steps`` steps, inside its C loop
+    (counted once per process for each ``steps`` and folder)."""
+    return dict(_master_pair_counts(steps, Path(fmu_dir).resolve()))
+
+
+@functools.lru_cache(maxsize=None)
+def _master_pair_counts(steps: int, fmu_dir: Path) -> Dict[str, int]:
     code = ("from pathlib import Path; from harness.studies.bench import master_pair_run; "
             f"assert master_pair_run({steps}, Path({str(fmu_dir)!r}))['steps'] == {steps}")
-    return _callgrind([sys.executable, "-c", code], "afcafl_loop_run")
+    return _callgrind(code, "afcafl_loop_run")
 
 
 def libcosim_pair_counts(steps: int, fmu_dir: Path = FMU_DIR) -> Dict[str, int]:
