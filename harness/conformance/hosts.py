@@ -84,20 +84,40 @@ def repeated_extraction(plant: Path, controller: Path, runs: int = MEMORY_RUNS):
                   + ", ".join(f"{k} {v}" for k, v in mapped.items()))]
 
 
+def _installer() -> list:
+    """How the fmpy-only venv is made and filled: with uv when the project's venv has it (the
+    Makefile installs it; a fraction of pip's CPU time), else with venv and pip."""
+    uv = Path(sys.executable).parent / "uv"
+    return [str(uv)] if uv.exists() else []
+
+
 def fmpy_only_python(venv: Path = FMPY_ONLY_VENV) -> Path:
-    """A venv with nothing but fmpy (and what fmpy needs), pinned like the project's."""
+    """A venv with nothing but fmpy (and what fmpy needs), pinned like the project's: made
+    once and reused while its pins hold, under a lock (the test workers ask for it at once)."""
+    import fcntl
     pins = [line for line in (ROOT / "constraints.txt").read_text().splitlines()
             if line.lower().startswith(("fmpy==", "numpy=="))]
     marker = venv / "afcafl-pins.txt"
     python = venv / "bin" / "python"
-    if marker.exists() and marker.read_text().splitlines() == pins and python.exists():
+    venv.parent.mkdir(parents=True, exist_ok=True)
+    with open(venv.parent / f"{venv.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if marker.exists() and marker.read_text().splitlines() == pins and python.exists():
+            return python
+        shutil.rmtree(venv, ignore_errors=True)
+        uv = _installer()
+        if uv:
+            subprocess.run([*uv, "venv", "-q", "--python", sys.executable, str(venv)],
+                           check=True, capture_output=True, text=True, timeout=300)
+            install = [*uv, "pip", "install", "-q", "--python", str(python)]
+        else:
+            subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True,
+                           capture_output=True, text=True, timeout=300)
+            install = [str(python), "-m", "pip", "install", "-q"]
+        subprocess.run([*install, *pins], check=True, capture_output=True, text=True,
+                       timeout=900)
+        marker.write_text("\n".join(pins) + "\n")
         return python
-    shutil.rmtree(venv, ignore_errors=True)
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, capture_output=True)
-    subprocess.run([str(python), "-m", "pip", "install", "-q", *pins], check=True,
-                   capture_output=True, text=True, timeout=900)
-    marker.write_text("\n".join(pins) + "\n")
-    return python
 
 
 def fresh_venv(plant: Path, controller: Path) -> list:
