@@ -299,6 +299,22 @@ def test_random_systems_agree_with_skfuzzy():
                                            err_msg=f"{type(evaluator).__name__}: {system} at {x}")
 
 
+class DefinitionKeepingCuts(NumpyDefinition):
+    """The definition keeping the cuts its last evaluation computed (a third of its time:
+    read beside the result, not computed again)."""
+
+    def cuts(self, x):
+        self.last_cuts = super().cuts(x)
+        return self.last_cuts
+
+
+def test_the_definition_keeps_the_cuts_of_its_last_evaluation():
+    definition, x = DefinitionKeepingCuts(system_c()), [1.0, 0.2]
+    definition.evaluate([9.0, -0.5])
+    definition.evaluate(x)
+    assert definition.last_cuts == NumpyDefinition(system_c()).cuts(x)
+
+
 @pytest.mark.slow
 def test_the_kernel_agrees_with_the_definition_to_its_conditioning():
     # no skfuzzy here, so many more systems and inputs than above. The two compute the same
@@ -313,9 +329,10 @@ def test_the_kernel_agrees_with_the_definition_to_its_conditioning():
     systems += [random_system(rng) for _ in range(300)]
     worst_well_conditioned = 0.0
     for system in systems:
-        definition, compiled = NumpyDefinition(system), CompiledEvaluator(system)
+        definition, compiled = DefinitionKeepingCuts(system), CompiledEvaluator(system)
         for x in random_inputs(system, 200, seed=int(rng.integers(1 << 30)), outside=0.2):
-            a, b, cuts = definition.evaluate(x), compiled.evaluate(x), definition.cuts(x)
+            a, b = definition.evaluate(x), compiled.evaluate(x)
+            cuts = definition.last_cuts
             for p, q, v, cut in zip(a, b, system.outputs, cuts):
                 scale = max(abs(v.lo), abs(v.hi))
                 smallest = min((c for c in cut.values() if c > 0), default=1.0)
