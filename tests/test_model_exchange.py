@@ -32,7 +32,6 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Model, FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
 from fmpy.validation import validate_fmu
-from scipy.integrate import solve_ivp
 
 from fmus.standalone import (ARM_STATES, STANDALONE_CONTROLLER_FMU, STANDALONE_DIR,
                              STANDALONE_LOOP_FMU, STANDALONE_PLANT_FMU)
@@ -88,6 +87,7 @@ def reference_rhs(tau_a: float):
 
 @pytest.mark.parametrize("tau_a", [0.0, 0.02])
 def test_three_link_arm_in_cvode_is_an_independent_integration_to_1e_6(tau_a):
+    from scipy.integrate import solve_ivp  # here: the only test of the file that needs scipy
     rows = simulate_fmu(str(PLANT), fmi_type="ModelExchange", solver="CVode",
                         relative_tolerance=1e-10, stop_time=1.0, output_interval=0.01,
                         start_values=plant_values(tau_a),
