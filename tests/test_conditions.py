@@ -7,7 +7,6 @@ import math
 import pytest
 
 from harness.studies import conditions, paper
-from harness.studies.report import markdown
 from harness.studies.sweep import STUDIES, load_study, expand, read_table
 
 AXES = ["mode", "step_s", "disturbance"]
@@ -110,6 +109,7 @@ def _summary(conditions_result):
 
 
 def test_report_section_with_and_without_a_study_result(tmp_path):
+    from harness.studies.report import markdown  # here: it imports matplotlib
     without = markdown(_summary(None))
     assert "## Which hidden condition gives the paper's numbers" in without
     assert conditions.HOW_TO in without
