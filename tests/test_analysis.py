@@ -16,7 +16,6 @@ from controller.estimators import DIAGONAL_FILE, FULL_FILE, FuzzyInertia, ModelI
 from harness.experiment.runner import read_result_csv, write_result_csv
 from harness.studies.analysis import (afc_spectral_radius, analyse, loop_gains, pd_closed_loop,
                                       pd_poles, pd_spectral_radius, pd_stable, pd_step_limit)
-from harness.studies.report import DRAWN_COLUMNS, read_drawn_columns
 from plant.dynamics import mass_matrix, sym3_to_array
 from plant.params import PAPER_ARM
 
@@ -169,6 +168,7 @@ def test_the_campaign_never_imports_control(tmp_path, plant_fmu):
 
 
 def test_drawn_columns_are_the_readers_doubles(tmp_path):
+    from harness.studies.report import DRAWN_COLUMNS, read_drawn_columns  # not at collection
     names = ("time", "plant.q[1]", *DRAWN_COLUMNS[1:], "controller.u[1]")
     rng = np.random.default_rng(3)
     data = np.zeros(5, dtype=[(n, np.float64) for n in names])
@@ -183,6 +183,7 @@ def test_drawn_columns_are_the_readers_doubles(tmp_path):
 
 
 def test_drawn_columns_missing_says_which(tmp_path):
+    from harness.studies.report import read_drawn_columns  # matplotlib: not at collection
     path = Path(tmp_path) / "result.csv"
     path.write_text('"time","plant.x"\n0,1\n')
     with pytest.raises(ValueError, match=r"no column plant.y, controller.x_ref"):

@@ -5,16 +5,20 @@ import re
 
 import numpy as np
 import pytest
-from matplotlib.figure import Figure
-from matplotlib.image import imread
 
 from harness.experiment.runner import write_result_csv
-from harness.studies import report
 
 T = np.linspace(0.0, 1.0, 501)
 
 
-def _run(out_dir, scenario, mode, coupling, error_m):
+@pytest.fixture(scope="module")
+def report():
+    """The figures' module, imported by the tests that draw (matplotlib: not at collection)."""
+    from harness.studies import report
+    return report
+
+
+def _run(report, out_dir, scenario, mode, coupling, error_m):
     """A saved run whose tip is error_m off the reference along x (a result.csv and its row)."""
     run_id = f"{scenario}-{mode}-{coupling}"
     names = report.DRAWN_COLUMNS
@@ -34,9 +38,9 @@ def _run(out_dir, scenario, mode, coupling, error_m):
 
 
 @pytest.fixture
-def drawn(tmp_path):
+def drawn(report, tmp_path):
     """The pulse figure of two controllers (each with its undisturbed run), its Figure."""
-    runs = [_run(tmp_path, s, m, c, e * (3 if s == "pulse" else 1))
+    runs = [_run(report, tmp_path, s, m, c, e * (3 if s == "pulse" else 1))
             for s in ("none", "pulse")
             for m, c, e in (("afcafl", "strong", 1e-6 * (1 + T)), ("pd", "loose", 1e-2 * T))]
     path = report.plot_scenario(tmp_path, "pulse", report.figure_runs(runs, "pulse"))
@@ -77,7 +81,7 @@ def test_log_axes_have_minor_ticks_at_2_and_5(drawn):
         assert len(minor) >= 2 * np.floor(decades)  # every decade has both
 
 
-def test_no_text_goes_through_mathtext(drawn):
+def test_no_text_goes_through_mathtext(report, drawn):
     """The log axes' labels are matplotlib's, in plain text: 10\u207b\u2076, not $10^{-6}$."""
     _, fig = drawn
     fig.canvas.draw()
@@ -89,7 +93,9 @@ def test_no_text_goes_through_mathtext(drawn):
     assert report.PlainLogFormatter(labelOnlyBase=False)(2e-3) == "2\u00d710\u207b\u00b3"
 
 
-def test_the_faster_compression_keeps_the_pixels(tmp_path):
+def test_the_faster_compression_keeps_the_pixels(report, tmp_path):
+    from matplotlib.figure import Figure
+    from matplotlib.image import imread
     fig = Figure(figsize=(3, 2))
     ax = fig.add_subplot()
     ax.semilogy(T, 1e-3 + T ** 3, label="a line")
