@@ -2,7 +2,9 @@
 
 Every standalone FMU holds ``binaries/linux64`` (the machine's C compiler), ``binaries/win64``
 and ``binaries/darwin64`` (x86_64, cross-compiled on Linux with Zig's C compiler from the
-``ziglang`` package, pinned in the project's files). The same sources and flags for all three;
+``ziglang`` package, pinned in the project's files; the Windows DLLs against the Universal C
+Runtime's import libraries, fmus/windows_runtime.py, not a mingw-w64 runtime Zig would
+build from source first). The same sources and flags for all three;
 no fused multiply-adds anywhere (``-ffp-contract=off``), so the physics gives the same doubles
 wherever the C library's ``sin`` / ``cos`` do. The FMI 3.0 FMUs (fmus/fmi3_build.py) carry
 five (``FMI3_PLATFORMS``): the same three under FMI 3.0's names, aarch64-darwin and
@@ -27,6 +29,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Dict, FrozenSet, List, Optional, Sequence, Tuple
 
+from fmus import windows_runtime
+
 #: flags of every platform's build (the physics bit for bit with Python needs no FMA); each
 #: .c file is compiled with them (but -shared, the link's) into an object, the objects linked
 COMMON_FLAGS = ("-O2", "-ffp-contract=off", "-shared", "-fvisibility=hidden", "-Wall",
@@ -49,6 +53,9 @@ class Platform:
     #: the only libraries the binary may import (name prefixes, lower case)
     runtime: Tuple[str, ...]
     cpu: str = "x86_64"           # as inspect_binary names it
+    #: linked against fmus/windows_runtime.py's import libraries and entry point, not the
+    #: C runtime Zig would build from source for the target
+    minimal_runtime: bool = False
 
     def library(self, model: str) -> str:
         return f"binaries/{self.name}/{model}{self.extension}"
@@ -63,9 +70,10 @@ PLATFORMS: Tuple[Platform, ...] = (
     Platform("linux64", ".so", "", ("-fPIC",),
              ("-Wl,--no-undefined", "-Wl,--as-needed", "-lm"), "ELF",
              ("libm.so", "libc.so")),
-    # the Universal C Runtime (Windows 10 and later, and wine) and KERNEL32 alone
-    Platform("win64", ".dll", "x86_64-windows-gnu", (), (), "PE",
-             ("kernel32.dll", "api-ms-win-crt-")),
+    # the Universal C Runtime (Windows 10 and later, and wine) and KERNEL32 alone, through
+    # import libraries (fmus/windows_runtime.py: no mingw-w64 runtime built from source)
+    Platform("win64", ".dll", windows_runtime.TARGET, windows_runtime.COMPILE_FLAGS, (), "PE",
+             ("kernel32.dll", "api-ms-win-crt-"), minimal_runtime=True),
     # macOS 11 at least; an @rpath install name, as dlopen by full path expects nothing else
     Platform("darwin64", ".dylib", "x86_64-macos.11.0", ("-fPIC",),
              ("-Wl,-install_name,@rpath/{model}.dylib",), "MACHO",
@@ -110,10 +118,21 @@ def compile_library(p: Platform, model: str, sources: Path, c_files: Sequence[st
     try:
         objects = [_object(p, model, sources, f, includes) for f in c_files]
         _run(p, model, out.name, [*p.compiler(), *COMMON_FLAGS, *p.flags, *map(str, objects),
-                                  "-o", str(built), *(a.format(model=model) for a in p.link)])
+                                  "-o", str(built), *(a.format(model=model) for a in p.link),
+                                  *_runtime(p, "dll")])
         shutil.move(str(built), out)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _runtime(p: Platform, kind: str) -> List[str]:
+    """What the link of ``p`` adds after the objects (fmus/windows_runtime.py's libraries)."""
+    if not p.minimal_runtime:
+        return []
+    try:
+        return windows_runtime.link_inputs(kind)
+    except windows_runtime.WindowsRuntimeError as e:
+        raise PlatformError(f"{p.name}: {e}") from None
 
 
 def _run(p: Platform, model: str, what: str, cmd: List[str]) -> None:

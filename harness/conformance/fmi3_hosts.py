@@ -22,6 +22,8 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
+from fmus import windows_runtime
+
 from .platforms import HostRunError, wine, wine_env, windows_path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -30,7 +32,7 @@ HEADERS = ROOT / "fmus" / "native" / "fmi3" / "include"
 AARCH64_ROOT = Path("/usr/aarch64-linux-gnu")
 #: the platforms a host runs on here (the darwin binaries are checked, not run)
 RUNNABLE = ("x86_64-linux", "x86_64-windows", "aarch64-linux")
-ZIG_TARGETS = {"x86_64-windows": "x86_64-windows-gnu", "aarch64-linux": "aarch64-linux-gnu.2.28"}
+ZIG_TARGETS = {"x86_64-windows": windows_runtime.TARGET, "aarch64-linux": "aarch64-linux-gnu.2.28"}
 
 
 def qemu() -> Optional[str]:
@@ -55,15 +57,17 @@ def build_host(platform: str, out_dir: Path) -> Path:
     exe = out_dir / (f"fmu3_host-{platform}" + (".exe" if "windows" in platform else ""))
     # no contraction into FMA (as the FMUs' binaries): the Model Exchange run's Euler steps
     # are the host's arithmetic
-    flags = ["-O1", "-ffp-contract=off", "-Wall", f"-I{HEADERS}",
-             f'-DFMI3_PLATFORM="{platform}"',
-             str(HOST3_SOURCE), "-o", str(exe)]
+    options = ["-O1", "-ffp-contract=off", "-Wall", f"-I{HEADERS}",
+               f'-DFMI3_PLATFORM="{platform}"']
+    if platform == "x86_64-windows":  # linked as the DLLs are, mingw-w64's runtime unbuilt
+        windows_runtime.build_program(HOST3_SOURCE, options, exe)
+        return exe
+    flags = [*options, str(HOST3_SOURCE), "-o", str(exe)]
     if platform == "x86_64-linux":
         cmd = ["cc", *flags, "-ldl"]
     else:
-        cmd = [sys.executable, "-m", "ziglang", "cc", "-target", ZIG_TARGETS[platform], *flags]
-        if "linux" in platform:
-            cmd.append("-ldl")
+        cmd = [sys.executable, "-m", "ziglang", "cc", "-target", ZIG_TARGETS[platform], *flags,
+               "-ldl"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     return exe
 

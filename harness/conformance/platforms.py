@@ -20,6 +20,8 @@ from typing import Dict, Optional, Sequence
 
 import numpy as np
 
+from fmus import windows_runtime
+
 from .common import HOST_SOURCE, build_host
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -56,9 +58,10 @@ def build_windows_host(out_dir: Path) -> Path:
     out_dir.mkdir(parents=True, exist_ok=True)
     exe = out_dir / "fmu_host.exe"
     headers = Path(fmpy.__file__).parent / "c-code"
-    subprocess.run([sys.executable, "-m", "ziglang", "cc", "-target", "x86_64-windows-gnu",
-                    "-O1", "-Wall", f"-I{headers}", str(HOST_SOURCE), "-o", str(exe)],
-                   check=True, capture_output=True, text=True)
+    # linked as the DLLs are (fmus/windows_runtime.py: the UCRT's import libraries and an
+    # entry point of the project's), so that no program of the project builds mingw-w64's
+    # runtime from source
+    windows_runtime.build_program(HOST_SOURCE, ["-O1", "-Wall", f"-I{headers}"], exe)
     return exe
 
 

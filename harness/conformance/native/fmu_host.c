@@ -24,7 +24,6 @@
  * It prints one "key value" line per result and the FMU's log messages as "log ..." lines;
  * the test parses them. Exit status 0 when the scenario ran to its end.
  */
-#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -144,6 +143,28 @@ static void *run_thread(void *arg)
     return NULL;
 }
 
+/* the threads of the "threads" scenario: Windows' own on Windows (the win64 host links the
+ * Universal C Runtime alone, fmus/windows_runtime.py: no pthreads library) */
+#ifdef _WIN32
+typedef HANDLE Thread;
+static DWORD WINAPI thread_main(LPVOID arg)
+{
+    run_thread(arg);
+    return 0;
+}
+static void start_thread(Thread *t, void *arg) { *t = CreateThread(NULL, 0, thread_main, arg, 0, NULL); }
+static void join_thread(Thread t)
+{
+    WaitForSingleObject(t, INFINITE);
+    CloseHandle(t);
+}
+#else
+#include <pthread.h>
+typedef pthread_t Thread;
+static void start_thread(Thread *t, void *arg) { pthread_create(t, NULL, run_thread, arg); }
+static void join_thread(Thread t) { pthread_join(t, NULL); }
+#endif
+
 /* the "trace" scenario on an initialized instance (see the top of the file) */
 static int trace(fmi2Component c)
 {
@@ -223,13 +244,13 @@ int main(int argc, char **argv)
     g_vr0 = (fmi2ValueReference)strtoul(argv[4], NULL, 10);
     const char *scenario = argv[5];
     if (strcmp(scenario, "threads") == 0) { /* first instantiations race each other */
-        pthread_t threads[4];
+        Thread threads[4];
         double results[4][2];
         for (int i = 0; i < 4; i++) {
             results[i][1] = i;
-            pthread_create(&threads[i], NULL, run_thread, results[i]);
+            start_thread(&threads[i], results[i]);
         }
-        for (int i = 0; i < 4; i++) pthread_join(threads[i], NULL);
+        for (int i = 0; i < 4; i++) join_thread(threads[i]);
         for (int i = 0; i < 4; i++) printf("thread_value %d %.17g\n", i, results[i][0]);
         close_library(lib);
         printf("end\n");
