@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from fmus import platforms
+from fmus import platforms, windows_runtime
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="no C compiler cc")
 
@@ -58,3 +58,17 @@ def test_depfile_prerequisites():
     text = "/o/x.o: /s/a.c /s/my\\ dir/b.h \\\n  /usr/include/stdio.h\n"
     assert platforms._depfile_inputs(text) == ["/s/a.c", "/s/my dir/b.h",
                                                "/usr/include/stdio.h"]
+
+
+def test_a_ziglang_package_without_the_mingw_files_is_one_clear_line(tmp_path, monkeypatch):
+    """The Windows link takes mingw-w64's .def files and sources from the ziglang package,
+    where they lie by a version detail: one missing fails the build with one line naming it."""
+    monkeypatch.setattr(windows_runtime, "mingw", lambda: tmp_path / "no-mingw")
+    monkeypatch.setattr(windows_runtime, "_MADE", {})  # none made yet in this process
+    src = tmp_path / "sources"
+    src.mkdir()
+    (src / "a.c").write_text("int a(void) { return 1; }\n")
+    with pytest.raises(platforms.PlatformError) as e:
+        platforms.compile_library(platforms.WIN64, "M", src, ["a.c"], [], tmp_path / "M.dll")
+    assert str(e.value).startswith(f"win64: the ziglang package has no {tmp_path}/no-mingw/")
+    assert "\n" not in str(e.value)

@@ -33,6 +33,7 @@ from fmus.fmi3_build import FMI3_DIR, INCLUDE
 from fmus.platforms import FMI3_PLATFORMS, binary_problems, inspect_binary
 from fmus.standalone import SPECS
 from harness.conformance import fmi3_hosts as hosts
+from test_platforms import MINGW_RUNTIME_IMPORTS
 
 pytestmark = pytest.mark.slow  # cross-built binaries, wine and qemu: minutes
 
@@ -112,12 +113,26 @@ def test_the_binary_check_can_fail(extracted):
         by_name["aarch64-darwin"], arm, fmi3_functions() | {"fmi3Bogus"}))
 
 
+@pytest.mark.parametrize("model", MODELS)
+def test_the_windows_dlls_carry_no_mingw_runtime(extracted, model):
+    windows = next(p for p in FMI3_PLATFORMS if p.name == "x86_64-windows")
+    assert inspect_binary(extracted[model] / windows.library(model)).imports \
+        & MINGW_RUNTIME_IMPORTS == set()
+
+
 # --- the same numbers on x86_64-windows (wine) and aarch64-linux (qemu-user) ---------------
 
 @pytest.fixture(scope="module")
 def host_exes(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmu3_hosts")
     return {p: hosts.build_host(p, out) for p in hosts.RUNNABLE}
+
+
+def test_the_windows_host_carries_no_mingw_runtime(host_exes):
+    facts = inspect_binary(host_exes["x86_64-windows"])
+    assert facts.imports & MINGW_RUNTIME_IMPORTS == set()
+    assert all(lib.lower().startswith(("kernel32.dll", "api-ms-win-crt-"))
+               for lib in facts.libraries)
 
 
 def _runner(platform):

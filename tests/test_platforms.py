@@ -26,7 +26,7 @@ from fmpy import read_model_description
 
 from fmus.build import BUILD_DIR
 from fmus.controller_fmu import MODE
-from fmus.platforms import PLATFORMS, binary_problems, inspect_binary
+from fmus.platforms import PLATFORMS, WIN64, binary_problems, inspect_binary
 from fmus.standalone import SPECS, STANDALONE_DIR
 from harness.conformance import platforms as hosts
 
@@ -119,6 +119,21 @@ def test_the_binary_check_can_fail(extracted):
         facts.exports))
 
 
+#: what mingw-w64's runtime makes a binary import: its DLL startup's atexit table and
+#: constructor calls, its pseudo-relocations, its own printf's locale; the Windows binaries
+#: are linked without it (fmus/windows_runtime.py), so none of these is theirs
+MINGW_RUNTIME_IMPORTS = frozenset({"_initterm", "_initterm_e", "_initialize_onexit_table",
+                                   "_register_onexit_function", "_execute_onexit_table",
+                                   "VirtualProtect", "VirtualQuery", "localeconv"})
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_the_win64_dlls_carry_no_mingw_runtime(extracted, model):
+    facts = inspect_binary(extracted[model] / WIN64.library(model))
+    assert facts.imports & MINGW_RUNTIME_IMPORTS == set()
+    assert "pthread_mutex_lock" not in facts.exports
+
+
 # --- win64 under wine ---------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
@@ -130,6 +145,13 @@ def hosts_built(tmp_path_factory):
         pytest.skip("wine is not installed (apt-get install wine64)")
     out = tmp_path_factory.mktemp("hosts")
     return hosts.build_host(out), hosts.build_windows_host(out)
+
+
+def test_the_windows_host_carries_no_mingw_runtime(hosts_built):
+    """Linked as the DLLs are: the UCRT and KERNEL32 alone, no mingw-w64 startup."""
+    facts = inspect_binary(hosts_built[1])
+    assert facts.imports & MINGW_RUNTIME_IMPORTS == set()
+    assert all(lib.lower().startswith(WIN64.runtime) for lib in facts.libraries)
 
 
 def _md(model):
