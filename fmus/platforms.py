@@ -66,6 +66,13 @@ class Platform:
         return [sys.executable, "-m", "ziglang", "cc", "-target", self.zig_target]
 
 
+#: the link of a Zig target whose C library is all a binary needs (darwin's libSystem,
+#: aarch64 glibc): -nostdlib and the library named leave out compiler_rt, which Zig would
+#: otherwise build for the target on its first link (~10 CPU s each, from an empty cache);
+#: the binaries are byte for byte the same without it, and a builtin one of them ever needs
+#: fails its link as an undefined symbol
+NO_COMPILER_RT = ("-nostdlib",)
+
 PLATFORMS: Tuple[Platform, ...] = (
     Platform("linux64", ".so", "", ("-fPIC",),
              ("-Wl,--no-undefined", "-Wl,--as-needed", "-lm"), "ELF",
@@ -74,9 +81,10 @@ PLATFORMS: Tuple[Platform, ...] = (
     # import libraries (fmus/windows_runtime.py: no mingw-w64 runtime built from source)
     Platform("win64", ".dll", windows_runtime.TARGET, windows_runtime.COMPILE_FLAGS, (), "PE",
              ("kernel32.dll", "api-ms-win-crt-"), minimal_runtime=True),
-    # macOS 11 at least; an @rpath install name, as dlopen by full path expects nothing else
+    # macOS 11 at least; an @rpath install name, as dlopen by full path expects nothing else;
+    # libSystem named, without the compiler_rt Zig would build first (NO_COMPILER_RT)
     Platform("darwin64", ".dylib", "x86_64-macos.11.0", ("-fPIC",),
-             ("-Wl,-install_name,@rpath/{model}.dylib",), "MACHO",
+             ("-Wl,-install_name,@rpath/{model}.dylib", *NO_COMPILER_RT, "-lSystem"), "MACHO",
              ("/usr/lib/libsystem.b.dylib",)),
 )
 PLATFORM_NAMES = tuple(p.name for p in PLATFORMS)
@@ -91,7 +99,7 @@ FMI3_PLATFORMS: Tuple[Platform, ...] = (
     dataclasses.replace(DARWIN64, name="aarch64-darwin", zig_target="aarch64-macos.11.0",
                         cpu="aarch64"),
     dataclasses.replace(LINUX64, name="aarch64-linux", zig_target="aarch64-linux-gnu.2.28",
-                        cpu="aarch64"),
+                        cpu="aarch64", link=LINUX64.link + (*NO_COMPILER_RT, "-lc")),
 )
 
 

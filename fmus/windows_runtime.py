@@ -26,7 +26,7 @@ line naming it.
 """
 from __future__ import annotations
 
-import atexit
+import hashlib
 import re
 import shutil
 import subprocess
@@ -120,10 +120,14 @@ def _tool(cmd: List[str], what: str) -> None:
         raise WindowsRuntimeError(f"{what} failed:\n{' '.join(cmd)}\n{e.stderr}") from None
 
 
+def _lib_name(definition: Path) -> str:
+    return definition.name.removesuffix(".in").removesuffix(".def")
+
+
 def import_library(definition: Path, out_dir: Path) -> Path:
     """The import library of one .def file (a .def.in through the C preprocessor first,
     with the x86_64 definitions of mingw-w64's def-include/)."""
-    name = definition.name.removesuffix(".in").removesuffix(".def")
+    name = _lib_name(definition)
     plain = definition
     if definition.suffix == ".in":
         plain = out_dir / f"{name}.def"
@@ -177,33 +181,71 @@ def entry_object(kind: str, out_dir: Path) -> Path:
 
 
 _LOCK = threading.Lock()
-_MADE: Dict[str, List[Path]] = {}
+_MADE: Dict[str, Path] = {}   # this process's runtime folder
+CACHE_NAME = "afcafl-windows-runtime"   # under Zig's global cache, beside what Zig caches
 
 
-def _folder() -> Path:
-    folder = Path(tempfile.mkdtemp(prefix="afcafl_windows_runtime_"))
-    atexit.register(shutil.rmtree, folder, True)
-    return folder
+def _key() -> str:
+    """A digest of what the runtime is made of: Zig (its version: compiler_rt), this module
+    (the flags), mingw-w64's files and the entry points."""
+    h = hashlib.sha256()
+    h.update(subprocess.run([*zig(), "version"], check=True, capture_output=True,
+                            text=True).stdout.encode())
+    files = [Path(__file__), *ENTRY_POINTS.values(), UCRT_HEADER, *def_files(),
+             *sorted((mingw() / "def-include").glob("*")),
+             *(mingw() / source for source, _ in RUNTIME_SOURCES)]
+    for path in files:
+        if not path.is_file():
+            raise _missing(path)
+        h.update(str(path).encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()[:20]
+
+
+def _make(folder: Path) -> None:
+    objects = [runtime_object(s, f, folder) for s, f in RUNTIME_SOURCES]
+    # an archive: a binary takes the members it calls, not every wrapper
+    _tool([*zig(), "ar", "rcs", str(folder / PARTS), *map(str, objects)],
+          "archiving mingw-w64's parts")
+    for obj in objects:
+        obj.unlink()
+    compiler_rt(folder)
+    for definition in def_files():
+        import_library(definition, folder)
+    for kind in ENTRY_POINTS:
+        entry_object(kind, folder)
+    (folder / "complete").write_text("")
+
+
+def runtime_folder() -> Path:
+    """The folder of the made runtime: made once for a Zig cache (as Zig's own libraries;
+    compiler_rt's build, a few CPU seconds, is the most of it), reused by every process."""
+    with _LOCK:
+        if "folder" not in _MADE:
+            final = Path(global_cache()) / CACHE_NAME / _key()
+            if not (final / "complete").is_file():
+                final.parent.mkdir(parents=True, exist_ok=True)
+                scratch = Path(tempfile.mkdtemp(prefix=f"{final.name}-", dir=final.parent))
+                try:
+                    _make(scratch)
+                    try:
+                        scratch.rename(final)
+                    except OSError:  # another process made it first: the same files
+                        pass
+                finally:
+                    shutil.rmtree(scratch, ignore_errors=True)
+            _MADE["folder"] = final
+        return _MADE["folder"]
+
+
+PARTS = "afcafl_mingw_parts.lib"
 
 
 def link_inputs(kind: str) -> List[str]:
-    """What a Windows link of ``kind`` ("dll" or "exe") adds after the objects: made once a
-    process (two threads may ask at once)."""
-    with _LOCK:
-        if "common" not in _MADE:
-            folder = _folder()
-            objects = [runtime_object(s, f, folder) for s, f in RUNTIME_SOURCES]
-            # an archive: a binary takes the members it calls, not every wrapper
-            archive = folder / "afcafl_mingw_parts.lib"
-            _tool([*zig(), "ar", "rcs", str(archive), *map(str, objects)],
-                  "archiving mingw-w64's parts")
-            _MADE["common"] = ([archive, compiler_rt(folder)]
-                               + [import_library(d, folder) for d in def_files()])
-            _MADE["folder"] = [folder]
-        if kind not in _MADE:
-            _MADE[kind] = [entry_object(kind, _MADE["folder"][0])]
-        return [*LINK_FLAGS, *EXE_LINK_FLAGS * (kind == "exe"),
-                *map(str, _MADE[kind] + _MADE["common"])]
+    """What a Windows link of ``kind`` ("dll" or "exe") adds after the objects."""
+    folder = runtime_folder()
+    libs = [folder / f"{kind}_entry.o", folder / PARTS, folder / "compiler_rt.o",
+            *(folder / f"{_lib_name(d)}.lib" for d in def_files())]
+    return [*LINK_FLAGS, *EXE_LINK_FLAGS * (kind == "exe"), *map(str, libs)]
 
 
 def build_program(source: Path, flags: Sequence[str], exe: Path) -> None:

@@ -23,6 +23,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from fmus import windows_runtime
+from fmus.platforms import NO_COMPILER_RT
 
 from .platforms import HostRunError, wine, wine_env, windows_path
 
@@ -66,8 +67,9 @@ def build_host(platform: str, out_dir: Path) -> Path:
     if platform == "x86_64-linux":
         cmd = ["cc", *flags, "-ldl"]
     else:
+        # without compiler_rt, as the FMUs' aarch64 binaries (fmus/platforms.py)
         cmd = [sys.executable, "-m", "ziglang", "cc", "-target", ZIG_TARGETS[platform], *flags,
-               "-ldl"]
+               "-ldl", *NO_COMPILER_RT, "-lc"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     return exe
 
