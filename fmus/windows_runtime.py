@@ -12,10 +12,11 @@ binary is linked ``-nostdlib`` against
   ``snprintf`` family is inline in Microsoft's headers, a wrapper in mingw-w64's runtime;
   winpthreads' mutexes, as the FMI layer locks its list of FMU states), from the same tree;
 - Zig's compiler_rt (the stack probe ``___chkstk_ms`` of frames over a page, and ``sin``,
-  ``cos``, ``exp``, ``floor``, ... exactly as a default Zig link takes them), built once into
-  Zig's cache;
+  ``cos``, ``exp``, ``floor``, ... exactly as a default Zig link takes them);
 - the project's entry point (fmus/native/platform/): a DLL's, which has nothing to set up,
   or a console program's (the test hosts), which asks the UCRT for its arguments.
+All of it is made once for a Zig cache, in a folder beside Zig's own (``runtime_folder``):
+about 14 CPU seconds, compiler_rt's build the most of them.
 The objects are compiled with the UCRT's stdio and ``strtod`` (not mingw-w64's own) and with
 the compiler's classification builtins (windows_ucrt.h), as mingw-w64's <math.h> would call
 its runtime's ``__isnan`` and ``__fpclassify``.
