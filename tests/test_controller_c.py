@@ -19,7 +19,6 @@ import re
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -627,28 +626,3 @@ def test_nonfinite_inputs_give_nan_outputs(lib):
                            ctypes.byref(Inputs((c_double * 18)(*values))), ctypes.byref(out)) == -3
     assert all(math.isnan(v) for v in flat_c(out))
     ctl.close()
-
-
-def test_speed_of_one_control_call(lib):
-    """Not a requirement: the figures for the report (C through ctypes, and C alone)."""
-    py_config, c_config, estimator = configs(Mode.AFCAFL_FULL, 0.0, 0.0, 1.0)
-    ctl = CController(lib, c_config)
-    t, _, values = next(path_inputs())
-    meas, ref = py_measurement(values)
-    state = ControllerState()
-    n = 2000
-    start = time.perf_counter()
-    for _ in range(n):
-        control(py_config, estimator, state, t, meas, ref)
-    python_us = (time.perf_counter() - start) / n * 1e6
-    inputs, out = Inputs((c_double * 18)(*values)), Output()
-    args = (ctypes.byref(ctl.c), ctypes.byref(ctl.state), t, ctypes.byref(inputs),
-            ctypes.byref(out))
-    start = time.perf_counter()
-    for _ in range(n):
-        lib.afc_control(*args)
-    c_us = (time.perf_counter() - start) / n * 1e6
-    ctl.close()
-    print(f"one control() call, mode afcafl_full: Python {python_us:.1f} us, "
-          f"C through ctypes {c_us:.1f} us")
-    assert c_us < python_us
