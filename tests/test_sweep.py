@@ -7,7 +7,6 @@ from harness.experiment.scenario import Scenario
 from harness.studies.executor import make_client
 from harness.studies.sweep import (Draw, Study, StudyError, expand, load_study, read_table,
                            run_study, set_path)
-from harness.studies.sweep_plot import plot_study
 
 STUDY = """
 [study]
@@ -96,6 +95,7 @@ def test_study_end_to_end_with_a_failing_run_and_resume(tmp_path, client, plant_
     sampled_diagonal = rows[4]
     assert sampled_diagonal["diverged"] is True, str(sampled_diagonal)
     assert len({r["worker"] for r in rows.values()}) >= 1
+    from harness.studies.sweep_plot import plot_study  # matplotlib: not at collection
     plots = plot_study(study, table)
     assert plots and plots[0].stat().st_size > 10_000
 
@@ -170,6 +170,7 @@ def test_study_disturbance_error_against_one_baseline_per_key(tmp_path, client, 
     for i in (2, 3):  # the sampled diagonal loop diverges, so does its baseline
         assert rows[i]["diverged"] is True and rows[i]["disturbance_error_mm"] is None
         assert rows[i]["settled_max_error_mm"] is None
+    from harness.studies.sweep_plot import plot_study  # matplotlib: not at collection
     plots = plot_study(study, tmp_path / "out" / "runs.csv")
     assert [p.name for p in plots] == ["line_disturbance_error_mm.png",
                                        "line_settled_max_error_mm.png", "line_max_error_mm.png"]
