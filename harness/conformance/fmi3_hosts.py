@@ -23,7 +23,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from fmus import windows_runtime
-from fmus.platforms import NO_COMPILER_RT
+from fmus.platforms import FMI3_PLATFORMS, NO_COMPILER_RT
 
 from .platforms import HostRunError, wine, wine_env, windows_path
 
@@ -33,7 +33,9 @@ HEADERS = ROOT / "fmus" / "native" / "fmi3" / "include"
 AARCH64_ROOT = Path("/usr/aarch64-linux-gnu")
 #: the platforms a host runs on here (the darwin binaries are checked, not run)
 RUNNABLE = ("x86_64-linux", "x86_64-windows", "aarch64-linux")
-ZIG_TARGETS = {"x86_64-windows": windows_runtime.TARGET, "aarch64-linux": "aarch64-linux-gnu.2.28"}
+#: the aarch64 host's Zig target, the FMUs' (the Windows host links through
+#: fmus/windows_runtime.py)
+AARCH64_TARGET = next(p.zig_target for p in FMI3_PLATFORMS if p.name == "aarch64-linux")
 
 
 def qemu() -> Optional[str]:
@@ -68,7 +70,7 @@ def build_host(platform: str, out_dir: Path) -> Path:
         cmd = ["cc", *flags, "-ldl"]
     else:
         # without compiler_rt, as the FMUs' aarch64 binaries (fmus/platforms.py)
-        cmd = [sys.executable, "-m", "ziglang", "cc", "-target", ZIG_TARGETS[platform], *flags,
+        cmd = [sys.executable, "-m", "ziglang", "cc", "-target", AARCH64_TARGET, *flags,
                "-ldl", *NO_COMPILER_RT, "-lc"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     return exe
