@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 import zipfile
 from pathlib import Path
 
@@ -291,6 +292,16 @@ def test_a_wrong_estimator_path_is_a_clear_error_on_win64(hosts_built, extracted
     logs = [line for line in p.stdout.splitlines() if line.startswith("log ")]
     assert any("no/such/file.fis" in line and " 3 " in line for line in logs), p.stdout
     assert "enter 3" in p.stdout  # fmi2Error at initialization, the host carries on
+
+
+def test_a_run_is_read_when_its_program_exits_not_when_what_it_started_does():
+    """Wine's services, started by a prefix's first program, keep its standard output open:
+    the run must end with the program (here a shell whose child holds the output for 10
+    minutes), not time out waiting for the child."""
+    p = hosts.run_captured(["sh", "-c", "sleep 600 & echo $!; echo done >&2"],
+                           dict(os.environ), timeout=20)
+    os.kill(int(p.stdout), signal.SIGTERM)
+    assert (p.returncode, p.stderr) == (0, "done\n")
 
 
 def test_the_comparison_can_fail(hosts_built, extracted):

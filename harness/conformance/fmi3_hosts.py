@@ -25,7 +25,7 @@ import numpy as np
 from fmus import windows_runtime
 from fmus.platforms import FMI3_PLATFORMS, NO_COMPILER_RT
 
-from .platforms import HostRunError, wine, wine_env, windows_path
+from .platforms import HostRunError, run_captured, wine, wine_env, windows_path
 
 ROOT = Path(__file__).resolve().parents[2]
 HOST3_SOURCE = Path(__file__).resolve().parent / "native" / "fmu3_host.c"
@@ -111,8 +111,7 @@ def trace(exe: Path, platform: str, folder: Path, model: str, token: str, h: flo
     """The outputs after initialization and after each step (len(values) + 1 rows), in
     Co-Simulation (``interface="cs"``) or Model Exchange (``"me"``)."""
     cmd, env = _command(exe, platform, folder, model, token, settings, SCENARIOS[interface])
-    p = subprocess.run(cmd, input=trace_input(h, inputs, outputs, values), capture_output=True,
-                       text=True, timeout=timeout, env=env)
+    p = run_captured(cmd, env, trace_input(h, inputs, outputs, values), timeout)
     rows = [line.split()[2:] for line in p.stdout.splitlines() if line.startswith("row ")]
     if p.returncode != 0 or len(rows) != len(values) + 1:
         tail = " | ".join(p.stdout.splitlines()[-6:])

@@ -15,6 +15,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path, PurePosixPath
 from typing import Dict, Optional, Sequence
 
@@ -25,8 +26,12 @@ from fmus import windows_runtime
 from .common import HOST_SOURCE, build_host
 
 ROOT = Path(__file__).resolve().parents[2]
-#: wine's configuration, made once (its first start takes ~20 s) and reused
+#: wine's configuration, made once (its first start takes ~5 s) and reused
 WINE_PREFIX = ROOT / ".venv" / "wine"
+#: how long wine's server (and with it wine's own services, started by a prefix's first
+#: program) stays up after its last program: a program then starts in 0.07 s instead of the
+#: 0.7 s of starting them again
+WINE_PERSIST_S = 60
 
 
 class HostRunError(RuntimeError):
@@ -44,6 +49,34 @@ def wine_env() -> Dict[str, str]:
     WINE_PREFIX.mkdir(parents=True, exist_ok=True)
     env.update(WINEPREFIX=str(WINE_PREFIX), WINEDEBUG="-all", WINEDLLOVERRIDES="mscoree,mshtml=")
     return env
+
+
+def _keep_wine_up(env: Dict[str, str]) -> None:
+    """Start the prefix's wine server persistent, unless one runs already (then this exits at
+    once and changes nothing); a machine without a separate server program skips it."""
+    server = shutil.which("wineserver") or shutil.which("wineserver64")
+    if server:
+        subprocess.run([server, f"-p{WINE_PERSIST_S}"], env=env, stdin=subprocess.DEVNULL,
+                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+
+
+def run_captured(cmd: Sequence[str], env: Dict[str, str], stdin: str = "",
+                 timeout: float = 300) -> subprocess.CompletedProcess:
+    """``subprocess.run(cmd, input=stdin, capture_output=True, text=True)`` with the output
+    read from files instead of pipes. A Windows program's first start under wine leaves wine's
+    services running, and they inherit its standard output: a pipe's reader would wait for them
+    to exit (2.7 s a run, wine's server shutting them down and the next run starting them
+    again), where the program has long finished."""
+    if cmd[0] == wine():
+        _keep_wine_up(env)
+    with tempfile.TemporaryFile() as out, tempfile.TemporaryFile() as err:
+        p = subprocess.run(cmd, input=stdin.encode(), stdout=out, stderr=err, timeout=timeout,
+                           env=env)
+        text = []
+        for f in (out, err):
+            f.seek(0)
+            text.append(f.read().decode(errors="replace"))
+    return subprocess.CompletedProcess(p.args, p.returncode, *text)
 
 
 def windows_path(path: Path) -> str:
@@ -79,9 +112,8 @@ def run(exe: Path, folder: Path, model: str, guid: str, scenario: str,
     env = wine_env() if exe.suffix == ".exe" else {
         k: v for k, v in os.environ.items()
         if not k.startswith(("PYTHON", "LD_PRELOAD", "VIRTUAL_ENV"))}
-    return subprocess.run(host_command(exe, folder, model, guid, scenario, settings, vr),
-                          input=stdin, capture_output=True, text=True, timeout=timeout,
-                          env=env)
+    return run_captured(host_command(exe, folder, model, guid, scenario, settings, vr), env,
+                        stdin, timeout)
 
 
 def trace_input(h: float, inputs: Sequence[int], outputs: Sequence[int],
@@ -106,5 +138,6 @@ def trace(exe: Path, folder: Path, model: str, guid: str, h: float, inputs: Sequ
     return np.array(rows, dtype=float)
 
 
-__all__ = ["HostRunError", "WINE_PREFIX", "build_host", "build_windows_host", "run", "trace",
+__all__ = ["HostRunError", "WINE_PREFIX", "build_host", "build_windows_host", "run",
+           "run_captured", "trace",
            "trace_input", "wine", "wine_env", "windows_path"]
