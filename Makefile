@@ -44,7 +44,9 @@ bench: $(FMUS)
 venv: $(STAMP)
 
 # the venv: uv (pinned in constraints.txt) installs the same versions as pip with a quarter of
-# its CPU time, compiled to bytecode as pip does; pip itself where uv cannot be had
+# its CPU time; pip itself where uv cannot be had. No bytecode at install: the first process
+# that imports a module writes its cache (see PYTHONDONTWRITEBYTECODE above), so only what
+# runs is compiled (uv's --compile-bytecode compiled every installed module: 23 CPU s)
 $(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics_core.h controller/fuzzy/_kernel.c \
           controller/native/fuzzy_eval.c controller/native/fuzzy_eval.h \
           harness/engine/_fmi_calls.c harness/engine/cloop.c harness/engine/broyden.h \
@@ -52,7 +54,7 @@ $(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics
           controller/native/trajectory.c controller/native/trajectory.h
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	( $(BIN)/python -m pip install -q -c constraints.txt uv && \
-	  $(BIN)/uv pip install -q --compile-bytecode --python $(BIN)/python -c constraints.txt -e '.[test,docs]' ) || \
+	  $(BIN)/uv pip install -q --python $(BIN)/python -c constraints.txt -e '.[test,docs]' ) || \
 	( $(BIN)/python -m pip install -q --upgrade pip && \
 	  $(BIN)/python -m pip install -q -c constraints.txt -e '.[test,docs]' )
 	touch $(STAMP)

@@ -28,6 +28,7 @@ import sysconfig
 import tempfile
 import zipfile
 import xml.etree.ElementTree as ET
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Tuple
@@ -263,12 +264,24 @@ def build(out_dir: Path = BUILD_DIR, only: Tuple[str, ...] = (),
     cross-check material is the conformance code's (``python -m
     harness.conformance.crosscheck``, run by `make fmus`)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    native = compile_native(out_dir / "native")
-    built = [build_fmu(spec, out_dir, native) for spec in FMUS if not only or spec.model in only]
+
+    def python_fmus() -> list:
+        native = compile_native(out_dir / "native")
+        return [build_fmu(spec, out_dir, native) for spec in FMUS
+                if not only or spec.model in only]
+
+    # the flavours side by side (the standalone ones compile two platforms at a time): they
+    # share no objects, and one version alone leaves a core idle between its models and on
+    # its odd platform
+    jobs = [python_fmus]
     if with_standalone:
+        jobs += [lambda: standalone.build(out_dir / STANDALONE_SUBDIR, only),
+                 lambda: fmi3_build.build(out_dir / fmi3_build.FMI3_SUBDIR, only)]
+    built = []
+    with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
         try:
-            built += standalone.build(out_dir / STANDALONE_SUBDIR, only)
-            built += fmi3_build.build(out_dir / fmi3_build.FMI3_SUBDIR, only)
+            for flavour in [pool.submit(job) for job in jobs]:
+                built += flavour.result()
         except standalone.BuildError as e:  # fmi3_build's too
             raise BuildError(str(e)) from None
     return built
