@@ -9,6 +9,10 @@ BOTH = ("fmpy validate", "call sequence", "bit for bit", "fmi2Reset", "interfere
         "cross-check", "native C host", "libcosim", "4 threads at once, both FMUs",
         "memory flat", "only fmpy", "shipped .fis", "Compliance Checker")
 PYTHON_ONLY = ("without numpy", "another version", "interpreter gone")
+#: fewer repetitions than `afcafl check`'s (10 native runs, 200 FMPy runs), the suite's two
+#: slowest parts: 100 runs still fail a leak of 35 kB a run (what was left of the 5 MB after
+#: the first runs' 1.7 MB of FMPy's warm-up; the leak this check caught was 500 kB a run)
+NATIVE_RUNS, MEMORY_RUNS = 5, 100
 
 
 def _passes(checks):
@@ -21,14 +25,15 @@ def _passes(checks):
 
 @pytest.mark.slow
 def test_conformance_suite_passes_on_the_python_fmus(plant_fmu, controller_fmu):
-    names = _passes(run_checks(plant_fmu.parent, native_runs=10))
+    names = _passes(run_checks(plant_fmu.parent, NATIVE_RUNS, memory_runs=MEMORY_RUNS))
     for part in BOTH + PYTHON_ONLY:
         assert part in names
 
 
 @pytest.mark.slow
 def test_conformance_suite_passes_on_the_standalone_fmus(standalone_build):
-    names = _passes(run_checks(flavour_dir("standalone", standalone_build), native_runs=10))
+    names = _passes(run_checks(flavour_dir("standalone", standalone_build), NATIVE_RUNS,
+                               memory_runs=MEMORY_RUNS))
     for part in BOTH:
         assert part in names
     for part in PYTHON_ONLY:  # there is no interpreter to check

@@ -144,7 +144,9 @@ def assert_agree(system, n, seed):
 
 @pytest.mark.slow
 def test_evaluators_agree_with_skfuzzy_on_system_a():
-    assert_agree(system_a(), 1000, seed=1)
+    # 500 inputs, not 1000: skfuzzy takes ~17 ms a call (the kernel's test below holds the
+    # compiled evaluator to the definition on 200 more inputs of this system)
+    assert_agree(system_a(), 500, seed=1)
 
 
 @pytest.mark.slow

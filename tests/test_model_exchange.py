@@ -336,14 +336,18 @@ def campaign_run(disturbance: str, controller: str, coupling: str):
 
 @pytest.mark.slow
 def test_afcafl_arm_in_cvode_is_the_strong_co_simulation_run_and_pd_ten_times_worse():
-    scenario = campaign_run("pulse", "afcafl", "strong")
+    # the campaign's runs over their first second (its first two pulses, at 0.4 and 0.9 s):
+    # the whole pi s took 17 s of CVode (measured over 1 s: 0.3195 mm against the strong run's
+    # 0.3198, PD 48 times worse)
+    first_second = {"t_end_s": 1.0}
+    scenario = campaign_run("pulse", "afcafl", "strong").with_(**first_second)
     _, summary, _ = run_tracked(scenario.with_(fmus="standalone"))
     assert not summary.diverged
     rows, me = run_model_exchange(scenario, ARM)
     assert rows["time"][-1] == pytest.approx(scenario.t_end_s)
     assert abs(me["max_error_mm"] - summary.max_error_mm) <= 0.03 * summary.max_error_mm, \
         (me["max_error_mm"], summary.max_error_mm)
-    _, pd = run_model_exchange(campaign_run("pulse", "pd", "loose"), ARM)
+    _, pd = run_model_exchange(campaign_run("pulse", "pd", "loose").with_(**first_second), ARM)
     assert pd["max_error_mm"] >= 10 * me["max_error_mm"], (pd, me)
 
 

@@ -311,7 +311,8 @@ def libcosim(fmu_dir: Path) -> Check:
 
 
 def run_checks(fmu_dir: Path = FMU_DIR, native_runs: int = 10,
-               report: Callable[[Check], None] = lambda c: None) -> List[Check]:
+               report: Callable[[Check], None] = lambda c: None,
+               memory_runs: int = hosts.MEMORY_RUNS) -> List[Check]:
     fmu_dir = Path(fmu_dir)
     paths = [fmu_dir / PLANT_FMU, fmu_dir / CONTROLLER_FMU]
     for p in paths:
@@ -338,7 +339,7 @@ def run_checks(fmu_dir: Path = FMU_DIR, native_runs: int = 10,
             add(missing_module(paths[0], work / "missing"))
         add(libcosim(fmu_dir))
         add(hosts.threaded_first_instantiation(*paths))
-        add(hosts.repeated_extraction(*paths))
+        add(hosts.repeated_extraction(*paths, memory_runs))
         add(hosts.fresh_venv(*paths))
         for p in paths:
             if python:
