@@ -100,3 +100,14 @@ def test_the_ratios_measured_are_printed_beside_the_previous_ones(tmp_path):
     lines = bench.beside_previous({"ratio_a": 2.0, "us_per_step_x": 1.0, "ratio_new": 1.0},
                                   path)
     assert lines == [f"beside {path} (measured then):", "  ratio_a: 2 (was 3)"]
+
+
+def test_the_c_direct_loop_leaves_no_folder_behind(tmp_path, monkeypatch):
+    """Its library is compiled into a scratch folder and loaded: the folder goes (each process
+    that ran it left one in /tmp)."""
+    import tempfile
+
+    from harness.studies import c_direct
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    lib = c_direct.library.__wrapped__()
+    assert lib.cd_run and list(tmp_path.iterdir()) == []

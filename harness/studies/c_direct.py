@@ -60,14 +60,18 @@ def library() -> ctypes.CDLL:
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not cc:
         raise RuntimeError("the C-direct benchmark needs a C compiler (cc)")
-    out = Path(tempfile.mkdtemp(prefix="afcafl_c_direct_")) / "libafcafl_c_direct.so"
+    scratch = Path(tempfile.mkdtemp(prefix="afcafl_c_direct_"))
+    out = scratch / "libafcafl_c_direct.so"
     cmd = [cc, "-std=c99", "-O2", "-ffp-contract=off", "-Wall", "-Wextra", "-fPIC", "-shared",
            *(f"-I{d}" for d in INCLUDES), *map(str, SOURCES), "-lm", "-o", str(out)]
-    p = subprocess.run(cmd, capture_output=True, text=True)
-    if p.returncode:
-        raise RuntimeError(f"compiling the C-direct benchmark failed ({' '.join(cmd)}):\n"
-                           f"{p.stderr.strip()}")
-    lib = ctypes.CDLL(str(out))
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode:
+            raise RuntimeError(f"compiling the C-direct benchmark failed ({' '.join(cmd)}):\n"
+                               f"{p.stderr.strip()}")
+        lib = ctypes.CDLL(str(out))
+    finally:  # loaded, the library stays mapped: every process left a folder in /tmp before
+        shutil.rmtree(scratch, ignore_errors=True)
     lib.cd_run.restype = ctypes.c_long
     lib.cd_run.argtypes = [ctypes.POINTER(_Scenario), ctypes.POINTER(ctypes.c_double),
                            ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_long),
