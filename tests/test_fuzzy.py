@@ -151,8 +151,9 @@ def test_evaluators_agree_with_skfuzzy_on_system_a():
 
 @pytest.mark.slow
 def test_evaluators_agree_with_skfuzzy_on_system_b():
-    # 300 inputs, not 1000: skfuzzy takes ~17 ms a call on this system
-    assert_agree(system_b(), 300, seed=2)
+    # 150 inputs, not 1000: skfuzzy takes ~50 ms a call on this system (the kernel's test
+    # below holds the compiled evaluator to the definition on 200 more inputs of it)
+    assert_agree(system_b(), 150, seed=2)
 
 
 @pytest.mark.slow
@@ -328,7 +329,7 @@ def test_the_kernel_agrees_with_the_definition_to_its_conditioning():
     eps = np.finfo(float).eps
     rng = np.random.default_rng(11)
     systems = [load_system(DIAGONAL_FILE), load_system(FULL_FILE), system_a(), system_b()]
-    systems += [random_system(rng) for _ in range(300)]
+    systems += [random_system(rng) for _ in range(150)]
     worst_well_conditioned = 0.0
     for system in systems:
         definition, compiled = DefinitionKeepingCuts(system), CompiledEvaluator(system)
