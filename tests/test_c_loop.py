@@ -16,14 +16,16 @@ from harness.studies.campaign import paper_scenarios
 pytestmark = pytest.mark.skipif(not hasattr(fmu_module._fmi_calls, "loop_plan"),
                                 reason="harness.engine._fmi_calls is not built")
 
-# the Python FMUs cost a hundred times more per step: their runs end after the first pulse
-T_END_S = {"standalone": None, "python": 0.42}
+# the runs over their first second (every divergence, the latest at 0.104 s, and two pulses;
+# the other 2.1 s step through the same code); the Python FMUs cost a hundred times more per
+# step: their runs end after the first pulse
+T_END_S = {"standalone": 1.0, "python": 0.42}
 CAMPAIGN = [(flavour, i) for flavour in T_END_S for i in range(len(paper_scenarios()[1]))]
 
 
 def _campaign_run(flavour: str, number: int) -> Scenario:
     s = paper_scenarios(fmus=flavour)[1][number]
-    return s if T_END_S[flavour] is None else replace(s, t_end_s=T_END_S[flavour])
+    return replace(s, t_end_s=T_END_S[flavour])
 
 
 def _both(scenario: Scenario):
