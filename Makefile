@@ -8,7 +8,8 @@ PYTHON ?= python3
 unexport PYTHONDONTWRITEBYTECODE
 VENV   := .venv
 BIN    := $(VENV)/bin
-STAMP  := $(VENV)/.installed
+CORE   := $(VENV)/.core       # the package, its C extensions and run-time dependencies
+STAMP  := $(VENV)/.installed  # and the test and docs extras
 FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/fuzzy/*.py controller/data/* fmus/*.py fmus/native/*/*.[ch] fmus/native/*/*/*.[ch]) \
                plant/dynamics_core.h $(wildcard controller/native/*.c controller/native/*.h) \
                harness/conformance/crosscheck.py LICENSE
@@ -25,11 +26,14 @@ SSP    := fmus/build/AfcaflArm.ssp
 run: $(FMUS) $(SSP)
 	$(BIN)/afcafl campaign
 
-test: $(FMUS) $(SSP)
+# the FMUs build while the test and docs extras install (two jobs: they share nothing)
+test:
+	$(MAKE) --no-print-directory -j2 fmus venv
 	$(BIN)/python -m pytest -q -n 2 tests
 
 # the edit loop: the suite without the tests marked slow (pyproject.toml's markers)
-test-quick: $(FMUS) $(SSP)
+test-quick:
+	$(MAKE) --no-print-directory -j2 fmus venv
 	$(BIN)/python -m pytest -q -n 2 -m "not slow" tests
 
 # the documentation site into site/ (mkdocs.yml; docs/hooks.py writes the generated pages)
@@ -38,7 +42,7 @@ docs: $(STAMP)
 
 fmus: $(FMUS) $(SSP)
 
-bench: $(FMUS)
+bench: $(FMUS) $(STAMP)
 	$(BIN)/afcafl bench
 
 venv: $(STAMP)
@@ -47,19 +51,26 @@ venv: $(STAMP)
 # its CPU time; pip itself where uv cannot be had. No bytecode at install: the first process
 # that imports a module writes its cache (see PYTHONDONTWRITEBYTECODE above), so only what
 # runs is compiled (uv's --compile-bytecode compiled every installed module: 23 CPU s)
-$(STAMP): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics_core.h controller/fuzzy/_kernel.c \
+$(CORE): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics_core.h controller/fuzzy/_kernel.c \
           controller/native/fuzzy_eval.c controller/native/fuzzy_eval.h \
           harness/engine/_fmi_calls.c harness/engine/cloop.c harness/engine/broyden.h \
           harness/experiment/native/sources.c harness/experiment/native/sources.h \
           controller/native/trajectory.c controller/native/trajectory.h
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	( $(BIN)/python -m pip install -q -c constraints.txt uv && \
-	  $(BIN)/uv pip install -q --python $(BIN)/python -c constraints.txt -e '.[test,docs]' ) || \
+	  $(BIN)/uv pip install -q --python $(BIN)/python -c constraints.txt -e . ) || \
 	( $(BIN)/python -m pip install -q --upgrade pip && \
 	  $(BIN)/python -m pip install -q -c constraints.txt -e '.[test,docs]' )
+	touch $(CORE)
+
+# the extras' packages alone, not the project again (the FMU build beside it packs the
+# project's compiled kernels); where uv could not be had, pip installed them above
+$(STAMP): $(CORE)
+	! test -x $(BIN)/uv || $(BIN)/uv pip install -q --python $(BIN)/python -c constraints.txt \
+	  -r pyproject.toml --extra test --extra docs
 	touch $(STAMP)
 
-$(FMUS) &: $(STAMP) $(FMU_SOURCES)
+$(FMUS) &: $(CORE) $(FMU_SOURCES)
 	$(BIN)/python -m fmus.build
 	$(BIN)/python -m harness.conformance.crosscheck
 
