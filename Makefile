@@ -8,8 +8,9 @@ PYTHON ?= python3
 unexport PYTHONDONTWRITEBYTECODE
 VENV   := .venv
 BIN    := $(VENV)/bin
-CORE   := $(VENV)/.core       # the package, its C extensions and run-time dependencies
-STAMP  := $(VENV)/.installed  # and the test and docs extras
+# the package, its C extensions and run-time dependencies; then the test and docs extras
+CORE   := $(VENV)/.core
+STAMP  := $(VENV)/.installed
 FMU_SOURCES := $(wildcard plant/*.py controller/*.py controller/fuzzy/*.py controller/data/* fmus/*.py fmus/native/*/*.[ch] fmus/native/*/*/*.[ch]) \
                plant/dynamics_core.h $(wildcard controller/native/*.c controller/native/*.h) \
                harness/conformance/crosscheck.py LICENSE
