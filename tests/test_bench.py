@@ -72,12 +72,14 @@ def test_the_bench_command_prints_and_writes_its_figures(tmp_path, monkeypatch, 
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
 def test_instructions_per_step_are_counted_inside_the_loop_and_inside_the_fmus_apart(
         standalone_build):
-    # one test: its 5-step run under callgrind is counted once for both claims
+    # one test: its runs under callgrind (one process) are counted once for both claims
     r = bench.instructions(cases=("pair",), steps=(5, 15), fmu_dir=standalone_build)
     # a step of the pair evaluates the full fuzzy IN once (tens of thousands of instructions);
     # the initialization outside the loop is not counted, and cancels between the two runs
     assert 10_000 < r["pair"] < 200_000, r
-    counts = bench.master_pair_counts(5, standalone_build)
+    counts, longer = bench.master_pair_counts((5, 15), standalone_build)
+    # the two runs of one process are counted apart: the longer one three times the steps
+    assert 2.5 * counts["total"] < longer["total"] < 3.5 * counts["total"], (counts, longer)
     # nearly all of a step is the FMUs' doStep, get and set (the full fuzzy IN evaluated);
     # a parse that missed them (0) or counted them twice (> total) fails
     assert 0.5 * counts["total"] < counts["in_fmus"] < counts["total"], counts

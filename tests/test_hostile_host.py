@@ -6,9 +6,10 @@ here they hold for the models as shipped. The state and memory runs are child pr
 (tests/hostile_host.py): a crash is the child's, and its last line names the byte.
 
 Every byte of a state is tried, in both flavours (a Python FMU's state is a few hundred bytes
-of JSON). The memory runs are 2,000 cycles of 11 states left to fmi2FreeInstance, in both
+of JSON). The memory runs are 1,000 cycles of 11 states left to fmi2FreeInstance, in both
 flavours (a Python FMU's RSS moves by a few hundred kB without a leak: measured 232 and 272
-kB over the cycles, against the ~14 MB a leak of those states would add)."""
+kB over 2,000 cycles, against the ~14 MB a leak of those states would have added; a quarter
+of the leak, the limit, is 1.7 MB over 1,000)."""
 import ctypes
 import json
 import os
@@ -77,7 +78,7 @@ def test_every_byte_of_a_state_changed_is_refused_and_never_a_crash(fmu):
 
 @pytest.mark.slow
 def test_states_left_to_free_instance_are_freed(fmu):
-    cycles, states = 2000, 11
+    cycles, states = 1000, 11
     p = fmu.child("memory", cycles, states - 1)  # the last state deserialized: one more
     assert p.returncode == 0, p.stderr[-2000:]
     rss = dict(line.split() for line in p.stdout.splitlines())

@@ -24,7 +24,7 @@ import json
 import statistics
 import time
 from pathlib import Path
-from typing import Callable, Dict, List, Optional
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 from plant import PAPER_ARM, Inputs
 from plant.integrate import advance
@@ -616,6 +616,8 @@ COUNTED_IMPORTS = ("harness.studies.bench", "harness.engine.master", "harness.ex
 #: naming the file whose creation tells it that callgrind now instruments it
 READY_LINE = "afcafl-callgrind: imported"
 FLAG_ENV = "AFCAFL_CALLGRIND_FLAG"
+#: the line a counted child prints after each of its statements
+DONE_LINE = "afcafl-callgrind: done"
 
 
 def instrumented_from_here() -> None:
@@ -632,22 +634,31 @@ def instrumented_from_here() -> None:
         pass
 
 
-def _callgrind(call: str, toggle: Optional[str] = None, timeout: float = 3600) -> Dict[str, int]:
-    """The Python statement ``call`` run under callgrind in a child interpreter, instrumented
-    only once ``COUNTED_IMPORTS`` are imported (``--instr-atstart=no``, then
-    ``callgrind_control -i on``): ``_callgrind_counts`` of its trace."""
+def _callgrind(calls: Sequence[str], toggle: Optional[str] = None,
+               timeout: float = 3600) -> List[Dict[str, int]]:
+    """The Python statements ``calls`` run in turn under callgrind in one child interpreter,
+    instrumented only once ``COUNTED_IMPORTS`` are imported (``--instr-atstart=no``, then
+    ``callgrind_control -i on``): ``_callgrind_counts`` of each. Counted inside ``toggle``,
+    callgrind dumps at each return from it (``--dump-after``): a statement's counts are those
+    of the dumps it made. Without a toggle the whole process is counted, so one statement."""
     import os
     import subprocess
     import sys
     import tempfile
-    code = ("from harness.studies.bench import instrumented_from_here; "
-            f"instrumented_from_here(); {call}")
+    if toggle is None and len(calls) != 1:
+        raise ValueError("a process counted whole (no toggle) runs one statement")
+    code = "\n".join(["from harness.studies.bench import instrumented_from_here",
+                      "instrumented_from_here()",
+                      *(f"{call}\nprint({DONE_LINE!r}, flush=True)" for call in calls)])
     with tempfile.TemporaryDirectory(prefix="afcafl_callgrind_") as tmp:
         trace, flag, log = (Path(tmp) / name for name in ("callgrind.out", "instrumented", "log"))
+        dumps = [f"--dump-after={toggle}"] if toggle else []
+        parts: List[List[Path]] = []  # each statement's dumps
         with open(log, "w") as err:
             child = subprocess.Popen([*_callgrind_command(trace, toggle), "--instr-atstart=no",
-                                      sys.executable, "-c", code], stdout=subprocess.PIPE,
-                                     stderr=err, text=True, env={**os.environ, FLAG_ENV: str(flag)})
+                                      *dumps, sys.executable, "-c", code],
+                                     stdout=subprocess.PIPE, stderr=err, text=True,
+                                     env={**os.environ, FLAG_ENV: str(flag)})
             try:
                 ready = any(line.strip() == READY_LINE for line in child.stdout)
                 if ready:
@@ -658,16 +669,23 @@ def _callgrind(call: str, toggle: Optional[str] = None, timeout: float = 3600) -
                         said = (on.stdout + on.stderr).strip()[-200:]
                         raise RuntimeError("callgrind_control could not turn callgrind's "
                                            f"instrumentation on: {said}")
-                child.stdout.read()
+                    for line in child.stdout:
+                        if line.strip() == DONE_LINE:  # its dumps are written by now
+                            made = sorted(Path(tmp).glob("callgrind.out.*"),
+                                          key=lambda path: int(path.suffix[1:]))
+                            parts.append(made[sum(map(len, parts)):])
                 child.wait(timeout=timeout)
             finally:
                 if child.poll() is None:
                     child.kill()
                     child.wait()
-        if child.returncode != 0 or not trace.exists():
+        if child.returncode != 0 or not trace.exists() or len(parts) != len(calls):
             tail = (log.read_text().strip().splitlines() or [""])[-1]
-            raise RuntimeError(f"callgrind on {call[:60]!r} failed: {tail}")
-        return _callgrind_counts(trace)
+            raise RuntimeError(f"callgrind on {calls[0][:60]!r} failed: {tail}")
+        if not toggle:
+            return [_callgrind_counts(trace)]
+        return [{key: sum(_callgrind_counts(path)[key] for path in made)
+                 for key in ("total", "in_fmus")} for made in parts]
 
 
 def _per_step(counts: List[Dict[str, int]], steps) -> Dict[str, float]:
@@ -678,36 +696,40 @@ def _per_step(counts: List[Dict[str, int]], steps) -> Dict[str, float]:
 
 def instructions(cases=INSTRUCTION_CASES, steps=(200, 1200), fmu_dir: Path = FMU_DIR) -> Dict:
     """Instructions per communication step of each case, counted by valgrind's callgrind
-    (repeatable on a loaded machine, where times are not): the case run for two step counts
-    in a process of its own, the difference of the counts over the difference of the steps
-    (what a run costs before its first step cancels). The FMU cases count inside the C loop
-    (``afcafl_loop_run``) only; c_direct the whole process once imported (its loop is all
-    that grows)."""
+    (repeatable on a loaded machine, where times are not): the case run for two step counts,
+    the difference of the counts over the difference of the steps (what a run costs before
+    its first step cancels). The FMU cases count inside the C loop (``afcafl_loop_run``)
+    only, both runs in one process after a first one uncounted (what a process does once, as
+    binding the FMUs' symbols, is then in neither); c_direct the whole process once imported
+    (its loop is all that grows), each run in a process of its own."""
     out = {}
     for case in cases:
         code = ("from pathlib import Path; from harness.studies.bench import run_case; "
                 "assert run_case({!r}, {}, Path({!r})) == {}")
-        if case == "pair":  # the run ``pair_instructions`` counts too: counted once
-            counts = [master_pair_counts(n, fmu_dir) for n in steps]
+        if case == "pair":  # the runs ``pair_instructions`` counts too: counted once
+            counts = master_pair_counts(steps, fmu_dir)
+        elif case == "c_direct":
+            counts = [_callgrind([code.format(case, n, str(fmu_dir), n)])[0] for n in steps]
         else:
-            counts = [_callgrind(code.format(case, n, str(fmu_dir), n),
-                                 None if case == "c_direct" else "afcafl_loop_run")
-                      for n in steps]
+            counts = _callgrind([code.format(case, n, str(fmu_dir), n)
+                                 for n in (steps[0], *steps)], "afcafl_loop_run")[1:]
         out[case] = _per_step(counts, steps)["total"]
     return out
 
 
-def master_pair_counts(steps: int, fmu_dir: Path = FMU_DIR) -> Dict[str, int]:
-    """``_callgrind_counts`` of the pair on our master for ``steps`` steps, inside its C loop
-    (counted once per process for each ``steps`` and folder)."""
-    return dict(_master_pair_counts(steps, Path(fmu_dir).resolve()))
+def master_pair_counts(steps: Sequence[int], fmu_dir: Path = FMU_DIR) -> List[Dict[str, int]]:
+    """``_callgrind_counts`` of the pair on our master for each of ``steps`` steps, inside its
+    C loop: the runs in one process after a first one uncounted (counted once per process
+    for the same ``steps`` and folder)."""
+    return [dict(c) for c in _master_pair_counts(tuple(steps), Path(fmu_dir).resolve())]
 
 
 @functools.lru_cache(maxsize=None)
-def _master_pair_counts(steps: int, fmu_dir: Path) -> Dict[str, int]:
+def _master_pair_counts(steps: Tuple[int, ...], fmu_dir: Path) -> List[Dict[str, int]]:
     code = ("from pathlib import Path; from harness.studies.bench import master_pair_run; "
-            f"assert master_pair_run({steps}, Path({str(fmu_dir)!r}))['steps'] == {steps}")
-    return _callgrind(code, "afcafl_loop_run")
+            "assert master_pair_run({0}, Path({1!r}))['steps'] == {0}")
+    return _callgrind([code.format(n, str(fmu_dir)) for n in (steps[0], *steps)],
+                      "afcafl_loop_run")[1:]
 
 
 def libcosim_pair_counts(steps: int, fmu_dir: Path = FMU_DIR) -> Dict[str, int]:
@@ -732,7 +754,7 @@ def pair_instructions(steps=(200, 1200), fmu_dir: Path = FMU_DIR) -> Dict[str, f
     threads included; the step counts' difference leaves its stepping alone), each with the
     part spent inside the FMUs' fmi2* calls: what a master without any overhead of its own
     would still cost (the floor of the ratio master / libcosim)."""
-    m = _per_step([master_pair_counts(n, fmu_dir) for n in steps], steps)
+    m = _per_step(master_pair_counts(steps, fmu_dir), steps)
     lc = _per_step([libcosim_pair_counts(n, fmu_dir) for n in steps], steps)
     return {"master": m["total"], "master_in_fmus": m["in_fmus"],
             "master_own": m["total"] - m["in_fmus"], "libcosim": lc["total"],
