@@ -21,10 +21,12 @@ FMUS   := fmus/build/ThreeLinkArm.fmu fmus/build/AfcaflController.fmu \
           $(foreach m,ThreeLinkArm AfcaflController Trajectory Disturbance AfcaflArm,fmus/build/fmi3/$(m).fmu)
 
 SSP    := fmus/build/AfcaflArm.ssp
+# the Python FMUs' material in the FMI cross-check layout (harness/conformance/crosscheck.py)
+CROSSCHECK := fmus/build/cross-check/.written
 
 .PHONY: run test test-quick docs fmus bench clean venv
 
-run: $(FMUS) $(SSP)
+run: $(FMUS) $(SSP) $(CROSSCHECK)
 	$(BIN)/afcafl campaign
 
 # the FMUs build while the test and docs extras install (two jobs: they share nothing)
@@ -41,7 +43,7 @@ test-quick:
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --site-dir site
 
-fmus: $(FMUS) $(SSP)
+fmus: $(FMUS) $(SSP) $(CROSSCHECK)
 
 bench: $(FMUS) $(STAMP)
 	$(BIN)/afcafl bench
@@ -73,7 +75,10 @@ $(STAMP): $(CORE)
 
 $(FMUS) &: $(CORE) $(FMU_SOURCES)
 	$(BIN)/python -m fmus.build
+
+$(CROSSCHECK): $(FMUS)
 	$(BIN)/python -m harness.conformance.crosscheck
+	touch $(CROSSCHECK)
 
 # the whole loop as an SSP 1.0 archive of the standalone FMUs (harness/studies/ssp.py)
 $(SSP): $(FMUS) harness/studies/ssp.py harness/experiment/runner.py \
