@@ -10,9 +10,10 @@ BOTH = ("fmpy validate", "call sequence", "bit for bit", "fmi2Reset", "interfere
         "memory flat", "only fmpy", "shipped .fis", "Compliance Checker")
 PYTHON_ONLY = ("without numpy", "another version", "interpreter gone")
 #: fewer repetitions than `afcafl check`'s (10 native runs, 200 FMPy runs), the suite's two
-#: slowest parts: 100 runs still fail a leak of 35 kB a run (what was left of the 5 MB after
-#: the first runs' 1.7 MB of FMPy's warm-up; the leak this check caught was 500 kB a run)
-NATIVE_RUNS, MEMORY_RUNS = 5, 100
+#: slowest parts: 50 runs of each FMU still fail a leak of 100 kB a run (the RSS grew by 0.09
+#: MB over 50 runs of the Python FMUs and 0.25 of the standalone ones, of the 5 MB allowed;
+#: the leak this check caught was 500 kB a run)
+NATIVE_RUNS, MEMORY_RUNS = 5, 50
 
 
 def _passes(checks):

@@ -36,9 +36,9 @@ def test_first_instantiations_from_four_threads_are_the_sequential_runs():
 
 @pytest.mark.slow
 def test_repeated_extraction_keeps_memory_flat():
-    # 100 runs of each, not `afcafl check`'s 200: FMPy's warm-up is 1.7 MB of the 5 MB allowed
-    # by then (measured: 0.9 MB after 10 runs, 1.75 after 200), and a leak of 35 kB a run fails
-    _passed(hosts.repeated_extraction(PLANT, CONTROLLER, runs=100))
+    # 50 runs of each, not `afcafl check`'s 200: FMPy's warm-up is 1.25 MB of the 5 MB allowed
+    # by then (measured: 0.9 MB after 10 runs, 1.75 after 200), and a leak of 75 kB a run fails
+    _passed(hosts.repeated_extraction(PLANT, CONTROLLER, runs=50))
 
 
 @pytest.mark.slow
