@@ -699,9 +699,9 @@ def instructions(cases=INSTRUCTION_CASES, steps=(200, 1200), fmu_dir: Path = FMU
     (repeatable on a loaded machine, where times are not): the case run for two step counts,
     the difference of the counts over the difference of the steps (what a run costs before
     its first step cancels). The FMU cases count inside the C loop (``afcafl_loop_run``)
-    only, both runs in one process after a first one uncounted (what a process does once, as
-    binding the FMUs' symbols, is then in neither); c_direct the whole process once imported
-    (its loop is all that grows), each run in a process of its own."""
+    only, both runs in one process after a first one uncounted (what a process does once is
+    then in neither: the pair's counts are those of a process a run); c_direct the whole
+    process once imported (its loop is all that grows), each run in a process of its own."""
     out = {}
     for case in cases:
         code = ("from pathlib import Path; from harness.studies.bench import run_case; "
