@@ -33,6 +33,7 @@ import shutil
 import subprocess
 import tempfile
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Dict, List, Sequence, Tuple
 
@@ -203,17 +204,18 @@ def _key() -> str:
 
 
 def _make(folder: Path) -> None:
-    objects = [runtime_object(s, f, folder) for s, f in RUNTIME_SOURCES]
-    # an archive: a binary takes the members it calls, not every wrapper
-    _tool([*zig(), "ar", "rcs", str(folder / PARTS), *map(str, objects)],
-          "archiving mingw-w64's parts")
-    for obj in objects:
-        obj.unlink()
-    compiler_rt(folder)
-    for definition in def_files():
-        import_library(definition, folder)
-    for kind in ENTRY_POINTS:
-        entry_object(kind, folder)
+    # two at a time: compiler_rt, the longest (a few CPU s), beside the small rest
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        runtime = pool.submit(compiler_rt, folder)
+        objects = list(pool.map(lambda item: runtime_object(*item, folder), RUNTIME_SOURCES))
+        # an archive: a binary takes the members it calls, not every wrapper
+        _tool([*zig(), "ar", "rcs", str(folder / PARTS), *map(str, objects)],
+              "archiving mingw-w64's parts")
+        for obj in objects:
+            obj.unlink()
+        list(pool.map(lambda definition: import_library(definition, folder), def_files()))
+        list(pool.map(lambda kind: entry_object(kind, folder), ENTRY_POINTS))
+        runtime.result()
     (folder / "complete").write_text("")
 
 
