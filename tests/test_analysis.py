@@ -68,6 +68,7 @@ def _reference_loop(gain, kp, kd, h):
     return ct.feedback(ct.c2d(plant, h, method="zoh"), ct.ss([], [], [], [[kp, kd]], dt=h))
 
 
+@pytest.mark.slow
 def test_the_closed_form_pd_loop_is_python_controls():
     worst = 0.0
     for gain in GAINS:

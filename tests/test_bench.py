@@ -104,6 +104,7 @@ def test_the_ratios_measured_are_printed_beside_the_previous_ones(tmp_path):
     assert lines == [f"beside {path} (measured then):", "  ratio_a: 2 (was 3)"]
 
 
+@pytest.mark.slow
 def test_the_c_direct_loop_leaves_no_folder_behind(tmp_path, monkeypatch):
     """Its library is compiled into a scratch folder and loaded: the folder goes (each process
     that ran it left one in /tmp)."""
