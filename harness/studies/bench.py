@@ -684,8 +684,9 @@ def _callgrind(calls: Sequence[str], toggle: Optional[str] = None,
             raise RuntimeError(f"callgrind on {calls[0][:60]!r} failed: {tail}")
         if not toggle:
             return [_callgrind_counts(trace)]
-        return [{key: sum(_callgrind_counts(path)[key] for path in made)
-                 for key in ("total", "in_fmus")} for made in parts]
+        counted = [[_callgrind_counts(path) for path in made] for made in parts]
+        return [{key: sum(c[key] for c in dumps_of_one) for key in ("total", "in_fmus")}
+                for dumps_of_one in counted]
 
 
 def _per_step(counts: List[Dict[str, int]], steps) -> Dict[str, float]:
