@@ -7,6 +7,7 @@ import subprocess
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Dict
 
 import fmpy
 
@@ -49,12 +50,17 @@ def extract(path: Path, into: Path) -> Path:
     return folder
 
 
+def host_env() -> Dict[str, str]:
+    """The environment of a native host: this one without what points a process at this
+    Python (PYTHON*, VIRTUAL_ENV) or puts libraries into it (LD_PRELOAD)."""
+    return {k: v for k, v in os.environ.items()
+            if not k.startswith(("PYTHON", "LD_PRELOAD", "VIRTUAL_ENV"))}
+
+
 def run_host(exe: Path, folder: Path, model: str, guid: str, vr: int, scenario: str, *settings):
     """Run the native host; ``settings`` as its "S<vr>=text" / "I<vr>=number" arguments."""
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("PYTHON", "LD_PRELOAD", "VIRTUAL_ENV"))}
     p = subprocess.run([str(exe), str(folder), model, guid, str(vr), scenario, *settings],
-                       capture_output=True, text=True, timeout=300, env=env)
+                       capture_output=True, text=True, timeout=300, env=host_env())
     values = {}
     for line in p.stdout.splitlines():
         key, _, rest = line.partition(" ")

@@ -13,7 +13,6 @@ the FMU's Model Exchange side (the host's explicit Euler steps and its time even
 """
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 import sys
@@ -25,6 +24,7 @@ import numpy as np
 from fmus import windows_runtime
 from fmus.platforms import FMI3_PLATFORMS, NO_COMPILER_RT
 
+from .common import host_env
 from .platforms import HostRunError, run_captured, wine, wine_env, windows_path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -82,8 +82,7 @@ SCENARIOS = {"cs": "trace", "me": "me"}
 
 def _command(exe: Path, platform: str, folder: Path, model: str, token: str,
              settings: Sequence[str], scenario: str = "trace") -> Tuple[list, dict]:
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("PYTHON", "LD_PRELOAD", "VIRTUAL_ENV"))}
+    env = host_env()
     if platform == "x86_64-windows":
         return [wine(), str(exe), windows_path(folder), model, token, scenario, *settings], \
             wine_env()

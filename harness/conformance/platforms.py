@@ -11,7 +11,6 @@ platforms' runs of the same inputs can be compared number for number.
 """
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 import sys
@@ -23,7 +22,7 @@ import numpy as np
 
 from fmus import windows_runtime
 
-from .common import HOST_SOURCE, build_host
+from .common import HOST_SOURCE, build_host, host_env
 
 ROOT = Path(__file__).resolve().parents[2]
 #: wine's configuration, made once (its first start takes ~5 s) and reused
@@ -44,8 +43,7 @@ def wine() -> Optional[str]:
 
 
 def wine_env() -> Dict[str, str]:
-    env = {k: v for k, v in os.environ.items()
-           if not k.startswith(("PYTHON", "LD_PRELOAD", "VIRTUAL_ENV"))}
+    env = host_env()
     WINE_PREFIX.mkdir(parents=True, exist_ok=True)
     env.update(WINEPREFIX=str(WINE_PREFIX), WINEDEBUG="-all", WINEDLLOVERRIDES="mscoree,mshtml=")
     return env
@@ -109,9 +107,7 @@ def host_command(exe: Path, folder: Path, model: str, guid: str, scenario: str,
 def run(exe: Path, folder: Path, model: str, guid: str, scenario: str,
         settings: Sequence[str] = (), stdin: str = "", vr: int = 0,
         timeout: float = 300) -> subprocess.CompletedProcess:
-    env = wine_env() if exe.suffix == ".exe" else {
-        k: v for k, v in os.environ.items()
-        if not k.startswith(("PYTHON", "LD_PRELOAD", "VIRTUAL_ENV"))}
+    env = wine_env() if exe.suffix == ".exe" else host_env()
     return run_captured(host_command(exe, folder, model, guid, scenario, settings, vr), env,
                         stdin, timeout)
 
