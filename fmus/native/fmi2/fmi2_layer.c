@@ -1260,23 +1260,36 @@ typedef char ser_header_has_no_padding[sizeof(SerHeader) == 56 ? 1 : -1];
 /* the models' state structs hold fmi2Integer (int) buffers: 32 bits on every FMI platform */
 typedef char fmi2_integer_is_32_bits[sizeof(fmi2Integer) == 4 ? 1 : -1];
 
-/* CRC-32 (ISO-HDLC: zlib's crc32, Python's zlib.crc32), bit by bit: states are small and
- * serialized seldom */
-static uint32_t crc32_update(uint32_t crc, const unsigned char *p, size_t n)
+/* CRC-32 (ISO-HDLC: zlib's crc32, Python's zlib.crc32) a byte at a time, through a table
+ * made on each checksum (2,048 shifts, a few microseconds): bit by bit, the 12 kB state of the
+ * closed loop took about 150 us to check, so that a host trying states spent its time here */
+typedef struct { uint32_t of_byte[256]; } Crc32Table;
+
+static void crc32_table(Crc32Table *table)
+{
+    for (uint32_t i = 0; i < 256; i++) {
+        uint32_t crc = i;
+        for (int k = 0; k < 8; k++) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
+        table->of_byte[i] = crc;
+    }
+}
+
+static uint32_t crc32_update(const Crc32Table *table, uint32_t crc, const unsigned char *p,
+                             size_t n)
 {
     crc = ~crc;
-    while (n--) {
-        crc ^= *p++;
-        for (int k = 0; k < 8; k++) crc = (crc >> 1) ^ (0xEDB88320u & (0u - (crc & 1u)));
-    }
+    while (n--) crc = table->of_byte[(crc ^ *p++) & 0xFFu] ^ (crc >> 8);
     return ~crc;
 }
 
 /* The checksum of a serialized state: its header (the checksum field as 0), then the rest. */
 static uint32_t ser_checksum(SerHeader h, const unsigned char *rest, size_t n)
 {
+    Crc32Table table;
+    crc32_table(&table);
     h.checksum = 0;
-    return crc32_update(crc32_update(0, (const unsigned char *)&h, sizeof h), rest, n);
+    return crc32_update(&table, crc32_update(&table, 0, (const unsigned char *)&h, sizeof h),
+                        rest, n);
 }
 
 static const char *model_identifier(const FmiInstance *m)
