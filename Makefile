@@ -50,19 +50,24 @@ bench: $(FMUS) $(STAMP)
 
 venv: $(STAMP)
 
+ENSURE_PIP = ( $(BIN)/python -m pip --version >/dev/null 2>&1 || $(BIN)/python -m ensurepip -q )
+
 # the venv: uv (pinned in constraints.txt) installs the same versions as pip with a quarter of
 # its CPU time; pip itself where uv cannot be had. No bytecode at install: the first process
 # that imports a module writes its cache (see PYTHONDONTWRITEBYTECODE above), so only what
-# runs is compiled (uv's --compile-bytecode compiled every installed module: 23 CPU s)
+# runs is compiled (uv's --compile-bytecode compiled every installed module: 23 CPU s).
+# The venv is made without pip and uv put in by this Python's pip (22.3 and later: --python),
+# then uv adds pip: 3.8 s where venv's own pip install and then uv's took 9.1; else ensurepip
 $(CORE): pyproject.toml constraints.txt plant/_dynamics_kernel.c plant/dynamics_core.h controller/fuzzy/_kernel.c \
           controller/native/fuzzy_eval.c controller/native/fuzzy_eval.h \
           harness/engine/_fmi_calls.c harness/engine/cloop.c harness/engine/broyden.h \
           harness/experiment/native/sources.c harness/experiment/native/sources.h \
           controller/native/trajectory.c controller/native/trajectory.h
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	( $(BIN)/python -m pip install -q -c constraints.txt uv && \
-	  $(BIN)/uv pip install -q --python $(BIN)/python -c constraints.txt -e . ) || \
-	( $(BIN)/python -m pip install -q --upgrade pip && \
+	test -x $(BIN)/python || $(PYTHON) -m venv --without-pip $(VENV)
+	( ( $(PYTHON) -m pip --python $(BIN)/python install -q -c constraints.txt uv || \
+	    ( $(ENSURE_PIP) && $(BIN)/python -m pip install -q -c constraints.txt uv ) ) && \
+	  $(BIN)/uv pip install -q --python $(BIN)/python -c constraints.txt -e . pip ) || \
+	( $(ENSURE_PIP) && $(BIN)/python -m pip install -q -c constraints.txt pip && \
 	  $(BIN)/python -m pip install -q -c constraints.txt -e '.[test,docs]' )
 	touch $(CORE)
 
