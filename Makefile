@@ -50,7 +50,7 @@ bench: $(FMUS) $(STAMP)
 
 venv: $(STAMP)
 
-ENSURE_PIP = ( $(BIN)/python -m pip --version >/dev/null 2>&1 || $(BIN)/python -m ensurepip -q )
+ENSURE_PIP = ( $(BIN)/python -m pip --version >/dev/null 2>&1 || $(BIN)/python -m ensurepip >/dev/null )
 
 # the venv: uv (pinned in constraints.txt) installs the same versions as pip with a quarter of
 # its CPU time; pip itself where uv cannot be had. No bytecode at install: the first process
