@@ -158,18 +158,64 @@ def _run(p: Platform, model: str, what: str, cmd: List[str]) -> None:
 
 @dataclass(frozen=True)
 class _Object:
-    """A compiled object and what it was made of: every file the compiler read (the source
-    and its headers, from its depfile), each with the SHA-256 of its bytes; a path under the
-    library's sources folder is kept relative to it (each library stages its own)."""
+    """A compiled object and what it was made of: its command's flags and include folders
+    (this library's sources folder written ``<sources>``) and every file the compiler read
+    (the source and its headers, from its depfile), each with the SHA-256 of its bytes; a
+    path under the library's sources folder is kept relative to it (each library stages its
+    own)."""
 
     path: Path
+    flags: Tuple[str, ...]
+    include_dirs: Tuple[str, ...]
     inputs: Tuple[Tuple[str, str], ...]
 
-    def matches(self, sources: Path) -> bool:
-        return all(_digest(sources / name) == digest for name, digest in self.inputs)
+    def serves(self, sources: Path, flags: Sequence[str], include_dirs: Sequence[str]) -> bool:
+        """This object is what compiling its source under ``sources`` with ``flags`` and
+        ``include_dirs`` would give: the same bytes in every file it read, and a command
+        that differs from its own only in what none of them can see: a macro defined (-D)
+        that no file it read names, an include folder it read nothing from, an include
+        folder added that holds no file of the name of one it read. (The FMI 3.0 build
+        compiles the FMI 2.0 FMUs' files with the layer's prefix macro and its own FMI
+        headers: the controller's and the plant's files, which read neither, are reused.)"""
+        if not all(_digest(_input_path(sources, name)) == digest
+                   for name, digest in self.inputs):
+            return False
+        if [f for f in flags if not f.startswith("-D")] != \
+                [f for f in self.flags if not f.startswith("-D")]:
+            return False
+        macros = {f[2:].partition("=")[0] for f in set(flags) ^ set(self.flags)
+                  if f.startswith("-D")}
+        dropped = [d for d in self.include_dirs if d not in include_dirs]
+        added = [d for d in include_dirs if d not in self.include_dirs]
+        if [d for d in self.include_dirs if d in include_dirs] != \
+                [d for d in include_dirs if d in self.include_dirs]:
+            return False  # the folders both have, searched in another order
+        read = [_input_path(sources, name) for name, _ in self.inputs]
+        if any(str(path).startswith(_folder(sources, d)) for path in read for d in dropped):
+            return False
+        names = {path.name for path in read}
+        if any(f.name in names for d in added
+               for f in Path(_folder(sources, d)).rglob("*") if f.is_file()):
+            return False
+        return not macros or not any(
+            re.search(rb"\b(" + "|".join(map(re.escape, macros)).encode() + rb")\b",
+                      path.read_bytes()) for path in read)
 
 
-_OBJECTS: Dict[tuple, List[_Object]] = {}  # this process's objects, by command and source
+def _input_path(sources: Path, name: str) -> Path:
+    return sources / name  # an absolute name (a header outside the sources) stays as it is
+
+
+def _folder(sources: Path, include_dir: str) -> str:
+    """An include folder as written in an _Object, as a path prefix under ``sources``."""
+    return include_dir.replace("<sources>", str(sources)).rstrip("/") + "/"
+
+
+#: this process's objects, by compiler, source file and its digest
+_OBJECTS: Dict[tuple, List[_Object]] = {}
+#: the compiles under way, by the same key: a thread wanting one waits for it first, as it
+#: may serve (the three flavours build on threads of their own)
+_PENDING: Dict[tuple, threading.Event] = {}
 _LOCK = threading.Lock()                  # the platforms compile on two threads
 _OBJECT_DIR: List[Path] = []
 
@@ -191,31 +237,42 @@ def _object_dir() -> Path:
 
 def _object(p: Platform, model: str, sources: Path, c_file: str,
             includes: Sequence[Path]) -> Path:
-    """The object of ``sources / c_file`` for ``p``: an earlier one of the same command,
-    source and headers, else compiled (with its depfile, which lists the headers)."""
-    flags = [f for f in COMMON_FLAGS if f not in LINK_ONLY] + list(p.flags)
-    include_flags = [f"-I{i}" for i in includes]
+    """The object of ``sources / c_file`` for ``p``: an earlier one that serves (the same
+    source and headers, a command that differs in nothing they see), else compiled (with its
+    depfile, which lists the headers)."""
+    flags = tuple([f for f in COMMON_FLAGS if f not in LINK_ONLY] + list(p.flags))
     # the command with this library's sources folder taken out: the same in every library
-    key = (tuple(p.compiler()), tuple(flags), tuple(f.replace(str(sources), "<sources>")
-                                                    for f in include_flags),
-           c_file, _digest(sources / c_file))
-    with _LOCK:
-        for obj in _OBJECTS.get(key, ()):
-            if obj.matches(sources):
-                return obj.path
-    name = hashlib.sha256(repr(key).encode()).hexdigest()[:16]
-    folder = Path(tempfile.mkdtemp(prefix=f"{p.name}-{name}-", dir=_object_dir()))
-    obj, deps = folder / (Path(c_file).stem + ".o"), folder / "deps.d"
-    _run(p, model, c_file, [*p.compiler(), *flags, *include_flags, "-c",
-                            str(sources / c_file), "-o", str(obj), "-MD", "-MF", str(deps)])
-    inputs = []
-    for path in _depfile_inputs(deps.read_text()):
-        path = Path(path)
-        name = path.relative_to(sources).as_posix() if path.is_relative_to(sources) else str(path)
-        inputs.append((name, _digest(sources / name)))
-    with _LOCK:
-        _OBJECTS.setdefault(key, []).append(_Object(obj, tuple(inputs)))
-    return obj
+    include_dirs = tuple(str(i).replace(str(sources), "<sources>") for i in includes)
+    key = (tuple(p.compiler()), c_file, _digest(sources / c_file))
+    while True:
+        with _LOCK:
+            for obj in _OBJECTS.get(key, ()):
+                if obj.serves(sources, flags, include_dirs):
+                    return obj.path
+            pending = _PENDING.get(key)
+            if pending is None:
+                _PENDING[key] = done = threading.Event()
+                break
+        pending.wait()
+    try:
+        name = hashlib.sha256(repr((key, flags, include_dirs)).encode()).hexdigest()[:16]
+        folder = Path(tempfile.mkdtemp(prefix=f"{p.name}-{name}-", dir=_object_dir()))
+        obj, deps = folder / (Path(c_file).stem + ".o"), folder / "deps.d"
+        _run(p, model, c_file, [*p.compiler(), *flags, *(f"-I{i}" for i in includes), "-c",
+                                str(sources / c_file), "-o", str(obj), "-MD", "-MF", str(deps)])
+        inputs = []
+        for path in _depfile_inputs(deps.read_text()):
+            path = Path.cwd() / path  # Zig's compiler writes its own headers' paths relative
+            name = path.relative_to(sources).as_posix() if path.is_relative_to(sources) \
+                else str(path)
+            inputs.append((name, _digest(_input_path(sources, name))))
+        with _LOCK:
+            _OBJECTS.setdefault(key, []).append(_Object(obj, flags, include_dirs, tuple(inputs)))
+        return obj
+    finally:
+        with _LOCK:
+            del _PENDING[key]
+        done.set()
 
 
 def _depfile_inputs(text: str) -> List[str]:

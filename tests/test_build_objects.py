@@ -1,7 +1,10 @@
 """fmus/platforms.py compiles each .c file once per command and links the objects into every
 library that has it: an object is reused only where its source and every header it read are
-the same bytes, and a library is what a compile of all its files at once would give."""
+the same bytes and the command differs in nothing they see (a macro none of them names, an
+include folder that gives none of them), and a library is what a compile of all its files at
+once would give."""
 import ctypes
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -16,22 +19,29 @@ SHARED = ('#include "scale.h"\n'
 OWN = '__attribute__((visibility("default"))) int model(void) { return %d; }\n'
 
 
-def _library(folder: Path, scale: str, model: int) -> Path:
+def _library(folder: Path, scale: str, model: int, platform=platforms.LINUX64,
+             extra_includes=(), shared=SHARED) -> Path:
     """A library of two files under ``folder``: shared.c (with its header scale.h) and
     own.c; returns the built library."""
     src = folder / "sources"
     (src / "inc").mkdir(parents=True)
-    (src / "shared.c").write_text(SHARED)
+    (src / "shared.c").write_text(shared)
     (src / "inc" / "scale.h").write_text(f"#define SCALE {scale}\n")
     (src / "own.c").write_text(OWN % model)
     out = folder / "lib.so"
-    platforms.compile_library(platforms.LINUX64, "M", src, ["shared.c", "own.c"],
-                              [src / "inc"], out)
+    platforms.compile_library(platform, "M", src, ["shared.c", "own.c"],
+                              [src / "inc", *extra_includes], out)
     return out
 
 
+def _scaled(path: Path) -> float:
+    lib = ctypes.CDLL(str(path))
+    lib.scaled.restype, lib.scaled.argtypes = ctypes.c_double, [ctypes.c_double]
+    return lib.scaled(1.5)
+
+
 def _objects(c_file: str) -> int:
-    return sum(len(objs) for key, objs in platforms._OBJECTS.items() if key[3] == c_file)
+    return sum(len(objs) for key, objs in platforms._OBJECTS.items() if key[1] == c_file)
 
 
 def test_an_object_is_reused_only_where_its_source_and_headers_are_the_same(tmp_path):
@@ -44,6 +54,47 @@ def test_an_object_is_reused_only_where_its_source_and_headers_are_the_same(tmp_
     assert (a.scaled(1.5), b.scaled(1.5), c.scaled(1.5)) == (3.0, 3.0, 4.5)
     assert (a.model(), b.model(), c.model()) == (1, 2, 3)
     assert _objects("shared.c") - shared == 2 and _objects("own.c") - own == 3
+
+
+def test_a_macro_no_file_it_read_names_does_not_compile_an_object_again(tmp_path):
+    """As the FMI 3.0 build adds the layer's prefix macro to the FMI 2.0 FMUs' commands (a
+    SCALE of this test's own: no object of another test serves)."""
+    shared = _objects("shared.c")
+    with_macro = dataclasses.replace(platforms.LINUX64, flags=platforms.LINUX64.flags +
+                                     ("-DUNSEEN_PREFIX=p_",))
+    assert _scaled(_library(tmp_path / "a", "1.25", 1)) == 1.875
+    assert _scaled(_library(tmp_path / "b", "1.25", 2, with_macro)) == 1.875
+    assert _objects("shared.c") - shared == 1                           # reused
+    # a file that names the macro is compiled with it: its object differs
+    named = ("#ifdef UNSEEN_PREFIX\n#define TWICE 2.0\n#else\n#define TWICE 1.0\n#endif\n" +
+             SHARED.replace("SCALE * x", "SCALE * x * TWICE"))
+    assert _scaled(_library(tmp_path / "c", "1.25", 3, shared=named)) == 1.875
+    assert _scaled(_library(tmp_path / "d", "1.25", 4, with_macro, shared=named)) == 3.75
+    assert _objects("shared.c") - shared == 3
+
+
+def test_an_include_folder_is_told_apart_only_where_a_file_read_could_come_from_it(tmp_path):
+    """An include folder added that holds no file of a name the object read reuses it (the
+    FMI 3.0 headers, which the controller's files never include); one that holds such a
+    file compiles again (a SCALE of this test's own: no object of another test serves)."""
+    shared = _objects("shared.c")
+    unrelated, shadowing = tmp_path / "unrelated", tmp_path / "shadowing"
+    unrelated.mkdir()
+    (unrelated / "fmi3Functions.h").write_text("#error never read\n")
+    shadowing.mkdir()
+    (shadowing / "scale.h").write_text("#define SCALE 5.0\n")
+    assert _scaled(_library(tmp_path / "a", "1.75", 1)) == 2.625
+    assert _scaled(_library(tmp_path / "b", "1.75", 2, extra_includes=[unrelated])) == 2.625
+    assert _objects("shared.c") - shared == 1                           # reused
+    # searched before the library's own inc/, its scale.h is the one read: not reused
+    src = tmp_path / "c" / "sources"
+    (src / "inc").mkdir(parents=True)
+    (src / "shared.c").write_text(SHARED)
+    (src / "inc" / "scale.h").write_text("#define SCALE 1.75\n")
+    platforms.compile_library(platforms.LINUX64, "M", src, ["shared.c"],
+                              [shadowing, src / "inc"], tmp_path / "c" / "lib.so")
+    assert _scaled(tmp_path / "c" / "lib.so") == 7.5
+    assert _objects("shared.c") - shared == 2
 
 
 def test_a_failed_compile_names_the_platform_and_the_file(tmp_path):
