@@ -13,6 +13,7 @@ one JSON line.
   FIS, if given), every output at every point, for comparison between environments.
 """
 import concurrent.futures
+import functools
 import json
 import os
 import sys
@@ -43,19 +44,28 @@ CONTROLLER_START = {"mode": 3, "qdd[1]": 0.5, "tau[2]": 0.01, "xd_ref": 0.0, "yd
 def _as_arrays(path, start):
     """Start values named by element ("I[1]") for an FMI 3.0 FMU, whose vectors are arrays:
     each array whole, its other elements at their start values."""
-    md = fmpy.read_model_description(path)
-    if not md.fmiVersion.startswith("3"):
+    arrays = _array_starts(path)
+    if arrays is None:
         return start
-    variables = {v.name: v for v in md.modelVariables}
     out = {}
     for name, value in start.items():
         array, _, index = name.partition("[")
         if not index:
             out[name] = value
             continue
-        values = out.setdefault(array, [float(x) for x in variables[array].start.split()])
+        values = out.setdefault(array, [float(x) for x in arrays[array].split()])
         values[int(index.rstrip("]")) - 1] = value
     return out
+
+
+@functools.lru_cache(maxsize=None)
+def _array_starts(path):
+    """None for an FMI 2.0 FMU; else each variable's start (its text; read once: the memory
+    case's hundreds of runs parsed the model description again for each)."""
+    md = fmpy.read_model_description(path)
+    if not md.fmiVersion.startswith("3"):
+        return None
+    return {v.name: v.start for v in md.modelVariables}
 
 
 def _run(path, start=None, stop=0.02, validate=True):
