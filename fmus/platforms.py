@@ -197,9 +197,7 @@ class _Object:
         if any(f.name in names for d in added
                for f in Path(_folder(sources, d)).rglob("*") if f.is_file()):
             return False
-        return not macros or not any(
-            re.search(rb"\b(" + "|".join(map(re.escape, macros)).encode() + rb")\b",
-                      path.read_bytes()) for path in read)
+        return not macros or not any(_names_any(path, frozenset(macros)) for path in read)
 
 
 def _input_path(sources: Path, name: str) -> Path:
@@ -220,11 +218,43 @@ _LOCK = threading.Lock()                  # the platforms compile on two threads
 _OBJECT_DIR: List[Path] = []
 
 
-def _digest(path: Path) -> Optional[str]:
+#: what _digest and _names_any found in a file, by its path and what stat says of it (the
+#: same headers are checked for every library of a build: each read once)
+_SEEN: Dict[tuple, object] = {}
+
+
+def _stat_key(path: Path) -> Optional[tuple]:
     try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
+        st = path.stat()
     except OSError:
         return None
+    return (str(path), st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def _digest(path: Path) -> Optional[str]:
+    key = _stat_key(path)
+    if key is None:
+        return None
+    if ("sha256", key) not in _SEEN:
+        try:
+            _SEEN["sha256", key] = hashlib.sha256(path.read_bytes()).hexdigest()
+        except OSError:
+            return None
+    return _SEEN["sha256", key]
+
+
+def _names_any(path: Path, names: FrozenSet[str]) -> bool:
+    """Whether the file's text holds any of ``names`` as a word (True when unreadable)."""
+    key = _stat_key(path)
+    if key is None:
+        return True
+    if ("names", key, names) not in _SEEN:
+        pattern = rb"\b(?:" + "|".join(map(re.escape, sorted(names))).encode() + rb")\b"
+        try:
+            _SEEN["names", key, names] = re.search(pattern, path.read_bytes()) is not None
+        except OSError:
+            return True
+    return _SEEN["names", key, names]
 
 
 def _object_dir() -> Path:
@@ -246,14 +276,17 @@ def _object(p: Platform, model: str, sources: Path, c_file: str,
     key = (tuple(p.compiler()), c_file, _digest(sources / c_file))
     while True:
         with _LOCK:
-            for obj in _OBJECTS.get(key, ()):
-                if obj.serves(sources, flags, include_dirs):
-                    return obj.path
-            pending = _PENDING.get(key)
-            if pending is None:
+            candidates, pending = list(_OBJECTS.get(key, ())), _PENDING.get(key)
+        for obj in candidates:  # outside the lock: the other threads' checks go on
+            if obj.serves(sources, flags, include_dirs):
+                return obj.path
+        if pending is not None:
+            pending.wait()
+            continue
+        with _LOCK:
+            if key not in _PENDING and len(_OBJECTS.get(key, ())) == len(candidates):
                 _PENDING[key] = done = threading.Event()
                 break
-        pending.wait()
     try:
         name = hashlib.sha256(repr((key, flags, include_dirs)).encode()).hexdigest()[:16]
         folder = Path(tempfile.mkdtemp(prefix=f"{p.name}-{name}-", dir=_object_dir()))
