@@ -27,7 +27,7 @@ import tempfile
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, FrozenSet, List, Optional, Sequence, Tuple
+from typing import Callable, Dict, FrozenSet, List, Optional, Sequence, Tuple
 
 from fmus import windows_runtime
 
@@ -218,7 +218,7 @@ _LOCK = threading.Lock()                  # the platforms compile on two threads
 _OBJECT_DIR: List[Path] = []
 
 
-#: what _digest and _names_any found in a file, by its path and what stat says of it (the
+#: what _file_fact computed of a file, by what and by its path and what stat says of it (the
 #: same headers are checked for every library of a build: each read once)
 _SEEN: Dict[tuple, object] = {}
 
@@ -231,30 +231,30 @@ def _stat_key(path: Path) -> Optional[tuple]:
     return (str(path), st.st_ino, st.st_size, st.st_mtime_ns)
 
 
-def _digest(path: Path) -> Optional[str]:
+def _file_fact(path: Path, fact: tuple, compute: Callable[[bytes], object],
+               unreadable: object) -> object:
+    """``compute`` of the file's bytes, once per path and stat in this process (``fact``
+    names what is computed); ``unreadable`` where the file cannot be read."""
     key = _stat_key(path)
     if key is None:
-        return None
-    if ("sha256", key) not in _SEEN:
+        return unreadable
+    if (fact, key) not in _SEEN:
         try:
-            _SEEN["sha256", key] = hashlib.sha256(path.read_bytes()).hexdigest()
+            _SEEN[fact, key] = compute(path.read_bytes())
         except OSError:
-            return None
-    return _SEEN["sha256", key]
+            return unreadable
+    return _SEEN[fact, key]
+
+
+def _digest(path: Path) -> Optional[str]:
+    return _file_fact(path, ("sha256",), lambda data: hashlib.sha256(data).hexdigest(), None)
 
 
 def _names_any(path: Path, names: FrozenSet[str]) -> bool:
     """Whether the file's text holds any of ``names`` as a word (True when unreadable)."""
-    key = _stat_key(path)
-    if key is None:
-        return True
-    if ("names", key, names) not in _SEEN:
-        pattern = rb"\b(?:" + "|".join(map(re.escape, sorted(names))).encode() + rb")\b"
-        try:
-            _SEEN["names", key, names] = re.search(pattern, path.read_bytes()) is not None
-        except OSError:
-            return True
-    return _SEEN["names", key, names]
+    pattern = rb"\b(?:" + "|".join(map(re.escape, sorted(names))).encode() + rb")\b"
+    return _file_fact(path, ("names", names),
+                      lambda data: re.search(pattern, data) is not None, True)
 
 
 def _object_dir() -> Path:
