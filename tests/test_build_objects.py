@@ -20,9 +20,10 @@ OWN = '__attribute__((visibility("default"))) int model(void) { return %d; }\n'
 
 
 def _library(folder: Path, scale: str, model: int, platform=platforms.LINUX64,
-             extra_includes=(), shared=SHARED) -> Path:
-    """A library of two files under ``folder``: shared.c (with its header scale.h) and
-    own.c; returns the built library."""
+             before=(), after=(), shared=SHARED) -> Path:
+    """A library of two files under ``folder``: shared.c (with its header scale.h, in inc/)
+    and own.c, the include folders ``before``, inc/ and ``after``; returns the built
+    library."""
     src = folder / "sources"
     (src / "inc").mkdir(parents=True)
     (src / "shared.c").write_text(shared)
@@ -30,7 +31,7 @@ def _library(folder: Path, scale: str, model: int, platform=platforms.LINUX64,
     (src / "own.c").write_text(OWN % model)
     out = folder / "lib.so"
     platforms.compile_library(platform, "M", src, ["shared.c", "own.c"],
-                              [src / "inc", *extra_includes], out)
+                              [*before, src / "inc", *after], out)
     return out
 
 
@@ -46,13 +47,11 @@ def _objects(c_file: str) -> int:
 
 def test_an_object_is_reused_only_where_its_source_and_headers_are_the_same(tmp_path):
     shared, own = _objects("shared.c"), _objects("own.c")
-    a = ctypes.CDLL(str(_library(tmp_path / "a", "2.0", 1)))
-    b = ctypes.CDLL(str(_library(tmp_path / "b", "2.0", 2)))   # shared.c the same: reused
-    c = ctypes.CDLL(str(_library(tmp_path / "c", "3.0", 3)))   # its header changed: compiled
-    for lib in (a, b, c):
-        lib.scaled.restype, lib.scaled.argtypes = ctypes.c_double, [ctypes.c_double]
-    assert (a.scaled(1.5), b.scaled(1.5), c.scaled(1.5)) == (3.0, 3.0, 4.5)
-    assert (a.model(), b.model(), c.model()) == (1, 2, 3)
+    libraries = [_library(tmp_path / "a", "2.0", 1),
+                 _library(tmp_path / "b", "2.0", 2),   # shared.c the same: reused
+                 _library(tmp_path / "c", "3.0", 3)]   # its header changed: compiled
+    assert [_scaled(lib) for lib in libraries] == [3.0, 3.0, 4.5]
+    assert [ctypes.CDLL(str(lib)).model() for lib in libraries] == [1, 2, 3]
     assert _objects("shared.c") - shared == 2 and _objects("own.c") - own == 3
 
 
@@ -84,16 +83,10 @@ def test_an_include_folder_is_told_apart_only_where_a_file_read_could_come_from_
     shadowing.mkdir()
     (shadowing / "scale.h").write_text("#define SCALE 5.0\n")
     assert _scaled(_library(tmp_path / "a", "1.75", 1)) == 2.625
-    assert _scaled(_library(tmp_path / "b", "1.75", 2, extra_includes=[unrelated])) == 2.625
+    assert _scaled(_library(tmp_path / "b", "1.75", 2, after=[unrelated])) == 2.625
     assert _objects("shared.c") - shared == 1                           # reused
     # searched before the library's own inc/, its scale.h is the one read: not reused
-    src = tmp_path / "c" / "sources"
-    (src / "inc").mkdir(parents=True)
-    (src / "shared.c").write_text(SHARED)
-    (src / "inc" / "scale.h").write_text("#define SCALE 1.75\n")
-    platforms.compile_library(platforms.LINUX64, "M", src, ["shared.c"],
-                              [shadowing, src / "inc"], tmp_path / "c" / "lib.so")
-    assert _scaled(tmp_path / "c" / "lib.so") == 7.5
+    assert _scaled(_library(tmp_path / "c", "1.75", 3, before=[shadowing])) == 7.5
     assert _objects("shared.c") - shared == 2
 
 
