@@ -1261,8 +1261,9 @@ typedef char ser_header_has_no_padding[sizeof(SerHeader) == 56 ? 1 : -1];
 typedef char fmi2_integer_is_32_bits[sizeof(fmi2Integer) == 4 ? 1 : -1];
 
 /* CRC-32 (ISO-HDLC: zlib's crc32, Python's zlib.crc32) a byte at a time, through a table
- * made on each checksum (2,048 shifts, a few microseconds): bit by bit, the 12 kB state of the
- * closed loop took about 150 us to check, so that a host trying states spent its time here */
+ * made on each checksum (2,048 shifts, a few microseconds): bit by bit, deserializing the
+ * closed loop's 12 kB state took about 160 us (42 with the table), so that a host trying
+ * states spent its time here */
 typedef struct { uint32_t of_byte[256]; } Crc32Table;
 
 static void crc32_table(Crc32Table *table)
